@@ -1,0 +1,59 @@
+"""fabricfit: stress response of 2D granular packings from their contact fabric, and back.
+
+Theory: R. da Silveira, G. Vidalenc & C. Gay, "Stress propagation in two dimensional frictional
+granular matter". Float64 is switched on at import (``jax_enable_x64``); pass float32 arrays to
+run in single precision.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from ._admissible import (  # noqa: E402
+    admissibility_margin,
+    from_unconstrained,
+    is_admissible,
+    is_stable,
+    stability_margin,
+    to_unconstrained,
+    toeplitz,
+)
+from ._fabric import Fabric, rotate  # noqa: E402
+from ._response import PolarResponse, ResolutionWarning, fullplane_polar, halfplane_polar, sigma_yy  # noqa: E402
+from ._roots import upper_factor  # noqa: E402
+from ._scenes import HalfPlane  # noqa: E402
+from ._stiffness import (  # noqa: E402
+    compliance,
+    fabric_tensors,
+    reorientation,
+    stiffness,
+    strain_from_stress,
+    stress_from_strain,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Fabric",
+    "HalfPlane",
+    "PolarResponse",
+    "ResolutionWarning",
+    "admissibility_margin",
+    "compliance",
+    "fabric_tensors",
+    "from_unconstrained",
+    "fullplane_polar",
+    "halfplane_polar",
+    "is_admissible",
+    "is_stable",
+    "reorientation",
+    "rotate",
+    "sigma_yy",
+    "stability_margin",
+    "stiffness",
+    "strain_from_stress",
+    "stress_from_strain",
+    "to_unconstrained",
+    "toeplitz",
+    "upper_factor",
+]

@@ -1,0 +1,48 @@
+import inspect
+
+import jax
+import numpy as np
+
+import fabricfit as ff
+
+
+def test_every_public_name_has_a_docstring():
+    for name in ff.__all__:
+        obj = getattr(ff, name)
+        assert inspect.getdoc(obj), f"fabricfit.{name} has no docstring"
+
+
+def test_scene_pytree_roundtrip_through_jit():
+    scene = ff.HalfPlane(force=2.0, angle=0.1)
+    leaves, tree = jax.tree_util.tree_flatten(scene)
+    assert len(leaves) == 2
+    back = jax.tree_util.tree_unflatten(tree, leaves)
+    assert back.force == 2.0 and back.angle == 0.1
+    out = jax.jit(lambda s: s.force_vector())(scene)
+    np.testing.assert_allclose(out, [2 * np.sin(0.1), 2 * np.cos(0.1)])
+
+
+def test_upper_factor_closed_form_in_the_orthotropic_case():
+    """Orthotropic: s = i sqrt(b + 2 sqrt(c)), q = -sqrt(c) with b = (2 S12 + S33)/S11, c = S22/S11."""
+    for kb1, kb3 in [(0.2, -0.2), (-0.7, 0.0), (0.0, 0.0), (0.5, 0.2)]:
+        S = np.asarray(ff.compliance(ff.Fabric.incompressible(kb1=kb1, kb3=kb3)))
+        b, c = (2 * S[0, 1] + S[2, 2]) / S[0, 0], S[1, 1] / S[0, 0]
+        s, q = ff.upper_factor(S)
+        np.testing.assert_allclose(complex(s), 1j * np.sqrt(b + 2 * np.sqrt(c)), atol=1e-14)
+        np.testing.assert_allclose(complex(q), -np.sqrt(c), atol=1e-14)
+
+
+def test_upper_factor_gradient_at_the_double_root():
+    """d(s, q)/dS is finite at isotropy (double root) and matches finite differences."""
+    S0 = np.asarray(ff.compliance(ff.Fabric.isotropic()))
+
+    def fun(v):
+        S = jax.numpy.asarray(S0).at[0, 2].add(v[0]).at[2, 0].add(v[0]).at[1, 1].add(v[1])
+        s, q = ff.upper_factor(S)
+        return jax.numpy.real(s * (1 + 0.3j)) + jax.numpy.imag(q) + jax.numpy.real(q)
+
+    g = jax.grad(fun)(jax.numpy.zeros(2))
+    h = 1e-6
+    fd = [(fun(jax.numpy.array([h, 0.0])) - fun(jax.numpy.array([-h, 0.0]))) / (2 * h),
+          (fun(jax.numpy.array([0.0, h])) - fun(jax.numpy.array([0.0, -h]))) / (2 * h)]
+    np.testing.assert_allclose(g, fd, rtol=1e-7, atol=1e-9)
