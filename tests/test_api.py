@@ -46,3 +46,19 @@ def test_upper_factor_gradient_at_the_double_root():
     fd = [(fun(jax.numpy.array([h, 0.0])) - fun(jax.numpy.array([-h, 0.0]))) / (2 * h),
           (fun(jax.numpy.array([0.0, h])) - fun(jax.numpy.array([0.0, -h]))) / (2 * h)]
     np.testing.assert_allclose(g, fd, rtol=1e-7, atol=1e-9)
+
+
+def test_every_response_works_under_jit_vmap_and_grad():
+    theta = np.linspace(-1.2, 1.2, 9)
+    batch = ff.Fabric.incompressible(kb1=np.linspace(-0.2, 0.2, 3), kb3=-0.2)
+    for fun in (lambda f: ff.fullplane_polar(f, theta, angle=0.2).sigma_rr,
+                lambda f: ff.halfplane_polar(f, theta, angle=0.2).omega,
+                lambda f: ff.stiffness(f).ravel(),
+                lambda f: ff.admissibility_margin(f)[None] * 1.0,
+                lambda f: ff.reorientation(f, np.array([0.1, 0.2, 0.3]))[None]):
+        out = jax.jit(jax.vmap(fun))(batch)
+        assert out.shape[0] == 3 and np.all(np.isfinite(out))
+        g = jax.grad(lambda m: fun(ff.Fabric.from_array(m)).sum())(ff.Fabric.incompressible(kb1=0.1, kb3=-0.1).to_array())
+        assert np.all(np.isfinite(g))
+    z = jax.jit(jax.vmap(ff.from_unconstrained))(np.zeros((4, 8)))
+    assert np.all(np.asarray(jax.jit(ff.is_admissible)(z)))
