@@ -19,9 +19,9 @@ from ._admissible import (  # noqa: E402
     toeplitz,
 )
 from ._fabric import Fabric, rotate  # noqa: E402
-from ._response import PolarResponse, ResolutionWarning, fullplane_polar, halfplane_polar, sigma_yy  # noqa: E402
+from ._response import PolarResponse, ResolutionWarning, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress  # noqa: E402
 from ._roots import upper_factor  # noqa: E402
-from ._scenes import HalfPlane  # noqa: E402
+from ._scenes import HalfPlane, Layer  # noqa: E402
 from ._stiffness import (  # noqa: E402
     compliance,
     fabric_tensors,
@@ -36,8 +36,10 @@ __version__ = "0.1.0"
 __all__ = [
     "Fabric",
     "HalfPlane",
+    "Layer",
     "PolarResponse",
     "ResolutionWarning",
+    "Stress",
     "admissibility_margin",
     "compliance",
     "fabric_tensors",
@@ -51,6 +53,7 @@ __all__ = [
     "sigma_yy",
     "stability_margin",
     "stiffness",
+    "stress",
     "strain_from_stress",
     "stress_from_strain",
     "to_unconstrained",

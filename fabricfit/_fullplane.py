@@ -18,6 +18,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ._fabric import Fabric
+from ._potentials import stress_tension
 from ._roots import upper_factor
 from ._stiffness import compliance, reorientation
 
@@ -41,15 +42,6 @@ def potential_coefficients(S, fx, fy):
     rhs = jnp.stack([-fy, fx, 0.0 * fx, 0.0 * fx]) / (4 * jnp.pi)
     b = jnp.linalg.solve(mat, rhs)
     return s, q, b[0] + 1j * b[1], b[2] + 1j * b[3]
-
-
-def stress_tension(s, q, b0, b1, x, y):
-    """(sxx, syy, sxy) tension-positive at (x, y) from the coefficients of :func:`potential_coefficients`."""
-    z = x * x + s * x * y + q * y * y
-    syy = 2 * jnp.real((b0 * (2 * x + s * y) - b1 * y) / z)
-    sxy = -2 * jnp.real((b0 * (s * x + 2 * q * y) + b1 * x) / z)
-    sxx = 2 * jnp.real((b0 * ((s * s - 2 * q) * x + q * s * y) + b1 * (s * x + q * y)) / z)
-    return sxx, syy, sxy
 
 
 def polar(fabric: Fabric, theta, force, angle):

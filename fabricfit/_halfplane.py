@@ -67,15 +67,16 @@ def _quartic_form(S, x, y):
             + 2 * S[1, 2] * x * y**3 + S[1, 1] * y**4)
 
 
-def sigma_yy_radial(fabric: Fabric, force, angle, x, depth, n_theta: int = DEFAULT_N_THETA):
-    """sigma_yy = (A y + B x) y^2 / H(x, y) on the grid depth x x (compression positive)."""
+def stress_radial(fabric: Fabric, force, angle, x, depth, n_theta: int = DEFAULT_N_THETA):
+    """(sxx, syy, sxy), compression positive, on the grid depth x x: sigma = (A y + B x) n n r^2/H."""
     S = compliance(fabric)
     a, b = radial_coefficients(S, force, angle, n_theta)
     y, xx = depth[:, None], x[None, :]
     h = _quartic_form(S, xx, y)
     at_load = h == 0  # x = y = 0: the delta itself
-    hs = jnp.where(at_load, 1.0, h)
-    return jnp.where(at_load, jnp.inf, (a * y + b * xx) * y * y / hs)
+    amp = (a * y + b * xx) / jnp.where(at_load, 1.0, h)
+    out = (amp * xx * xx, amp * y * y, amp * xx * y)
+    return tuple(jnp.where(at_load, jnp.inf, v) for v in out)
 
 
 def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_THETA):
@@ -89,50 +90,65 @@ def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_T
 
 
 @functools.lru_cache(maxsize=32)
-def _gauss_legendre01(n: int):
+def gauss_legendre01(n: int):
+    """Gauss-Legendre nodes and weights on [0, 1]."""
     x, w = np.polynomial.legendre.leggauss(n)
     return 0.5 * (x + 1.0), 0.5 * w
 
 
-def spectral_kernel(fabric: Fabric, force, angle, n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL):
-    """Nodes u, weights w (on [0, U]) and hat g(u) of the scale-free half-plane transform."""
-    S = compliance(fabric)
-    s, q = upper_factor(S)
-    m, w2 = 0.5 * s, 0.25 * s * s - q
-    # decay rate of the slowest mode; U only sets the truncation (no gradient needed through it)
-    wr = jnp.sqrt(jax.lax.stop_gradient(w2))
-    beta = jnp.minimum(jnp.imag(jax.lax.stop_gradient(m) + wr), jnp.imag(jax.lax.stop_gradient(m) - wr))
-    umax = tail / beta
-    xg, wg = _gauss_legendre01(int(n_k))
-    u = umax * jnp.asarray(xg, dtype=umax.dtype)
-    wu = umax * jnp.asarray(wg, dtype=umax.dtype)
-    lam = 1j * u
-    ec, es = exp_pair(lam, m, w2)
-    g = force * jnp.cos(angle) * (ec - lam * m * es) - force * jnp.sin(angle) * lam * es
-    return u, wu, g
-
-
-def spectral_nodes_needed(fabric: Fabric, x_over_y_max: float, tail: float = DEFAULT_TAIL) -> int:
-    """Gauss-Legendre nodes the spectral route needs for |x|/y <= x_over_y_max (error model).
-
-    The integrand oscillates as e^{i u (x/y + Re p)} over [0, U], U = tail / min Im p; measured
-    (benchmarks/halfplane_accuracy.py): the route is accurate to ~1e-12 of the profile maximum once
-    n_k >= 0.35 U (x_over_y_max + max |Re p|) + 32.
-    """
-    S = compliance(fabric)
-    s, q = upper_factor(S)
+def slowest_decay(S):
+    """(min Im p, max |Re p|, max |p|) of the upper roots (no gradient: they only set resolutions)."""
+    s, q = upper_factor(jax.lax.stop_gradient(S))
     w = jnp.sqrt(s * s / 4 - q)
     p = jnp.stack([s / 2 + w, s / 2 - w])
-    umax = tail / float(jnp.min(jnp.imag(p)))
-    return int(np.ceil(0.35 * umax * (x_over_y_max + float(jnp.max(jnp.abs(jnp.real(p)))))) + 32)
+    return jnp.min(jnp.imag(p)), jnp.max(jnp.abs(jnp.real(p))), jnp.max(jnp.abs(p))
 
 
-def sigma_yy_spectral(fabric: Fabric, force, angle, x, depth, n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL):
-    """sigma_yy by the Fourier route on the grid depth x x (at depth 0: 0 off the load, inf on it)."""
-    u, wu, g = spectral_kernel(fabric, force, angle, n_k, tail)
+def window_factor(k, widths):
+    """Fourier factor of successive uniform windows: prod sinc(k w / 2)."""
+    out = jnp.ones_like(k)
+    for w in widths:
+        out = out * jnp.sinc(k * w / (2 * jnp.pi))
+    return out
+
+
+def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEFAULT_TAIL) -> int:
+    """Gauss-Legendre nodes a spectral quadrature needs for |x| (plus window half-widths) <= x_over_scale * scale.
+
+    The integrand oscillates as e^{i u (x/scale + Re p)} over [0, U], U = tail / min Im p (scale = y
+    for the half-plane route, h for the field reflected by a layer's base); measured
+    (benchmarks/halfplane_accuracy.py): accurate to ~1e-12 of the profile maximum once
+    n_k >= 0.35 U (x_over_scale + max |Re p|) + 32.
+    """
+    beta, re_max, _ = slowest_decay(compliance(fabric))
+    umax = tail / float(beta)
+    return int(np.ceil(0.35 * umax * (x_over_scale + float(re_max)))) + 32
+
+
+def stress_spectral(fabric: Fabric, force, angle, x, depth, widths=(), n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL):
+    """(sxx, syy, sxy), compression positive, by the Fourier route, scale-free in u = k y.
+
+    sigma(x, y) = (1/(pi y)) Re int_0^U hat sigma(u) Khat(u/y) e^{i u x/y} du. At depth 0 the
+    field is returned as 0 off the load and inf on it (point load only).
+    """
+    from ._layer import halfplane_amplitudes
+
+    S = compliance(fabric)
+    s, q = upper_factor(S)
+    beta, _, _ = slowest_decay(S)
+    umax = tail / beta
+    xg, wg = gauss_legendre01(int(n_k))
+    u = umax * jnp.asarray(xg, dtype=umax.dtype)
+    wu = umax * jnp.asarray(wg, dtype=umax.dtype)
+    tx0, ty0 = -force * jnp.sin(angle), -force * jnp.cos(angle)
+    amps = jax.vmap(lambda uu: jnp.stack(halfplane_amplitudes(S, s, q, uu, jnp.ones(1, dtype=u.dtype), tx0, ty0))[:, 0])(u)
     y = depth[:, None]
     ys = jnp.where(y > 0, y, 1.0)
+    kern = window_factor(u[None, :] / ys, widths) * wu  # (nd, nk)
     phase = jnp.exp(1j * (x[None, :] / ys)[..., None] * u)  # (nd, nx, nk)
-    val = jnp.real(phase @ (wu * g)) / (jnp.pi * ys)
-    surface = jnp.where(x[None, :] == 0, jnp.inf, 0.0)  # y = 0: the delta itself, zero elsewhere
-    return jnp.where(y > 0, val, surface)
+    out = []
+    for c in range(3):
+        val = -jnp.real(jnp.einsum("dxk,dk->dx", phase, kern * amps[:, c])) / (jnp.pi * ys)
+        surface = jnp.where(x[None, :] == 0, jnp.inf, 0.0) if c == 1 else jnp.zeros_like(val)
+        out.append(jnp.where(y > 0, val, surface))
+    return tuple(out)

@@ -15,10 +15,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _fullplane, _halfplane
+from . import _fullplane, _halfplane, _layer, _potentials
 from ._admissible import check_fabric, is_admissible, is_stable
 from ._fabric import Fabric, is_concrete
-from ._scenes import HalfPlane
+from ._scenes import HalfPlane, Layer
 
 ADMISSIBLE_TOL = 1e-9
 
@@ -60,90 +60,167 @@ def _check_fabric_eager(fabric):
         check_fabric(fabric, ADMISSIBLE_TOL)
 
 
-def _check_scene(scene):
-    if is_concrete(scene.force, scene.angle):
-        f, a = np.asarray(scene.force, dtype=float), np.asarray(scene.angle, dtype=float)
-        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(a))):
-            raise ValueError("scene.force and scene.angle must be finite")
-        if np.any(np.abs(a) >= np.pi / 2):
-            raise ValueError(f"scene.angle must lie in (-pi/2, pi/2) so the force pushes into the packing, got {float(a)}")
+METHODS = ("closed", "radial", "spectral")
+DEFAULT_N_WINDOW = 8
 
 
-METHODS = ("radial", "spectral")
+class Stress(NamedTuple):
+    """In-plane stress components, compression positive, each of shape ``depth.shape + x.shape``."""
+
+    xx: jax.Array
+    yy: jax.Array
+    xy: jax.Array
 
 
 class ResolutionWarning(UserWarning):
     """A spectral solve was asked for a resolution its error model says is too coarse."""
 
 
-def _check_spectral_resolution(fabric, x, depth, n_k, tail):
+def _widths(scene):
+    return tuple(w for w in (scene.load_width, scene.sensor_width) if w is not None)
+
+
+def _spectral_scale_ratio(scene, x, depth):
+    """max(|x| + window half-widths) / scale, with scale = min depth (half-plane) or h (layer)."""
+    half = sum(float(np.max(np.asarray(w))) for w in _widths(scene)) / 2
+    reach = float(np.max(np.abs(np.asarray(x, dtype=float)))) + half
+    if isinstance(scene, Layer):
+        return reach / float(np.min(np.asarray(scene.thickness)))
     d = np.atleast_1d(np.asarray(depth, dtype=float))
     d = d[d > 0]
-    if d.size == 0 or np.ndim(fabric.k0) != 0:
-        return
-    ratio = float(np.max(np.abs(np.asarray(x, dtype=float)))) / float(d.min())
+    return reach / float(d.min()) if d.size else 0.0
+
+
+def _resolve_spectral(fabric, scene, x, depth, n_k, tail, rtol):
+    """Pick (n_k, tail) from ``rtol`` or check the given ones against the error model (eager only)."""
+    if not is_concrete(fabric, scene, x, depth) or np.ndim(fabric.k0) != 0:
+        if rtol is not None:
+            raise ValueError("rtol mode chooses resolutions from concrete inputs: call it outside jit/vmap, or pass n_k and tail")
+        return n_k, tail
+    ratio = _spectral_scale_ratio(scene, x, depth)
+    if rtol is not None:
+        if not (0 < rtol < 1):
+            raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
+        tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
+        need = _halfplane.spectral_nodes_needed(fabric, ratio, tail)
+        return int(64 * np.ceil(need / 64)), tail
     need = _halfplane.spectral_nodes_needed(fabric, ratio, tail)
     if n_k < need:
         warnings.warn(
-            f"spectral route under-resolved for |x|/y up to {ratio:.3g}: n_k={n_k} < {need} needed "
-            "(pass n_k={need} or more, or use method='radial')".replace("{need}", str(need)),
+            f"spectral quadrature under-resolved for |x|/scale up to {ratio:.3g}: n_k={n_k} < {need} needed "
+            f"(pass n_k={need} or more, rtol=..., or method='closed' for a half-plane)",
             ResolutionWarning,
-            stacklevel=3,
+            stacklevel=4,
         )
+    return n_k, tail
 
 
-@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "tail"))
-def _sigma_yy_halfplane(fabric, scene, x, depth, method, n_theta, n_k, tail):
-    if method == "radial":
-        out = _halfplane.sigma_yy_radial(fabric, scene.force, scene.angle, x, depth, n_theta)
+@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "tail", "n_window"))
+def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window):
+    widths = _widths(scene)
+    if isinstance(scene, Layer):
+        out = _layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window)
+        inside = (depth >= 0) & (depth <= scene.thickness)
+    elif method == "radial":
+        out = _halfplane.stress_radial(fabric, scene.force, scene.angle, x, depth, n_theta)
+        inside = depth >= 0
+    elif method == "spectral":
+        out = _halfplane.stress_spectral(fabric, scene.force, scene.angle, x, depth, widths, n_k, tail)
+        inside = depth >= 0
     else:
-        out = _halfplane.sigma_yy_spectral(fabric, scene.force, scene.angle, x, depth, n_k, tail)
-    ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & (depth >= 0)[:, None]
-    return jnp.where(ok, out, jnp.nan)
+        S = _halfplane.compliance(fabric)
+        s, q = _halfplane.upper_factor(S)
+        beta, _, _ = _halfplane.slowest_decay(S)
+        b0, b1 = _potentials.halfplane_coefficients(s, *scene.force_vector())
+        out = tuple(-v for v in _potentials.window_stress(s, q, b0, b1, x, depth, widths, beta, n_window))
+        inside = depth >= 0
+    if not widths and method != "spectral":  # the delta itself, at x = y = 0
+        at_load = (x[None, :] == 0) & (depth[:, None] == 0)
+        out = (out[0], jnp.where(at_load, jnp.inf, out[1]), out[2])
+    ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & inside[:, None]
+    return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
 
 
-def sigma_yy(
+def _check_scene(scene):
+    if not isinstance(scene, (HalfPlane, Layer)):
+        raise TypeError(f"scene must be fabricfit.HalfPlane or fabricfit.Layer, got {type(scene).__name__}")
+    names = ["force", "angle"] + (["thickness"] if isinstance(scene, Layer) else []) + ["load_width", "sensor_width"]
+    for name in names:
+        v = getattr(scene, name)
+        if v is None or not is_concrete(v):
+            continue
+        a = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"scene.{name} must be finite, got {a.ravel()[:3].tolist()}")
+        if name in ("thickness", "load_width", "sensor_width") and np.any(a <= 0):
+            raise ValueError(f"scene.{name} must be positive (use None for a point), got {a.ravel()[:3].tolist()}")
+        if name == "angle" and np.any(np.abs(a) >= np.pi / 2):
+            raise ValueError(f"scene.angle must lie in (-pi/2, pi/2) so the force pushes into the packing, got {a.ravel()[:3].tolist()}")
+
+
+def stress(
     fabric: Fabric,
     scene,
     x,
     depth,
     *,
-    method: str = "radial",
+    method: str = "closed",
     n_theta: int = _halfplane.DEFAULT_N_THETA,
     n_k: int = _halfplane.DEFAULT_N_K,
     tail: float = _halfplane.DEFAULT_TAIL,
-):
-    """Vertical stress sigma_yy (compression positive) below a point force, shape ``depth.shape + x.shape``.
+    n_window: int = DEFAULT_N_WINDOW,
+    rtol: float | None = None,
+) -> Stress:
+    """In-plane stress (compression positive) below a force on the surface, shape ``depth.shape + x.shape``.
 
     Args:
       fabric: the packing's moments.
-      scene: ``HalfPlane(force, angle)``.
+      scene: ``HalfPlane(force, angle, load_width, sensor_width)`` or
+        ``Layer(thickness, base, force, angle, load_width, sensor_width)``.
       x: horizontal positions (scalar or 1-D), same length unit as depth.
-      depth: depths y >= 0 below the surface (scalar or 1-D).
-      method: ``"radial"`` (closed-form simple radial distribution, sigma_yy = (A y + B x) y^2 / H)
-        or ``"spectral"`` (Fourier modes with the Lekhnitskii roots).
+      depth: depths y >= 0 (and <= thickness in a layer), scalar or 1-D.
+      method: half-plane route: ``"closed"`` (complex potentials with exact window averages,
+        the default), ``"radial"`` (the root-free simple radial distribution; point load and
+        sensor only) or ``"spectral"`` (Fourier modes). A layer always adds the spectrally
+        integrated field reflected by its base to the closed-form half-plane.
       n_theta: trapezoid nodes of the radial route's force-balance integrals.
-      n_k, tail: Gauss-Legendre nodes and truncation (in decay lengths of the slowest mode) of the
-        spectral route.
+      n_k, tail: Gauss-Legendre nodes and truncation (in decay lengths of the slowest mode) of
+        spectral quadratures; an eager call warns (``ResolutionWarning``) when n_k is below what
+        the error model needs.
+      n_window: Gauss-Legendre nodes for windows narrower than y min Im p / 4.
+      rtol: if given (eager calls only), choose n_k and tail from this requested accuracy.
 
     Returns:
-      sigma_yy with int sigma_yy dx = P cos(angle) at every depth. ``inf`` at the load point.
+      ``Stress(xx, yy, xy)``; int sigma_yy dx = P cos(angle) at every depth.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if not isinstance(scene, HalfPlane):
-        raise TypeError(f"scene must be fabricfit.HalfPlane, got {type(scene).__name__}")
-    _check_fabric_eager(fabric)
     _check_scene(scene)
+    if method == "radial" and (isinstance(scene, Layer) or _widths(scene)):
+        raise ValueError("method='radial' is the point-load half-plane route; use method='closed' for widths or layers")
+    _check_fabric_eager(fabric)
     _check_array("x", x)
     _check_array("depth", depth, nonnegative=True)
-    if method == "spectral" and is_concrete(fabric, x, depth):
-        _check_spectral_resolution(fabric, x, depth, n_k, tail)
+    if isinstance(scene, Layer) and is_concrete(depth, scene.thickness):
+        h = float(np.min(np.asarray(scene.thickness)))
+        if np.any(np.asarray(depth) > h * (1 + 1e-12)):
+            raise ValueError(f"depth must lie in [0, thickness={h:g}], got {float(np.max(depth)):g}")
+    if isinstance(scene, Layer) or method == "spectral":
+        n_k, tail = _resolve_spectral(fabric, scene, x, depth, int(n_k), float(tail), rtol)
     dt = _dtype(fabric)
     xa, da = jnp.asarray(x, dtype=dt), jnp.asarray(depth, dtype=dt)
     scene = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=dt), scene)
-    out = _sigma_yy_halfplane(fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), int(n_k), float(tail))
-    return out.reshape(da.shape + xa.shape)
+    out = _stress(fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), int(n_k), float(tail), int(n_window))
+    return Stress(*(v.reshape(da.shape + xa.shape) for v in out))
+
+
+def sigma_yy(fabric: Fabric, scene, x, depth, **options):
+    """Vertical stress sigma_yy (compression positive), shape ``depth.shape + x.shape``.
+
+    ``stress(fabric, scene, x, depth, **options).yy``; see :func:`stress` for the scenes, routes
+    and resolution options. int sigma_yy dx = P cos(angle) at every depth.
+    """
+    return stress(fabric, scene, x, depth, **options).yy
 
 
 @functools.partial(jax.jit, static_argnames=("n_theta",))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import fabricfit as ff
-from fabricfit import _fullplane
+from fabricfit import _fullplane, _potentials
 from _util import assert_grad_close, fd_grad, random_fabric
 
 
@@ -54,7 +54,7 @@ def _strain_field(f, fx, fy):
     s, q, b0, b1 = _fullplane.potential_coefficients(S, fx, fy)
 
     def eps(p):
-        sig = jnp.stack(_fullplane.stress_tension(s, q, b0, b1, p[0], p[1]))
+        sig = jnp.stack(_potentials.stress_tension(s, q, b0, b1, p[0], p[1]))
         e = S @ sig
         return jnp.array([[e[0], e[2] / 2], [e[2] / 2, e[1]]])
 

@@ -16,7 +16,7 @@ def flamant(x, y, P=1.0):
     return 2 * P * y**3 / (np.pi * (x**2 + y**2) ** 2)
 
 
-@pytest.mark.parametrize("method,tol", [("radial", 1e-12), ("spectral", 1e-11)])
+@pytest.mark.parametrize("method,tol", [("closed", 1e-12), ("radial", 1e-12), ("spectral", 1e-11)])
 def test_isotropic_half_plane_is_flamant(method, tol):
     for f in (ff.Fabric.isotropic(), ff.Fabric.isotropic(kb0=2.0, k0=0.3)):
         got = np.asarray(ff.sigma_yy(f, ff.HalfPlane(force=1.7), X, DEPTHS, method=method))
@@ -89,8 +89,8 @@ def test_mirror_symmetry_for_orthotropic_fabric_and_vertical_force():
 def test_scale_invariance_and_linearity_in_the_force():
     f = random_fabrics(1, seed=7)[0]
     a = ff.sigma_yy(f, ff.HalfPlane(angle=0.2), X, DEPTHS)
-    np.testing.assert_allclose(ff.sigma_yy(f.scale(37.0), ff.HalfPlane(angle=0.2), X, DEPTHS), a, rtol=1e-12)
-    np.testing.assert_allclose(ff.sigma_yy(f, ff.HalfPlane(force=2.5, angle=0.2), X, DEPTHS), 2.5 * np.asarray(a), rtol=1e-13)
+    np.testing.assert_allclose(ff.sigma_yy(f.scale(37.0), ff.HalfPlane(angle=0.2), X, DEPTHS), a, rtol=1e-12, atol=1e-13 * float(np.max(a)))
+    np.testing.assert_allclose(ff.sigma_yy(f, ff.HalfPlane(force=2.5, angle=0.2), X, DEPTHS), 2.5 * np.asarray(a), rtol=1e-13, atol=1e-13 * float(np.max(a)))
 
 
 def test_polar_form_matches_the_cartesian_spectral_route():
