@@ -19,6 +19,7 @@ from ._admissible import (  # noqa: E402
     toeplitz,
 )
 from ._fabric import Fabric, rotate  # noqa: E402
+from ._rays import RayLimit, ray_limit, ray_slope  # noqa: E402
 from ._response import PolarResponse, ResolutionWarning, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress  # noqa: E402
 from ._roots import upper_factor  # noqa: E402
 from ._scenes import HalfPlane, Layer  # noqa: E402
@@ -38,6 +39,7 @@ __all__ = [
     "HalfPlane",
     "Layer",
     "PolarResponse",
+    "RayLimit",
     "ResolutionWarning",
     "Stress",
     "admissibility_margin",
@@ -48,6 +50,8 @@ __all__ = [
     "halfplane_polar",
     "is_admissible",
     "is_stable",
+    "ray_limit",
+    "ray_slope",
     "reorientation",
     "rotate",
     "sigma_yy",

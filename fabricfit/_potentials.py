@@ -109,12 +109,11 @@ def _level_values(s, q, comps, level, X, y):
     return out
 
 
-def _window_terms(width, large, n_gl, nodes, weights):
-    """Terms (coef, shift, dlevel) of the average over [x - width/2, x + width/2]."""
+def _window_terms(width, large, nodes, weights):
+    """(coefs, shifts, dlevel) of the average over [x - width/2, x + width/2]."""
     if large:
-        ws = width
-        return [(1.0 / ws, 0.5 * ws, 1), (-1.0 / ws, -0.5 * ws, 1)]
-    return [(0.5 * w, 0.5 * width * t, 0) for t, w in zip(nodes, weights)]
+        return jnp.stack([1.0 / width, -1.0 / width]), jnp.stack([0.5 * width, -0.5 * width]), 1
+    return 0.5 * jnp.asarray(weights), 0.5 * width * jnp.asarray(nodes), 0
 
 
 def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
@@ -125,32 +124,27 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
     a wider one exactly, by differences of antiderivatives. Both branches are evaluated and the
     right one selected per depth (no NaN leaks into gradients).
     """
+    import itertools
+
     import numpy as np
 
     nodes, weights = np.polynomial.legendre.leggauss(n_gl)
     comps = components(s, q, b0, b1)
-    X, Y = x[None, :], y[:, None]
-    combos = [[]]  # each combo: list of (is_large per window)
-    for _ in widths:
-        combos = [c + [flag] for c in combos for flag in (False, True)]
+    X, Y = x[None, None, :], y[None, :, None]
     total = {c: 0.0 for c in comps}
-    for flags in combos:
-        terms = [(1.0, 0.0, 0)]
-        choose = jnp.ones_like(Y, dtype=bool)
+    for flags in itertools.product((False, True), repeat=len(widths)):
+        coefs, shifts, level = jnp.ones(1), jnp.zeros(1), 0
+        choose = jnp.ones_like(y, dtype=bool)
         for width, large in zip(widths, flags):
-            is_large = width >= 0.25 * Y * beta
+            is_large = width >= 0.25 * y * beta
             choose = choose & (is_large if large else ~is_large)
-            wsafe = jnp.where(is_large, width, 1.0) if large else width
-            new = []
-            for c0, t0, l0 in terms:
-                for c1, t1, l1 in _window_terms(wsafe, large, n_gl, nodes, weights):
-                    new.append((c0 * c1, t0 + t1, l0 + l1))
-            terms = new
-        acc = {c: 0.0 for c in comps}
-        for coef, shift, level in terms:
-            vals = _level_values(s, q, comps, level, X + shift, Y)
-            for c in comps:
-                acc[c] = acc[c] + coef * vals[c]
+            wsafe = jnp.where(jnp.any(is_large), width, 1.0) if large else width
+            c1, t1, l1 = _window_terms(wsafe, large, nodes, weights)
+            coefs = (coefs[:, None] * c1[None, :]).ravel()
+            shifts = (shifts[:, None] + t1[None, :]).ravel()
+            level += l1
+        vals = _level_values(s, q, comps, level, X + shifts[:, None, None], Y)
         for c in comps:
-            total[c] = total[c] + jnp.where(choose, 2 * jnp.real(acc[c]), 0.0)
+            v = 2 * jnp.real(jnp.einsum("t,tyx->yx", coefs.astype(vals[c].dtype), vals[c]))
+            total[c] = total[c] + jnp.where(choose[:, None], v, 0.0)
     return total["xx"], total["yy"], total["xy"]
