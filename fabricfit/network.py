@@ -57,6 +57,19 @@ responds as if its surface were 0.30 d above the top row, an error ~0.3 d / y (2
 0.7 % at 30 d). :func:`cut_profile` gives the alternative horizontal-cut estimator (forces of
 the contacts crossing a line y = const, at their crossing points; exact balance with jitter).
 
+Lattices at any other orientation (no horizontal lattice vector, e.g. ``square(0.3)``, the
+non-orthotropic fabrics) are cut along the slab (:func:`layer`): no rows, a fixed base band one
+bond length L thick, loose surface grains pruned, the force on the grain at the lattice origin,
+and the continuum base at the top of the base band. Their profiles come from :func:`cut_profile`
+with ``spread=True`` (each crossing spread over its bond family's crossing spacing; plain bins
+of 1-4 d carry 5-50 % sampling noise on these quasi-periodic cuts). Measured for ``square(0.3,
+r=0.3)``, 120 d x 30 d, no-slip, 1 d bins, |x| <= 20 against the continuum Layer (thickness 29 d,
+sensor_width 1) of the network's own fabric: 3.0 / 2.3 / 1.2 / 0.8 % at depth 5 / 10 / 15 / 20 d;
+moving the continuum base by +-0.25 d changes this by <= 0.1 %, while a surface depth shift of
+-0.3 d (continuum depth y - 0.3) would lower it to 1.2 % at 10 d. The profiles are strongly
+asymmetric: |s(x) - s(-x)| / |s| = 0.49 at 10 d (the continuum's own: 0.48). ``triangular(0.2,
+r=0.5)`` (isotropic fabric), same set-up: 1.8 / 0.7 / 0.5 / 0.3 %, asymmetry 0.6 % at 10 d.
+
 Linear bonded contacts carry tension as well as compression: the network is the linear response
 about a prestressed state (bonded or preloaded contacts), not a cohesionless packing, and its
 stresses can have either sign (under a point force on a 120 d x 30 d layer, 33 % of the loaded
@@ -343,22 +356,54 @@ def layer(
 ) -> Packing:
     """A layer of the lattice: sites with 0 <= y <= thickness (y down), |x| <= width/2.
 
-    The lattice must have horizontal rows (a horizontal lattice vector, spacing s_x; row spacing
-    s_y = cell_area/s_x): the square lattice at 0 or 45 deg, the triangular and symmetric rhombic
-    lattices do. Rows are k = 0 (top, through the origin, where the force acts) ... K (the base,
-    at y = K s_y <= thickness). ``base``: "no-slip" fixes (u_x, u_y, theta) of the base row;
-    "frictionless" fixes only u_y there (plus u_x of the base grain under the load, against the
-    rigid slide). ``periodic``: x periodic with period ``width`` (rounded to a multiple of s_x),
-    else free sides. ``disorder`` (seeded by ``seed``) jitters all grains but the base row and
-    the loaded grain, scales stiffnesses and removes bonds (never bonds of the top two rows, where
-    removal leaves surface mechanisms; each grain keeps >= ``disorder.min_contacts`` contacts).
+    **Lattices with horizontal rows** (a horizontal lattice vector of index <= 12, spacing s_x;
+    row spacing s_y = cell_area/s_x: the square lattice at 0 or 45 deg, the triangular and
+    symmetric rhombic lattices). Rows are k = 0 (top, through the origin, where the force acts)
+    ... K (the base, at y = K s_y <= thickness). ``base``: "no-slip" fixes (u_x, u_y, theta) of
+    the base row; "frictionless" fixes only u_y there (plus u_x of the base grain under the load,
+    against the rigid slide). ``periodic``: x periodic with period ``width`` (rounded to a
+    multiple of s_x), else free sides. ``disorder`` (seeded by ``seed``) jitters all grains but
+    the base row and the loaded grain, scales stiffnesses and removes bonds (never bonds of the
+    top two rows, where removal leaves surface mechanisms; each grain keeps >=
+    ``disorder.min_contacts`` contacts).
+
+    **Any other orientation** (e.g. ``square(0.3)``, ``triangular(0.2)``, a tilted rhombic
+    lattice): the lattice is cut along the slab, with no rows (``row`` = -1, ``row_spacing`` =
+    None; use :func:`cut_profile` for profiles, :func:`row_profiles` raises).
+
+    - Sites: 0 <= y <= thickness and |x| <= width/2. ``periodic=True`` raises (no lattice
+      period along x); ``base="frictionless"`` raises (the base is a band of grains at
+      different depths, not a row on a wall: pinning only their u_y leaves the band's own
+      springs as a stiff skin, not sigma_xy = 0).
+    - Base: the grains within one bond length L (the longest bond) of the bottom,
+      y > thickness - L, all fixed (u, theta = 0; "no-slip"). Every free grain then has all its
+      downward bonds (length <= L) inside the packing.
+    - Loose surface grains: a free grain with fewer than 2 non-collinear contacts (cut off at the
+      top surface or at a side corner) is removed, repeatedly until none is left. Then, while the
+      free stiffness is singular (the pivot test and null vectors of :func:`solve`'s zero-mode
+      detection), the grains with <= 2 contacts that move in a zero mode (e.g. a chain of three
+      two-contact grains along a side) are removed too, repeatedly (skipped when some k_perp = 0:
+      free rotations are left for :func:`solve` to report). The count is ``info["pruned"]``; any
+      mechanism left is reported by :func:`solve` (ZeroModeError). Pruning comes before disorder,
+      whose bond removal keeps the ``disorder.min_contacts`` rule.
+    - Loaded grain: after pruning, the free grain nearest x = 0, the top-most among ties (in
+      practice the lattice origin, at y = 0); depth is measured from its centre.
+    - Continuum thickness ``info["thickness"]``: from the loaded grain to the *top* of the base
+      band, thickness - L (the best of the choices measured, see the module docstring);
+      ``info["slab"]`` keeps the requested thickness, ``info["bond_length"]`` is L.
+    - Disorder as above, with "the top two rows" read as "bonds with an end less than L below
+      the loaded grain".
     """
     if base not in ("no-slip", "frictionless"):
         raise ValueError(f"unknown base {base!r}: choose 'no-slip' or 'frictionless'")
-    per = lattice.row_period()
-    if per is None:
-        raise ValueError(f"{lattice.name} has no horizontal lattice vector, so no grain rows: use a layer-compatible angle")
-    p, q, sx = per
+    if lattice.row_period() is None:
+        return _cut_layer(lattice, width, thickness, base, periodic, disorder, seed)
+    return _row_layer(lattice, width, thickness, base, periodic, disorder, seed)
+
+
+def _row_layer(lattice, width, thickness, base, periodic, disorder, seed):
+    """:func:`layer` for a lattice with horizontal rows (unchanged row construction)."""
+    p, q, sx = lattice.row_period()
     sy = lattice.cell_area / sx
     n_rows = int(math.floor(thickness / sy + 1e-9)) + 1
     if n_rows < 3:
@@ -438,6 +483,146 @@ def layer(
     )
 
 
+def _loose_grains(n_grains, bi, bj, n, candidates, tol=1e-6):
+    """Grains among ``candidates`` with fewer than 2 non-collinear contacts (normals ``n`` per bond)."""
+    g = np.concatenate([bi, bj])
+    nn = np.concatenate([n, n])  # collinearity ignores the sign of the normal
+    first = np.full(n_grains, -1)
+    order = np.argsort(g, kind="stable")
+    gs = g[order]
+    starts = np.flatnonzero(np.r_[True, gs[1:] != gs[:-1]]) if gs.size else np.zeros(0, int)
+    first[gs[starts]] = order[starts]
+    spread = np.zeros(n_grains)
+    ref = nn[first[g]]
+    np.maximum.at(spread, g, np.abs(ref[:, 0] * nn[:, 1] - ref[:, 1] * nn[:, 0]))
+    return candidates & (spread <= tol)
+
+
+def _mechanism_grains(xy, bi, bj, kp, kt, is_base):
+    """Grains with <= 2 contacts that move in a zero mode of the free stiffness (None: no zero mode).
+
+    Uses the pivot test of :func:`_factorize` and the null vectors of :func:`_diagnose`."""
+    n_g = xy.shape[0]
+    d = xy[bj] - xy[bi]
+    length = np.hypot(d[:, 0], d[:, 1])
+    li, lj = _levers(length)
+    z = np.zeros((n_g, 3), bool)
+    z[is_base] = True
+    p = Packing(positions=xy, site=xy, i=bi, j=bj, shift=np.zeros((bi.size, 2)), k_par=kp, k_perp=kt, lever_i=li,
+                lever_j=lj, row=np.full(n_g, -1), fixed=z, cell_area=1.0)
+    free = ~z.ravel()
+    kff = stiffness_matrix(p)[free][:, free]
+    try:
+        _factorize(p, kff, free, True)
+        return None
+    except ZeroModeError:
+        pass
+    scale = float(np.max(np.abs(kff.diagonal())))
+    n = kff.shape[0]
+    k = min(6, n - 1)
+    if n <= 600:
+        w, v = np.linalg.eigh(kff.toarray())
+        w, v = w[:k], v[:, :k]
+    else:
+        w, v = spla.eigsh(kff.tocsc(), k=k, sigma=-1e-6 * scale, which="LM")
+    modes = v[:, np.abs(w) < 1e-7 * scale]
+    if modes.shape[1] == 0:
+        return np.zeros(n_g, bool)
+    full = np.zeros((3 * n_g, modes.shape[1]))
+    full[free] = modes
+    amp = np.sqrt(np.sum(full.reshape(n_g, 3, -1) ** 2, axis=(1, 2)))
+    return (amp > 1e-3 * amp.max()) & (p.coordination() <= 2) & ~is_base
+
+
+def _cut_layer(lattice, width, thickness, base, periodic, disorder, seed):
+    """:func:`layer` for a lattice without horizontal rows: a slab cut from the lattice."""
+    if periodic:
+        raise ValueError(f"periodic=True needs a lattice period along x, and {lattice.name} has no horizontal lattice vector: "
+                         "use periodic=False (free sides) or a lattice with horizontal rows")
+    if base != "no-slip":
+        raise ValueError(f"base={base!r} needs horizontal grain rows (a base row on a wall); {lattice.name} has none: "
+                         "use base='no-slip' (a fixed base band) or a lattice with horizontal rows")
+    bond = np.array([lattice.vector(m, n) for (m, n, _, _) in lattice.bonds], dtype=float)
+    blen = float(np.max(np.hypot(bond[:, 0], bond[:, 1])))
+    if thickness < 3 * blen:
+        raise ValueError(f"thickness {thickness} is less than 3 bond lengths ({blen:.6g}): no free grains above the base band")
+    a = np.array([lattice.a1, lattice.a2]).T
+    ainv = np.linalg.inv(a)
+    half = width / 2 + 1e-9
+    ymax = thickness + 1e-9
+    corners = np.array([[-half, -1e-9], [half, -1e-9], [-half, ymax], [half, ymax]]) @ ainv.T
+    lo, hi = np.floor(corners.min(0)) - 1, np.ceil(corners.max(0)) + 1
+    mm, nn = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
+    mm, nn = mm.ravel().astype(np.int64), nn.ravel().astype(np.int64)
+    xy = np.stack([mm, nn], 1) @ a.T
+    ok = (xy[:, 1] > -1e-9) & (xy[:, 1] < ymax) & (np.abs(xy[:, 0]) <= half)
+    mm, nn, xy = mm[ok], nn[ok], xy[ok]
+    order = np.lexsort((xy[:, 0], xy[:, 1]))
+    mm, nn, xy = mm[order], nn[order], xy[order]
+    key = {(int(a_), int(b_)): k for k, (a_, b_) in enumerate(zip(mm, nn))}
+    bi, bj, kp, kt = [], [], [], []
+    for dm, dn, kpar, kperp in lattice.bonds:
+        for g in range(mm.size):
+            h = key.get((int(mm[g] + dm), int(nn[g] + dn)))
+            if h is None or h == g:
+                continue
+            bi.append(g); bj.append(h); kp.append(kpar); kt.append(kperp)
+    bi, bj = np.array(bi, dtype=np.int64), np.array(bj, dtype=np.int64)
+    kp, kt = np.array(kp, float), np.array(kt, float)
+    is_base = xy[:, 1] > thickness - blen + 1e-9
+    # loose surface grains (top surface, side corners): fewer than 2 non-collinear contacts; iterate
+    pruned = 0
+    while True:
+        d = xy[bj] - xy[bi]
+        drop = _loose_grains(xy.shape[0], bi, bj, d / np.hypot(d[:, 0], d[:, 1])[:, None], ~is_base)
+        if not np.any(drop):
+            break
+        pruned += int(np.sum(drop))
+        keep_g = ~drop
+        new_index = np.cumsum(keep_g) - 1
+        keep_b = keep_g[bi] & keep_g[bj]
+        bi, bj, kp, kt = new_index[bi[keep_b]], new_index[bj[keep_b]], kp[keep_b], kt[keep_b]
+        xy, is_base = xy[keep_g], is_base[keep_g]
+    # mechanisms left by the cut (e.g. a chain of >= 3 two-contact grains along a side): the null
+    # vectors of the free stiffness (the zero-mode detection of solve) name them; drop their grains
+    # with <= 2 contacts and repeat. Skipped when some k_perp = 0 (free rotations: solve reports them).
+    while np.all(kt > 0) and bi.size:
+        mech = _mechanism_grains(xy, bi, bj, kp, kt, is_base)
+        if mech is None or not np.any(mech):
+            break
+        pruned += int(np.sum(mech))
+        keep_g = ~mech
+        new_index = np.cumsum(keep_g) - 1
+        keep_b = keep_g[bi] & keep_g[bj]
+        bi, bj, kp, kt = new_index[bi[keep_b]], new_index[bj[keep_b]], kp[keep_b], kt[keep_b]
+        xy, is_base = xy[keep_g], is_base[keep_g]
+    free_g = np.flatnonzero(~is_base)
+    loaded = int(free_g[np.lexsort((xy[free_g, 1], np.round(np.abs(xy[free_g, 0]), 9)))[0]])
+    y0 = float(xy[loaded, 1])
+    xy = xy - np.array([0.0, y0])
+    movable = ~is_base
+    movable[loaded] = False
+    rng = np.random.default_rng(seed)
+    protect = (xy[bi, 1] < blen - 1e-9) | (xy[bj, 1] < blen - 1e-9)  # removal near the free surface leaves mechanisms
+    pos, keep, kp, kt = _apply_disorder(rng, xy, bi, bj, kp, kt, xy.shape[0], disorder, movable, protect)
+    bi, bj, kp, kt = bi[keep], bj[keep], kp[keep], kt[keep]
+    fixed = np.zeros((xy.shape[0], 3), bool)
+    fixed[is_base] = True
+    sh = np.zeros((bi.size, 2))
+    d = pos[bj] + sh - pos[bi]
+    length = np.hypot(d[:, 0], d[:, 1])
+    li, lj = _levers(length)
+    h_cont = thickness - blen - y0  # continuum base: the top of the base band (module docstring)
+    return Packing(
+        positions=pos, site=xy, i=bi, j=bj, shift=sh, k_par=kp, k_perp=kt, lever_i=li, lever_j=lj,
+        row=np.full(xy.shape[0], -1), fixed=fixed, cell_area=lattice.cell_area, row_spacing=None, row_step=None,
+        period=None,
+        info=dict(kind="layer", lattice=lattice.name, width=width, thickness=h_cont, slab=thickness, n_rows=None,
+                  base=base, periodic=False, seed=seed, disorder=dataclasses.asdict(disorder), loaded=loaded,
+                  bond_length=blen, base_top=thickness - blen - y0, pruned=pruned),
+    )
+
+
 # ----------------------------------------------------------------------------- mechanics
 def _compatibility(packing: Packing, rotations: bool = True):
     """B (2C x 3N): rows delta.n and delta.t of every contact, columns (u_x, u_y, theta) per grain."""
@@ -474,6 +659,8 @@ def _describe_grain(packing, g):
     s = f"grain {g}"
     if packing.row[g] >= 0:
         s += f" (row {packing.row[g]}, x={packing.site[g, 0]:.4g})"
+    elif packing.info.get("kind") == "layer":
+        s += f" (x={packing.site[g, 0]:.4g}, y={packing.site[g, 1]:.4g})"
     return s
 
 
@@ -680,7 +867,9 @@ def contacts(packing: Packing, margin: float = 2.0) -> dict:
 
     Periodic cells: all contacts, area = N cell_area. Layers: the contacts *owned* by (generated
     from) free grains at least ``margin`` from free sides, area = (number of those grains) x
-    cell_area -- the bulk fabric, without the deficit of the surface and the sides.
+    cell_area -- the bulk fabric, without the deficit of the surface and the sides. (Row layers own
+    no upward bonds, so their top row counts in full; a cut layer, see :func:`layer`, also drops the
+    grains less than ``margin`` below its top, whose upward bonds were cut.)
     """
     d, length, _, _ = packing.branch()
     if packing.info.get("kind") == "layer":
@@ -688,6 +877,8 @@ def contacts(packing: Packing, margin: float = 2.0) -> dict:
         if packing.period is None:
             half = packing.info["width"] / 2
             region &= np.abs(packing.site[:, 0]) <= half - margin
+        if packing.row_spacing is None:  # a cut layer: its top grains miss their upward bonds
+            region &= packing.site[:, 1] >= margin
         sel = region[packing.i]
         area = float(np.sum(region)) * packing.cell_area
     else:
@@ -739,6 +930,9 @@ def row_profiles(packing: Packing, response: Response, include_base: bool = Fals
     balance).
     """
     if packing.row_spacing is None:
+        if packing.info.get("kind") == "layer":
+            raise ValueError(f"row_profiles needs grain rows, and this layer of {packing.info['lattice']} has none (no horizontal "
+                             "lattice vector): use cut_profile(packing, response, depth, bin_width, spread=True)")
         raise ValueError("row_profiles needs a layer packing (grain rows); use cut_profile otherwise")
     syy = grain_stress(packing, response)[:, 1]
     last = packing.row.max() + (1 if include_base else 0)
@@ -750,11 +944,21 @@ def row_profiles(packing: Packing, response: Response, include_base: bool = Fals
     return out
 
 
-def cut_profile(packing: Packing, response: Response, depth: float, bin_width: float | None = None):
+def cut_profile(packing: Packing, response: Response, depth: float, bin_width: float | None = None, spread: bool = False):
     """Horizontal-cut estimator at ``depth``: every contact whose branch segment crosses the line
     y = depth passes its vertical force (compression positive) at the crossing x. Returns
     (x_crossings, forces) or, with ``bin_width``, (bin centres, force/bin_width) on bins centred
-    at 0. The forces sum to P cos(angle) for any cut through the layer."""
+    at 0. The forces sum to P cos(angle) for any cut through the free grains (strictly between
+    grain centres, above the base: a cut through a fixed base band misses what its upper grains
+    take up).
+
+    ``spread=True`` (needs ``bin_width``) spreads each crossing's force uniformly over
+    w_c = cell_area/|D_y|, the spacing of the crossings of its bond family on any horizontal line of
+    a Bravais lattice (the projection of the lattice along a lattice vector is a 1-D lattice), so
+    each family tiles the line and a uniform stress gives a uniform profile; binning then adds no
+    sampling noise. Use it for lattices without rows, whose crossings are quasi-periodic (plain
+    bins of a few grain diameters pick up one crossing more or less of a family: an error of
+    ~ w_c / bin_width). The total is unchanged (exact force balance)."""
     d, _, _, _ = packing.branch()
     yi = packing.positions[packing.i, 1]
     yj = yi + d[:, 1]
@@ -770,6 +974,21 @@ def cut_profile(packing: Packing, response: Response, depth: float, bin_width: f
     if packing.period is not None and not isinstance(packing.period, tuple):
         w = packing.period
         xc = (xc + w / 2) % w - w / 2
+    if spread:
+        if bin_width is None:
+            raise ValueError("cut_profile(spread=True) needs a bin_width")
+        wc = packing.cell_area / np.abs(d[cross, 1])
+        if packing.period is not None and not isinstance(packing.period, tuple):
+            w = packing.period
+            xc, fdown, wc = np.concatenate([xc - w, xc, xc + w]), np.tile(fdown, 3), np.tile(wc, 3)
+            keep = np.abs(xc) - wc / 2 < w / 2
+            xc, fdown, wc = xc[keep], fdown[keep], wc[keep]
+        edges_n = int(math.ceil((np.max(np.abs(xc) + wc / 2) + bin_width / 2) / bin_width))
+        centres = np.arange(-edges_n, edges_n + 1) * bin_width
+        edges = np.append(centres - bin_width / 2, centres[-1] + bin_width / 2)
+        # integral of each crossing's box up to every edge, summed over crossings
+        cum = np.clip(edges[None, :] - (xc - wc / 2)[:, None], 0.0, wc[:, None]) * (fdown / wc)[:, None]
+        return centres, np.diff(cum.sum(0)) / bin_width
     if bin_width is None:
         order = np.argsort(xc)
         return xc[order], fdown[order]

@@ -339,3 +339,107 @@ def test_example_data_match_continuum_within_noise():
     for d in depths[-2:]:
         m = arr[:, 0] == d
         assert arr[m, 2][np.argmin(np.abs(arr[m, 1]))] < 0.85 * arr[m, 2].max()
+
+
+# ----------------------------------------------------------------------------- layers at any orientation
+def _mirror_fabric(fab):
+    """x -> -x: alpha -> pi - alpha flips the sin 2a and sin 4a moments."""
+    a = np.asarray(fab.to_array()).copy()
+    for k in ("k2", "kb2", "kb4"):
+        a[ff._fabric.FIELDS.index(k)] *= -1
+    return ff.Fabric(**dict(zip(ff._fabric.FIELDS, a)))
+
+
+def test_cut_layer_construction():
+    """Lattices without horizontal rows: grain at the origin loaded, base band = grains within one bond
+    length of the bottom (all fixed), bulk fabric = unit-cell fabric (also when the top grains miss
+    upward bonds), clear errors for rows, periodicity and a frictionless base."""
+    for lat in (net.square(0.3, 0.3), net.square(-0.3, 0.3), net.triangular(0.2, 0.4), net.triangular(-0.2, 0.4),
+                net.rhombic(math.radians(80.0), angle=1.2, r=0.3)):
+        p = net.layer(lat, 30.0, 10.0)
+        assert p.row_spacing is None and np.all(p.row == -1)
+        g = p.info["loaded"]
+        np.testing.assert_array_equal(p.site[g], [0.0, 0.0])
+        base = p.site[:, 1] > 10.0 - p.info["bond_length"]
+        np.testing.assert_array_equal(p.fixed, np.repeat(base[:, None], 3, axis=1))
+        assert p.info["thickness"] == pytest.approx(10.0 - p.info["bond_length"])
+        np.testing.assert_allclose(np.asarray(net.fabric(p).to_array()), np.asarray(net.fabric(net.unit_cell(lat)).to_array()),
+                                   atol=1e-14)
+        res = net.solve(p)
+        with pytest.raises(ValueError, match="cut_profile"):
+            net.row_profiles(p, res)
+    with pytest.raises(ValueError, match="periodic=True needs a lattice period along x"):
+        net.layer(net.square(0.3, 0.3), 30.0, 10.0, periodic=True)
+    with pytest.raises(ValueError, match="base='no-slip'"):
+        net.layer(net.square(0.3, 0.3), 30.0, 10.0, base="frictionless")
+
+
+def test_cut_layer_prunes_loose_grains_and_has_no_mechanism():
+    """Side corners leave one-contact grains (square) or a chain of two-contact grains (this rhombic
+    lattice, found by the zero-mode detection): pruned, every grain then keeps two non-collinear
+    contacts and the layer solves (no ZeroModeError)."""
+    for lat, width, n_pruned in ((net.square(1.0, 0.3), 10.3, 2), (net.rhombic(math.radians(70.0), angle=0.9, r=0.3), 17.2, 3)):
+        p = net.layer(lat, width, 10.0)
+        assert p.info["pruned"] == n_pruned, lat.name
+        assert np.all(p.coordination()[~p.fixed[:, 0]] >= 2)
+        res = net.solve(p)
+        assert np.all(np.isfinite(res.u))
+
+
+def test_cut_layer_force_balance():
+    """Sum of the vertical forces across horizontal cuts = P cos(angle) to 1e-10, at several depths,
+    ordered and disordered (jitter, stiffness spread, bond removal), plain and spread estimators."""
+    for lat in (net.square(0.3, 0.3), net.triangular(0.2, 0.3)):
+        for dis in (net.Disorder(), net.Disorder(jitter=0.05, stiffness=0.3, remove=0.05)):
+            p = net.layer(lat, 30.0, 12.0, disorder=dis, seed=3)
+            res = net.solve(p, force=2.0, angle=0.3)
+            for depth in (0.13, 1.7, 4.31, 7.9, p.info["thickness"] - 0.2):
+                _, fy = net.cut_profile(p, res, depth)
+                assert fy.sum() == pytest.approx(2.0 * math.cos(0.3), rel=1e-10), (lat.name, depth)
+                x, s = net.cut_profile(p, res, depth, bin_width=1.5, spread=True)
+                assert s.sum() * 1.5 == pytest.approx(2.0 * math.cos(0.3), rel=1e-10), (lat.name, depth)
+            np.testing.assert_allclose(res.reaction[:, :2].sum(0), -np.array(res.load), atol=1e-11)
+
+
+def test_cut_layer_mirror_images():
+    """square(phi) and square(-phi) are mirror images: their cut profiles map onto each other by x -> -x."""
+    phi = 0.4
+    pa, pb = net.layer(net.square(phi, 0.3), 30.0, 10.0), net.layer(net.square(-phi, 0.3), 30.0, 10.0)
+    ra, rb = net.solve(pa), net.solve(pb)
+    for depth in (0.5, 2.3, 5.1, 8.0):
+        xa, fa = net.cut_profile(pa, ra, depth)
+        xb, fb = net.cut_profile(pb, rb, depth)
+        np.testing.assert_allclose(xa, -xb[::-1], atol=1e-12)
+        np.testing.assert_allclose(fa, fb[::-1], atol=1e-12 * np.abs(fa).max())
+        ca, sa = net.cut_profile(pa, ra, depth, bin_width=1.0, spread=True)
+        cb, sb = net.cut_profile(pb, rb, depth, bin_width=1.0, spread=True)
+        np.testing.assert_allclose(ca, -cb[::-1], atol=1e-12)
+        np.testing.assert_allclose(sa, sb[::-1], atol=1e-12 * np.abs(sa).max())
+        assert rel(sa, sa[::-1]) > 0.1  # and neither is symmetric itself
+
+
+def test_rotated_square_continuum_vs_network():
+    """square(0.3, r = 0.3), 120 d x 30 d, no-slip: spread cut profiles (1 d bins, |x| <= 20) vs the
+    continuum Layer (thickness = loaded grain to the top of the base band, 29 d; sensor_width 1) of
+    the network's own (non-orthotropic) fabric. Measured: 2.3 / 1.2 / 0.8 % at depth 10 / 15 / 20
+    (3.0 % at 5; a surface effect falling ~1/y, like the triangular rows' skin); tolerance about
+    1.3x that. The profiles are strongly asymmetric (|s(x) - s(-x)|/|s| = 0.49 at 10 d, > 10x the
+    error), and the mirrored fabric misses by > 10x the tolerance."""
+    p = net.layer(net.square(0.3, 0.3), 120.0, 30.0)
+    res = net.solve(p)
+    fab = net.fabric(p)
+    assert abs(float(fab.kb4)) > 0.1  # a rotated, non-orthotropic fabric
+    mirrored = np.asarray(net.fabric(net.unit_cell(net.square(-0.3, 0.3))).to_array())
+    np.testing.assert_allclose(np.asarray(_mirror_fabric(fab).to_array()), mirrored, atol=1e-14)
+    depths, tol = np.array([10.0, 15.0, 20.0]), [0.03, 0.016, 0.01]
+    xq = np.arange(-20.0, 21.0)
+    scene = ff.Layer(thickness=p.info["thickness"], base="no-slip", sensor_width=1.0)
+    c = np.asarray(ff.sigma_yy(fab, scene, xq, depths, rtol=1e-6))
+    cm = np.asarray(ff.sigma_yy(_mirror_fabric(fab), scene, xq, depths, rtol=1e-6))
+    for k, d in enumerate(depths):
+        x, s = net.cut_profile(p, res, d, bin_width=1.0, spread=True)
+        s = s[np.abs(x) <= 20.0 + 1e-9]
+        err, asym = rel(s, c[k]), rel(s, s[::-1])
+        assert err <= tol[k], (d, err)
+        assert asym > 10 * err and asym > 0.3, (d, asym, err)
+        assert rel(s, cm[k]) > 10 * tol[k], d
