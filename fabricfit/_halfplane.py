@@ -89,11 +89,26 @@ def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_T
     return srr, reorientation(fabric, strain)
 
 
+GL_PANEL = 1024  # nodes per panel above which the rule is composite
+
+
 @functools.lru_cache(maxsize=32)
 def gauss_legendre01(n: int):
-    """Gauss-Legendre nodes and weights on [0, 1]."""
-    x, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (x + 1.0), 0.5 * w
+    """Gauss-Legendre nodes and weights on [0, 1] (n of them, or a few more when composite); composite (equal panels of <= GL_PANEL nodes) for large n.
+
+    Nodes from scipy.special.roots_legendre (accurate weights; numpy's leggauss loses ~1e-6
+    relative at n = 4096 and costs O(n^3)). Panels of >= 512 nodes integrate oscillations with
+    the same node density as one global rule, so the error model does not change, and the cost
+    of making the rule stays O(n).
+    """
+    from scipy.special import roots_legendre
+
+    panels = -(-int(n) // GL_PANEL)
+    m = -(-int(n) // panels)
+    t, w = roots_legendre(m)
+    t, w = 0.5 * (t + 1.0), 0.5 * w
+    x = ((np.arange(panels)[:, None] + t[None, :]) / panels).ravel()
+    return x, np.tile(w / panels, panels)
 
 
 def slowest_decay(S):

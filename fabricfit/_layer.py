@@ -150,6 +150,9 @@ def reflected_amplitudes(S, s, q, pmax, k, h, y, base, tx0, ty0):
     return tuple(jnp.where(small, a, b) for a, b in zip(rt, rm))
 
 
+K_CHUNK = 2048  # wavenumbers per vmapped chunk
+
+
 def layer_stress(fabric, scene, x, depth, n_k, tail, n_window):
     """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x."""
     from ._halfplane import gauss_legendre01, slowest_decay, window_factor
@@ -170,7 +173,10 @@ def layer_stress(fabric, scene, x, depth, n_k, tail, n_window):
     u = umax * jnp.asarray(xg, dtype=umax.dtype)
     wu = umax * jnp.asarray(wg, dtype=umax.dtype)
     k = u / h
-    refl = jax.vmap(lambda kk: jnp.stack(reflected_amplitudes(S, s, q, pmax, kk, h, depth, scene.base, -fx, -fy)))(k)
+    # vmapped in chunks: XLA:CPU stalls on one batch of > ~8000 pairs of small batched solves
+    refl = jax.lax.map(
+        lambda kk: jnp.stack(reflected_amplitudes(S, s, q, pmax, kk, h, depth, scene.base, -fx, -fy)),
+        k, batch_size=min(int(n_k), K_CHUNK))
     kern = window_factor(k, widths) * wu / (jnp.pi * h)  # (nk,)
     phase = jnp.exp(1j * k[:, None] * x[None, :])  # (nk, nx)
     out = []

@@ -26,11 +26,20 @@ class RayLimit(NamedTuple):
 
 
 def ray_slope(fabric: Fabric):
-    """c0 with rays along x = +-c0 y: c0^-2 = (kb0 - kb1)/(kb0/4 - kb3) - 1 (= tan^2 alpha0)."""
+    """c0 with rays along x = +-c0 y: c0^-2 = (kb0 - kb1)/(kb0/4 - kb3) - 1 (= tan^2 alpha0).
+
+    For a lattice with contacts at +-alpha0 (symmetric about both axes; eager calls check it).
+    """
     f = fabric
     if is_concrete(f):
         if abs(float(f.kb2)) > 1e-12 * float(f.kb0) or abs(float(f.kb4)) > 1e-12 * float(f.kb0):
             raise ValueError("ray_slope needs a fabric symmetric about the x and y axes (kb2 = kb4 = 0)")
+        rho1, rho2 = float(f.kb1) / float(f.kb0), 4 * float(f.kb3) / float(f.kb0)
+        if abs(rho2 - (2 * rho1**2 - 1)) > 1e-9:
+            raise ValueError(
+                "ray_slope needs a two-direction (n = 2) lattice, on the admissible boundary "
+                f"4 kb3/kb0 = 2 (kb1/kb0)^2 - 1; got {rho2:.6g} against {2 * rho1**2 - 1:.6g}"
+            )
         inv = (float(f.kb0) - float(f.kb1)) / (float(f.kb0) / 4 - float(f.kb3)) - 1
         if not inv > 0:
             raise ValueError(f"no hyperbolic ray limit for these moments (c0^-2 = {inv:.3g} <= 0)")

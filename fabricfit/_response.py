@@ -91,19 +91,34 @@ def _spectral_scale_ratio(scene, x, depth):
     return reach / float(d.min()) if d.size else 0.0
 
 
+def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[int, float]:
+    """(n_k, tail) that the error model says reach ``rtol`` (relative to the profile maximum).
+
+    tail = ln(1/rtol) + 2 decay lengths of the slowest mode (the truncated tail is below
+    e^-tail); n_k from :func:`fabricfit._halfplane.spectral_nodes_needed`, rounded up to a power
+    of two (at most twice the work, and similar calls share one compilation). Concrete inputs
+    only; pass the result to :func:`stress` as ``n_k=..., tail=...`` to jit, vmap or grad.
+    """
+    if not is_concrete(fabric, scene, x, depth):
+        raise ValueError("spectral_resolution chooses resolutions from concrete inputs: call it outside jit/vmap/grad")
+    if not (0 < rtol < 1):
+        raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
+    ratio = _spectral_scale_ratio(scene, x, depth)
+    tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
+    fabrics = [Fabric.from_array(a) for a in np.asarray(fabric.to_array()).reshape(-1, 8)]
+    need = max(_halfplane.spectral_nodes_needed(f, ratio, tail) for f in fabrics)
+    return int(2 ** np.ceil(np.log2(need))), tail
+
+
 def _resolve_spectral(fabric, scene, x, depth, n_k, tail, rtol):
     """Pick (n_k, tail) from ``rtol`` or check the given ones against the error model (eager only)."""
     if not is_concrete(fabric, scene, x, depth) or np.ndim(fabric.k0) != 0:
         if rtol is not None:
             raise ValueError("rtol mode chooses resolutions from concrete inputs: call it outside jit/vmap, or pass n_k and tail")
         return n_k, tail
-    ratio = _spectral_scale_ratio(scene, x, depth)
     if rtol is not None:
-        if not (0 < rtol < 1):
-            raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
-        tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
-        need = _halfplane.spectral_nodes_needed(fabric, ratio, tail)
-        return int(64 * np.ceil(need / 64)), tail
+        return spectral_resolution(fabric, scene, x, depth, rtol)
+    ratio = _spectral_scale_ratio(scene, x, depth)
     need = _halfplane.spectral_nodes_needed(fabric, ratio, tail)
     if n_k < need:
         warnings.warn(
