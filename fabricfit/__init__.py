@@ -19,10 +19,13 @@ from ._admissible import (  # noqa: E402
     toeplitz,
 )
 from ._fabric import Fabric, rotate  # noqa: E402
+from ._families import FAMILIES  # noqa: E402
+from ._fit import FitResult, IdentifiabilityWarning, fit  # noqa: E402
 from ._rays import RayLimit, ray_limit, ray_slope  # noqa: E402
-from ._response import PolarResponse, ResolutionWarning, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress  # noqa: E402
+from ._response import PolarResponse, ResolutionWarning, Stress, fullplane_polar, halfplane_polar, sigma_yy, spectral_resolution, stress  # noqa: E402
 from ._roots import upper_factor  # noqa: E402
 from ._scenes import HalfPlane, Layer  # noqa: E402
+from ._sensitivity import sensitivity  # noqa: E402
 from ._stiffness import (  # noqa: E402
     compliance,
     fabric_tensors,
@@ -35,8 +38,11 @@ from ._stiffness import (  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
+    "FAMILIES",
     "Fabric",
+    "FitResult",
     "HalfPlane",
+    "IdentifiabilityWarning",
     "Layer",
     "PolarResponse",
     "RayLimit",
@@ -45,6 +51,7 @@ __all__ = [
     "admissibility_margin",
     "compliance",
     "fabric_tensors",
+    "fit",
     "from_unconstrained",
     "fullplane_polar",
     "halfplane_polar",
@@ -54,7 +61,9 @@ __all__ = [
     "ray_slope",
     "reorientation",
     "rotate",
+    "sensitivity",
     "sigma_yy",
+    "spectral_resolution",
     "stability_margin",
     "stiffness",
     "stress",

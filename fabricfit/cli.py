@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 
@@ -20,6 +21,104 @@ def _figure1(args) -> int:
     return 0
 
 
+DEFAULT_EXAMPLE = "square45_r0.1"
+
+
+def _parse_fixed(items):
+    fixed = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--fix takes NAME=VALUE, got {item!r}")
+        try:
+            fixed[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--fix {name}: not a number: {value!r}") from None
+    return fixed
+
+
+def _scene_from_args(args):
+    """The scene the flags describe (None without --scene: the data's sidecar scene is used)."""
+    from ._scenes import HalfPlane, Layer
+
+    if args.scene is None:
+        for flag in ("thickness", "base", "force", "angle", "load_width", "sensor_width"):
+            if getattr(args, flag) is not None:
+                raise ValueError(f"--{flag.replace('_', '-')} needs --scene halfplane|layer (which then replaces the sidecar's scene)")
+        return None
+    common = dict(force=args.force if args.force is not None else 1.0, angle=args.angle or 0.0,
+                  load_width=args.load_width, sensor_width=args.sensor_width)
+    if args.scene == "halfplane":
+        if args.thickness is not None or args.base is not None:
+            raise ValueError("--thickness and --base describe a layer: use --scene layer")
+        return HalfPlane(**common)
+    if args.thickness is None:
+        raise ValueError("--scene layer needs --thickness")
+    return Layer(thickness=args.thickness, base=args.base or "no-slip", **common)
+
+
+def _fit(args) -> int:
+    import os
+
+    from . import dataset
+    from ._fit import fit
+    from ._io import atomic_path
+
+    outputs = [p for p in (args.out, args.plot) if p]
+    for path in outputs:
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise ValueError(f"output folder does not exist: {folder}")
+    if args.plot and not args.plot.lower().endswith((".png", ".pdf", ".svg")):
+        raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
+    scene = _scene_from_args(args)
+    if args.data is None:
+        data = dataset.load_example(DEFAULT_EXAMPLE)
+        data = data if scene is None else data.replace(scene=scene)
+    else:
+        data = dataset.Profiles.from_csv(args.data, scene=scene)
+    scene = data.scene
+    nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
+    result = fit(data, args.family, fixed=_parse_fixed(args.fix), nuisances=nuisances, scene=scene,
+                 solver=args.solver, n_starts=args.starts)
+    print(f"data: {data.source} ({data.n_points} points at {len(data.depths)} depths)")
+    print(result.report())
+    if data.fabric is not None:
+        print("[[Moments measured from the packing's contacts]]")
+        truth = data.fabric.scale(1.0 / float(data.fabric.kb0))
+        for name in ("kb1", "kb3", "k0"):
+            print(f"    {name:14s} = {float(getattr(truth, name)): .6g}   (fit {result.moments[name]: .6g} +/- {result.moment_errors[name]:.2g})")
+    fig = None
+    if args.plot:
+        import jax.numpy as jnp
+
+        from ._fit import build_model
+        from .plot import fit_figure
+
+        model = build_model(data, args.family, fixed=_parse_fixed(args.fix), nuisances=nuisances, scene=scene)
+        p = jnp.asarray([result.values[n] for n in model.names])
+
+        def curve(x, depths):
+            import numpy as np
+
+            du, xu = np.asarray(depths, dtype=float), np.asarray(x, dtype=float)
+            i_d, i_x = np.meshgrid(np.arange(du.size), np.arange(xu.size), indexing="ij")
+            return np.asarray(model.predict(p, (jnp.asarray(du), jnp.asarray(xu), i_d, i_x)))
+
+        fig = fit_figure(data, result, curve)
+    # write both outputs or neither
+    with contextlib.ExitStack() as stack:
+        tmps = {path: stack.enter_context(atomic_path(path)) for path in outputs}
+        if args.out:
+            with open(tmps[args.out], "w") as fh:
+                fh.write(result.to_json())
+        if fig is not None:
+            fig.savefig(tmps[args.plot], dpi=130, format=args.plot.rsplit(".", 1)[-1].lower())
+    for path in outputs:
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fabricfit",
@@ -31,12 +130,55 @@ def build_parser() -> argparse.ArgumentParser:
     f1.add_argument("--out", default="figure1.png", help="output image (.png, .pdf or .svg; default figure1.png)")
     f1.add_argument("--dpi", type=int, default=150, help="resolution for .png output (default 150)")
     f1.set_defaults(func=_figure1)
+    ft = sub.add_parser("fit", help="fit fabric moments to measured sigma_yy depth profiles",
+                        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar). "
+                        f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.")
+    ft.add_argument("data", nargs="?", default=None, help="CSV file (default: the bundled example)")
+    ft.add_argument("--family", default="orthotropic", help="incompressible-orthotropic, orthotropic (default), rotated or general")
+    ft.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a family parameter fixed (repeatable), e.g. --fix r=0.1")
+    ft.add_argument("--nuisance", action="append", choices=["force_scale", "offset", "baseline", "none"],
+                    help="nuisance parameters to fit (repeatable; default force_scale; 'none' for none)")
+    ft.add_argument("--solver", default="lm", choices=["lm", "lbfgs", "adam"], help="optimiser (default lm: Levenberg-Marquardt)")
+    ft.add_argument("--starts", type=int, default=4, help="deterministic multi-starts (default 4)")
+    ft.add_argument("--scene", choices=["halfplane", "layer"], default=None,
+                    help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)")
+    ft.add_argument("--thickness", type=float, default=None, help="layer thickness (with --scene layer)")
+    ft.add_argument("--base", choices=["no-slip", "frictionless"], default=None, help="layer base (with --scene layer)")
+    ft.add_argument("--force", type=float, default=None, help="nominal force P")
+    ft.add_argument("--angle", type=float, default=None, help="force angle from the vertical (radians)")
+    ft.add_argument("--load-width", dest="load_width", type=float, default=None, help="load footprint width")
+    ft.add_argument("--sensor-width", dest="sensor_width", type=float, default=None, help="sensor (grain) width")
+    ft.add_argument("--out", default=None, help="write the result as JSON here")
+    ft.add_argument("--plot", default=None, help="write a figure (data and fit per depth, residuals, admissible domain)")
+    ft.set_defaults(func=_fit)
     return p
+
+
+def _enable_compilation_cache() -> None:
+    """Keep XLA compilations on disk so a repeated fit starts in seconds, not minutes.
+
+    Location: $FABRICFIT_CACHE, default ~/.cache/fabricfit/jax; FABRICFIT_CACHE=off disables it.
+    """
+    import os
+
+    import jax
+
+    path = os.environ.get("FABRICFIT_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "fabricfit", "jax"))
+    if path.lower() == "off":
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return  # a read-only home: run without the cache
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.command == "fit":
+        _enable_compilation_cache()
     if args.command is None:
         parser.print_help()
         return 0

@@ -48,3 +48,69 @@ def figure1(n_theta: int = 721):
     fig.suptitle("Fig. 1 of da Silveira, Vidalenc & Gay, infinite plane (point force f = P e_y inside the packing)", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def fit_figure(data, result, model_curve):
+    """Data with error bars and the fitted model per depth, residuals, and the admissible domain.
+
+    ``model_curve(x, depth)`` evaluates the fitted model (sigma_yy, shape depth x x). The domain
+    panel shows (kb1/kb0, 4 kb3/kb0) with its boundary 2 rho1^2 - 1 <= rho2 <= 1, the Fig. 1
+    fabrics, the fit and its 1 and 2 sigma ellipses (delta-method covariance of kb1, kb3).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    depths = np.asarray(data.depths)
+    fig = plt.figure(figsize=(13, 4.6))
+    ax_d = fig.add_subplot(1, 3, 1)
+    ax_r = fig.add_subplot(1, 3, 2)
+    ax_k = fig.add_subplot(1, 3, 3)
+    xs = np.linspace(float(np.min(data.x)), float(np.max(data.x)), 400)
+    curves = np.asarray(model_curve(xs, depths))
+    pts = np.asarray(model_curve(np.unique(data.x), depths))
+    xu = np.unique(data.x)
+    for j, d in enumerate(depths):
+        m = data.depth == d
+        col = f"C{j % 10}"
+        err = None if data.sigma_err is None else data.sigma_err[m]
+        ax_d.errorbar(data.x[m], data.sigma_yy[m], yerr=err, fmt="o", ms=2.5, color=col, lw=0.6, label=f"depth {d:g}")
+        ax_d.plot(xs, curves[j], color=col, lw=1.2)
+        model_at = pts[j][np.searchsorted(xu, data.x[m])]
+        res = data.sigma_yy[m] - model_at
+        ax_r.plot(data.x[m], res / (err if err is not None else 1.0), "o", ms=2.5, color=col)
+    ax_d.set_xlabel("x")
+    ax_d.set_ylabel(r"$\sigma_{yy}$ (compression > 0)")
+    ax_d.set_title("data and fit")
+    ax_d.legend(fontsize=7, frameon=False)
+    ax_r.axhline(0, color="0.5", lw=0.8)
+    ax_r.set_xlabel("x")
+    ax_r.set_ylabel("residual / uncertainty" if data.sigma_err is not None else "residual")
+    ax_r.set_title(f"residuals, reduced $\\chi^2$ = {result.reduced_chi2:.3g}")
+    r1 = np.linspace(-1, 1, 400)
+    ax_k.fill_between(r1, 2 * r1**2 - 1, 1, color="0.92", label="admissible")
+    ax_k.plot(r1, 2 * r1**2 - 1, "k", lw=1)
+    ax_k.axhline(1, color="k", lw=1)
+    for label, (kb1, kb3) in FIGURE1_FABRICS.items():
+        ax_k.plot(kb1, 4 * kb3, "s", ms=4, color="0.4")
+    m = result.moments
+    rho1, rho2 = m["kb1"] / m["kb0"], 4 * m["kb3"] / m["kb0"]
+    cov = np.asarray(result.moment_covariance)[np.ix_([4, 6], [4, 6])] * np.array([[1, 4], [4, 16]]) / m["kb0"] ** 2
+    w, v = np.linalg.eigh(cov)
+    t = np.linspace(0, 2 * np.pi, 200)
+    for nsig, ls in ((1, "-"), (2, "--")):
+        e = v @ (nsig * np.sqrt(np.clip(w, 0, None))[:, None] * np.stack([np.cos(t), np.sin(t)]))
+        ex, ey = rho1 + e[0], rho2 + e[1]
+        inside = (ey >= 2 * ex**2 - 1) & (ey <= 1)  # the Gaussian ellipse cut at the admissible boundary
+        ax_k.plot(np.where(inside, ex, np.nan), np.where(inside, ey, np.nan), "C3", ls=ls, lw=1, label=f"{nsig}$\\sigma$")
+    ax_k.plot(rho1, rho2, "C3o", ms=5, label="fit")
+    if data.fabric is not None:
+        f = data.fabric
+        ax_k.plot(float(f.kb1) / float(f.kb0), 4 * float(f.kb3) / float(f.kb0), "b*", ms=9, label="from contacts")
+    ax_k.set_xlabel(r"$\bar\kappa_1/\bar\kappa_0$")
+    ax_k.set_ylabel(r"$4\bar\kappa_3/\bar\kappa_0$")
+    ax_k.set_title("admissible domain (grey squares: Fig. 1)")
+    ax_k.legend(fontsize=7, frameon=False, loc="lower right")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,158 @@
+"""The inverse fitter: recovery from noise-free data, identifiability, admissibility, results, CLI."""
+
+import json
+import warnings
+
+import jax
+import numpy as np
+import pytest
+
+import fabricfit as ff
+from fabricfit import cli, dataset
+
+X = np.linspace(-6, 6, 41)
+DEPTHS = np.array([1.0, 2.0, 3.0, 4.0])
+TRUTH = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
+
+
+def synthetic(fabric, scene, depths=DEPTHS, x=X, noise=0.0, seed=0, force_scale=1.0):
+    s = force_scale * np.asarray(ff.sigma_yy(fabric, scene, x, depths))
+    err = 0.03 * np.abs(s) + 1e-4
+    rng = np.random.default_rng(seed)
+    return dataset.Profiles.from_arrays(depths, x, s + noise * err * rng.normal(size=s.shape), err, scene=scene)
+
+
+@pytest.mark.parametrize("solver", ["lm", "lbfgs", "adam"])
+def test_noise_free_halfplane_recovery(solver):
+    data = synthetic(TRUTH, ff.HalfPlane(), force_scale=1.3)
+    r = ff.fit(data, "incompressible-orthotropic", solver=solver, max_steps=3000 if solver == "adam" else 200, n_starts=2)
+    assert r.converged
+    np.testing.assert_allclose([r.values["kb1"], r.values["kb3"], r.values["force_scale"]], [0.2, -0.2, 1.3], atol=1e-6)
+    assert r.chi2 < 1e-10 and not r.undetermined
+
+
+def test_noise_free_layer_recovery_of_the_orthotropic_family():
+    truth = ff.Fabric.with_ratio(0.3, kb1=0.15, kb3=-0.1)
+    scene = ff.Layer(thickness=3.0, base="no-slip")
+    data = synthetic(truth, scene, depths=np.array([0.5, 1.5, 3.0]), x=np.linspace(-6, 6, 17))
+    r = ff.fit(data, "orthotropic", n_starts=1)
+    assert r.converged and not r.undetermined
+    np.testing.assert_allclose([r.values[n] for n in ("kb1", "kb3", "r")], [0.15, -0.1, 0.3], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(r.fabric.to_array()), np.asarray(truth.scale(1 / float(truth.kb0)).to_array()), atol=1e-6)
+
+
+def test_halfplane_with_free_r_warns_and_names_the_direction():
+    data = synthetic(TRUTH, ff.HalfPlane())
+    with pytest.warns(ff.IdentifiabilityWarning, match=r"kb3, r.*not determined.*fix one of these"):
+        r = ff.fit(data, "orthotropic", n_starts=1)
+    assert len(r.undetermined) == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ff.IdentifiabilityWarning)
+        ff.fit(data, "orthotropic", fixed={"r": 2 / 3}, n_starts=1)  # fixing r makes it determined
+
+
+def test_random_data_never_give_an_inadmissible_fabric():
+    rng = np.random.default_rng(5)
+    for seed in range(3):
+        noise = rng.normal(size=(DEPTHS.size, X.size))
+        data = dataset.Profiles.from_arrays(DEPTHS, X, noise, 1.0 + 0 * noise, scene=ff.HalfPlane())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
+            r = ff.fit(data, "incompressible-orthotropic", n_starts=2, max_steps=50)
+        f = r.fabric
+        assert bool(ff.is_admissible(f)) and bool(ff.is_stable(f))
+        assert all(np.isfinite(list(r.values.values())))
+
+
+def test_boundary_truth_is_reached_and_flagged():
+    truth = ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=2 / 3)  # square lattice: on the boundary
+    data = synthetic(truth, ff.HalfPlane())
+    r = ff.fit(data, "incompressible-orthotropic", n_starts=2)
+    assert r.at_boundary and abs(r.moments["kb3"] + 0.25) < 1e-6
+    assert np.all(np.isfinite(np.asarray(r.covariance)))
+    lo, hi = r.intervals["kb3"]
+    assert lo >= -0.25 - 1e-12  # the interval is cut at the boundary
+
+
+def test_uncertainties_scale_with_the_noise_and_chi2_is_sane():
+    data = synthetic(TRUTH, ff.HalfPlane(), noise=1.0, seed=3)
+    r = ff.fit(data, "incompressible-orthotropic", n_starts=1)
+    assert 0.6 < r.reduced_chi2 < 1.5
+    assert abs(r.values["kb1"] - 0.2) < 4 * r.errors["kb1"]
+    # delta method: kb1 is a moment itself, k1 = 2 kb1
+    assert r.moment_errors["kb1"] == pytest.approx(r.errors["kb1"], rel=1e-10)
+    assert r.moment_errors["k1"] == pytest.approx(2 * r.errors["kb1"], rel=1e-10)
+
+
+def test_result_round_trips_through_json_and_reports():
+    data = synthetic(TRUTH, ff.HalfPlane())
+    r = ff.fit(data, "incompressible-orthotropic", n_starts=1)
+    back = ff.FitResult.from_json(r.to_json())
+    assert back == r
+    text = r.report()
+    assert "[[Variables]]" in text and "kb1" in text and "reduced chi-square" in text
+
+
+def test_the_jitted_solver_compiles_once_per_problem_shape():
+    from fabricfit import _fit
+
+    fits = lambda kb1: ff.fit(synthetic(ff.Fabric.incompressible(kb1=kb1, kb3=-0.1), ff.HalfPlane()), "incompressible-orthotropic", n_starts=3)
+    before = _fit._solve_lm._cache_size()
+    fits(0.1)
+    first = _fit._solve_lm._cache_size()
+    fits(-0.1)
+    fits(0.05)
+    assert first <= before + 1 and _fit._solve_lm._cache_size() == first  # one shape: at most one compilation
+
+
+def test_sensitivity_maps_match_finite_differences():
+    x, d = np.linspace(-2, 2, 9), np.array([0.5, 1.0])
+    scene = ff.HalfPlane(angle=0.1)
+    sens = ff.sensitivity(TRUTH, scene, x, d)
+    assert set(sens) == {"k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4", "force", "angle", "offset"}
+    h = 1e-6
+    up = ff.sigma_yy(TRUTH.replace(kb3=TRUTH.kb3 + h), scene, x, d)
+    dn = ff.sigma_yy(TRUTH.replace(kb3=TRUTH.kb3 - h), scene, x, d)
+    np.testing.assert_allclose(sens["kb3"], (np.asarray(up) - np.asarray(dn)) / (2 * h), rtol=1e-6, atol=1e-9)
+    shifted = lambda x0: np.asarray(ff.sigma_yy(TRUTH, scene, x - x0, d))
+    np.testing.assert_allclose(sens["offset"], (shifted(h) - shifted(-h)) / (2 * h), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(sens["force"], np.asarray(ff.sigma_yy(TRUTH, scene, x, d)), rtol=1e-12)
+
+
+def test_bad_input():
+    data = synthetic(TRUTH, ff.HalfPlane())
+    with pytest.raises(ValueError, match="unknown family 'orthorhombic'"):
+        ff.fit(data, "orthorhombic")
+    with pytest.raises(ValueError, match="unknown solver"):
+        ff.fit(data, solver="newton")
+    with pytest.raises(ValueError, match="cannot fix 'phi'"):
+        ff.fit(data, "orthotropic", fixed={"phi": 0.1})
+    with pytest.raises(ValueError, match="unknown nuisance"):
+        ff.fit(data, nuisances=("gain",))
+
+
+def test_cli_errors_exit_2_and_write_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("depth,x\n1,2\n")
+    out, plot = tmp_path / "r.json", tmp_path / "fit.png"
+    assert cli.main(["fit", str(bad), "--scene", "halfplane", "--out", str(out), "--plot", str(plot)]) == 2
+    assert "error" in capsys.readouterr().err
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    assert cli.main(["fit", str(empty), "--scene", "halfplane", "--out", str(out)]) == 2
+    deep = tmp_path / "deep.csv"
+    deep.write_text("depth,x,sigma_yy\n" + "".join(f"5,{x},0.1\n" for x in (-1, 0, 1)))
+    assert cli.main(["fit", str(deep), "--scene", "layer", "--thickness", "2", "--out", str(out)]) == 2
+    assert cli.main(["fit", "--family", "nope", "--out", str(out)]) == 2
+    assert not out.exists() and not plot.exists()
+    assert list(tmp_path.glob(".fabricfit-*")) == []
+
+
+def test_cli_fits_a_csv_and_writes_result_and_plot(tmp_path, capsys):
+    data = synthetic(TRUTH, ff.HalfPlane())
+    csv, _ = data.to_csv(tmp_path / "d.csv")
+    out, plot = tmp_path / "r.json", tmp_path / "fit.png"
+    assert cli.main(["fit", str(csv), "--family", "incompressible-orthotropic", "--starts", "1", "--out", str(out), "--plot", str(plot)]) == 0
+    r = ff.FitResult.from_json(out.read_text())
+    assert abs(r.values["kb1"] - 0.2) < 1e-6 and plot.stat().st_size > 10_000
+    assert "[[Variables]]" in capsys.readouterr().out
