@@ -54,6 +54,7 @@ def main():
             row["halfplane"][dt] = dict(error=a.error.tolist(), value_finite=a.value_finite, grad_finite=a.grad_finite)
         rows.append(row)
         print(f"# {name}: done at {time.time() - t0:.0f} s", flush=True)
+        jax.clear_caches()  # each compiled executable holds memory maps; dozens of them exhaust vm.max_map_count
 
     fmt = lambda e: f"{max(e):.0e}"
     print(f"\nrtol = {args.rtol:g}; worst depth of depth/h in {{1e-3, 0.5, 1}}; layer h = 1 on a no-slip base, load width a = h/(h/a)\n")

@@ -41,10 +41,13 @@ def test_load_footprint_extremes(name, ratio):
     assert np.all(a.error <= RTOL), a.error
 
 
+FLOAT32_GRADIENTS = ("isotropic", "1e-6 from boundary, rotated", "square 45°, r = 0.001")  # the rest: benchmarks/extremes.py
+
+
 @pytest.mark.parametrize("name", list(EXTREME_FABRICS))
 def test_float32_runs_finite_and_close(name):
     scene, x = layer_case(1.0)
-    a = audit(EXTREME_FABRICS[name](), scene, x, DEPTHS, rtol=RTOL, dtype=jnp.float32)
+    a = audit(EXTREME_FABRICS[name](), scene, x, DEPTHS, rtol=RTOL, dtype=jnp.float32, gradient=name in FLOAT32_GRADIENTS)
     assert a.value_finite and a.grad_finite
     assert np.all(a.error <= FLOAT32_TOL), a.error
 
@@ -60,7 +63,8 @@ def test_halfplane_closed_route_at_the_extremes(name, dtype):
 def test_extreme_fabrics_are_what_their_names_say():
     f = {k: make() for k, make in EXTREME_FABRICS.items()}
     iso = np.asarray(ff.Fabric.isotropic().to_array())
-    assert np.max(np.abs(np.asarray(f["1e-8 from isotropic"].to_array()) - iso)) == pytest.approx(1e-8)
+    # kb1 = kb2 = 1e-8 and kb3 = -1e-8, so k1 = k2 = 2e-8 (incompressible grains, k = 2 kb)
+    assert np.max(np.abs(np.asarray(f["1e-8 from isotropic"].to_array()) - iso)) == pytest.approx(2e-8)
     for name in ("1e-6 from boundary", "1e-6 from boundary, rotated"):
         assert 0 < float(ff.admissibility_margin(f[name])) < 1e-6
     for r in ("0.1", "0.01", "0.001"):
