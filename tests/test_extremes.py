@@ -16,7 +16,7 @@ from fabricfit.accuracy import EXTREME_FABRICS, audit
 DEPTHS = np.array([1e-3, 0.5, 1.0])
 RTOL = 1e-6
 # float32 rounding (eps 6e-8) amplified by the conditioning of the 4x4 base solve and of the roots
-FLOAT32_TOL = 1e-3
+FLOAT32_TOL = 1e-4  # measured worst 8e-6 (benchmarks/extremes.py)
 
 
 def layer_case(ratio, h=1.0):
