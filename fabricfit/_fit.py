@@ -359,14 +359,14 @@ def fit(
         r = (model.predict(model.physical(z), grid) - target) * weights
         return jnp.sum(r * r)
 
-
+    chis = np.asarray(jax.vmap(chi2_of)(zs))
     if isinstance(model.scene, Layer):  # the optimum may need a finer resolution than the start did
-        need, tail = spectral_resolution(model.fabric(model.physical(zs[int(np.nanargmin(np.asarray(jax.vmap(chi2_of)(zs))))])),
+        need, tail = spectral_resolution(model.fabric(model.physical(zs[int(np.nanargmin(chis))])),
                                          model.scene, np.asarray(grid[1]), np.asarray(grid[0]), model_rtol)
         if need > model.n_k:
             model = dataclasses.replace(model, n_k=need, tail=tail)
             zs, ok, steps = jax.block_until_ready(solve(model, zs, grid, target, weights))
-    chis = np.asarray(jax.vmap(chi2_of)(zs))
+            chis = np.asarray(jax.vmap(chi2_of)(zs))
     chis = np.where(np.isfinite(chis), chis, np.inf)
     best = int(np.argmin(chis))
     p = model.physical(zs[best])

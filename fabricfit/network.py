@@ -483,6 +483,14 @@ def _row_layer(lattice, width, thickness, base, periodic, disorder, seed):
     )
 
 
+def _drop_grains(drop, xy, is_base, bi, bj, kp, kt):
+    """Remove the grains flagged in ``drop`` and their bonds, renumbering the remaining bonds."""
+    keep_g = ~drop
+    new_index = np.cumsum(keep_g) - 1
+    keep_b = keep_g[bi] & keep_g[bj]
+    return xy[keep_g], is_base[keep_g], new_index[bi[keep_b]], new_index[bj[keep_b]], kp[keep_b], kt[keep_b]
+
+
 def _loose_grains(n_grains, bi, bj, n, candidates, tol=1e-6):
     """Grains among ``candidates`` with fewer than 2 non-collinear contacts (normals ``n`` per bond)."""
     g = np.concatenate([bi, bj])
@@ -578,11 +586,7 @@ def _cut_layer(lattice, width, thickness, base, periodic, disorder, seed):
         if not np.any(drop):
             break
         pruned += int(np.sum(drop))
-        keep_g = ~drop
-        new_index = np.cumsum(keep_g) - 1
-        keep_b = keep_g[bi] & keep_g[bj]
-        bi, bj, kp, kt = new_index[bi[keep_b]], new_index[bj[keep_b]], kp[keep_b], kt[keep_b]
-        xy, is_base = xy[keep_g], is_base[keep_g]
+        xy, is_base, bi, bj, kp, kt = _drop_grains(drop, xy, is_base, bi, bj, kp, kt)
     # mechanisms left by the cut (e.g. a chain of >= 3 two-contact grains along a side): the null
     # vectors of the free stiffness (the zero-mode detection of solve) name them; drop their grains
     # with <= 2 contacts and repeat. Skipped when some k_perp = 0 (free rotations: solve reports them).
@@ -591,11 +595,7 @@ def _cut_layer(lattice, width, thickness, base, periodic, disorder, seed):
         if mech is None or not np.any(mech):
             break
         pruned += int(np.sum(mech))
-        keep_g = ~mech
-        new_index = np.cumsum(keep_g) - 1
-        keep_b = keep_g[bi] & keep_g[bj]
-        bi, bj, kp, kt = new_index[bi[keep_b]], new_index[bj[keep_b]], kp[keep_b], kt[keep_b]
-        xy, is_base = xy[keep_g], is_base[keep_g]
+        xy, is_base, bi, bj, kp, kt = _drop_grains(mech, xy, is_base, bi, bj, kp, kt)
     free_g = np.flatnonzero(~is_base)
     loaded = int(free_g[np.lexsort((xy[free_g, 1], np.round(np.abs(xy[free_g, 0]), 9)))[0]])
     y0 = float(xy[loaded, 1])
