@@ -5,7 +5,7 @@ import warnings
 import jax
 import jax.numpy as jnp
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import fabricfit as ff
@@ -13,6 +13,8 @@ import fabricfit as ff
 # z in R^8 -> interior of the admissible set; |z| up to 6 reaches within ~1e-3 of every boundary face
 Z = st.lists(st.floats(-6.0, 6.0, allow_nan=False), min_size=8, max_size=8).map(np.array)
 ANGLE = st.floats(-1.2, 1.2)
+# near-frictionless, strong kb3, stability margin 4e-4: a central difference at h = 1e-6 errs by 1.4e-6 here
+NEAR_SINGULAR = np.array([0.0, -4.0, 0.0, -4.0, 0.0, -4.0, 4.0, 1.0])
 SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 X = np.linspace(-4.0, 4.0, 17)
@@ -25,6 +27,7 @@ def over_admissible_domain(test):
 
     @SETTINGS
     @given(Z, ANGLE)
+    @example(NEAR_SINGULAR, 0.0)
     def wrapped(z, angle):
         f = ff.from_unconstrained(jnp.asarray(z))
         if bool(ff.is_stable(f)):
@@ -66,10 +69,17 @@ def test_gradient_agrees_with_finite_differences_everywhere(f, angle):
     a0 = np.asarray(f.scale(1.0 / f.kb0).to_array())  # kb0 = 1: the response is scale-free
     g = np.asarray(jax.grad(weighted_profile)(jnp.asarray(a0), angle))
     assert np.all(np.isfinite(g))
-    # finite differences only where the step keeps the fabric admissible and stable
-    if float(ff.admissibility_margin(f)) < 1e-4 or float(ff.stability_margin(f)) < 1e-4:
+    # finite differences only where the step keeps the fabric admissible and stable. The response is
+    # analytic with singularities a distance ~ margin away, so a central difference errs by ~ (h/margin)^2:
+    # a five-point stencil with h = 1e-2 margin keeps the truncation error ~ 1e-8 even at margin 1e-4.
+    margin = min(float(ff.admissibility_margin(f)), float(ff.stability_margin(f)))
+    if margin < 1e-4:
         return
-    steps = 1e-6 * np.maximum(np.abs(a0), 1e-2)
+    steps = min(1e-5, 1e-2 * margin) * np.maximum(np.abs(a0), 1e-2)
     value = lambda a: float(weighted_profile(jnp.asarray(a), angle))
-    fd = np.array([(value(a0 + e) - value(a0 - e)) / (2 * e[i]) for i, e in enumerate(np.diag(steps))])
+
+    def five_point(e, h):
+        return (8 * (value(a0 + e) - value(a0 - e)) - (value(a0 + 2 * e) - value(a0 - 2 * e))) / (12 * h)
+
+    fd = np.array([five_point(e, e[i]) for i, e in enumerate(np.diag(steps))])
     assert np.max(np.abs(g - fd)) <= 1e-6 * np.max(np.abs(fd)) + 1e-9, (g, fd)
