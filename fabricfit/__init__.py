@@ -20,7 +20,7 @@ from ._admissible import (  # noqa: E402
 )
 from ._fabric import Fabric, rotate  # noqa: E402
 from ._families import FAMILIES  # noqa: E402
-from ._fit import FitResult, IdentifiabilityWarning, fit  # noqa: E402
+from ._fit import FitResult, IdentifiabilityWarning, Profile, fit, fit_many, profile  # noqa: E402
 from ._rays import RayLimit, ray_limit, ray_slope  # noqa: E402
 from ._response import PolarResponse, ResolutionWarning, Stress, fullplane_polar, halfplane_polar, sigma_yy, spectral_resolution, stress  # noqa: E402
 from ._roots import upper_factor  # noqa: E402
@@ -45,6 +45,7 @@ __all__ = [
     "IdentifiabilityWarning",
     "Layer",
     "PolarResponse",
+    "Profile",
     "RayLimit",
     "ResolutionWarning",
     "Stress",
@@ -52,11 +53,13 @@ __all__ = [
     "compliance",
     "fabric_tensors",
     "fit",
+    "fit_many",
     "from_unconstrained",
     "fullplane_polar",
     "halfplane_polar",
     "is_admissible",
     "is_stable",
+    "profile",
     "ray_limit",
     "ray_slope",
     "reorientation",

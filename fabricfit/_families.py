@@ -37,6 +37,13 @@ def _disc_inv(d):
     return d / jnp.sqrt(1.0 - d * d)
 
 
+def _kb1_bound(fixed):
+    """The admissible bound on |kb1|: 1, or sqrt((1 + 4 kb3)/2) when kb3 is held fixed."""
+    if fixed and "kb3" in fixed and "kb1" not in fixed:
+        return jnp.sqrt(0.5 * (1.0 + 4.0 * jnp.asarray(fixed["kb3"], dtype=float)))
+    return 1.0
+
+
 def _orth_fabric(p):
     r = p.get("r", 2.0 / 3.0)
     f = Fabric.with_ratio(r, kb0=1.0, kb1=p["kb1"], kb3=p["kb3"]) if "r" in p else Fabric.incompressible(kb1=p["kb1"], kb3=p["kb3"])
@@ -57,14 +64,17 @@ class Family:
     fabric: Callable[[dict], Fabric]
     neutral: dict
 
-    def to_physical(self, z: dict) -> dict:
-        """Unconstrained reals -> physical values, always admissible (see the module docstring)."""
+    def to_physical(self, z: dict, fixed: dict | None = None) -> dict:
+        """Unconstrained reals -> physical values, always admissible (see the module docstring).
+
+        With kb3 in ``fixed`` and kb1 free, kb1 ranges over the admissible |kb1| < sqrt((1 + 4 kb3)/2):
+        kb1 = sqrt((1 + 4 kb3)/2) D(z) (a profile in kb3 keeps every iterate admissible)."""
         if self.name == "general":
             full = jnp.stack([jnp.asarray(0.5413248546129181)] + [z[n] for n in ("k0", "k1", "k2", "kb1", "kb2", "kb3", "kb4")])
             f = from_unconstrained(full)  # z0 = softplus^-1(1): kb0 = 1
             return {n: getattr(f, n) for n in self.params}
         p = {}
-        rho1 = _disc(z["kb1"])
+        rho1 = _disc(z["kb1"]) * _kb1_bound(fixed)
         p["kb1"] = rho1
         p["kb3"] = 0.25 * (rho1**2 + (1.0 - rho1**2) * jnp.sin(z["kb3"]))
         if "r" in self.params:
@@ -73,14 +83,15 @@ class Family:
             p["phi"] = z["phi"]
         return p
 
-    def from_physical(self, p: dict) -> dict:
+    def from_physical(self, p: dict, fixed: dict | None = None) -> dict:
         """Inverse of :meth:`to_physical` for values strictly inside the admissible range."""
         if self.name == "general":
             zz = to_unconstrained(_general_fabric({n: jnp.asarray(p[n], dtype=float) for n in self.params}))
             return dict(zip(("k0", "k1", "k2", "kb1", "kb2", "kb3", "kb4"), [zz[i] for i in range(1, 8)]))
         rho1 = jnp.asarray(p["kb1"], dtype=float)
         rho2 = 4.0 * jnp.asarray(p["kb3"], dtype=float)
-        z = {"kb1": _disc_inv(rho1), "kb3": jnp.arcsin(jnp.clip((rho2 - rho1**2) / (1.0 - rho1**2), -1.0, 1.0))}
+        bound = jnp.asarray(_kb1_bound(fixed))
+        z = {"kb1": _disc_inv(rho1 / jnp.where(bound > 0, bound, 1.0)), "kb3": jnp.arcsin(jnp.clip((rho2 - rho1**2) / (1.0 - rho1**2), -1.0, 1.0))}
         if "r" in self.params:
             r = jnp.asarray(p["r"], dtype=float)
             z["r"] = jnp.log(r) - jnp.log1p(-r)

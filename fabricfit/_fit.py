@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 import json
+import re
 import time
 import warnings
 from typing import Any
@@ -25,14 +27,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _families
 from ._admissible import admissibility_margin
-from ._families import Family, family, starts
+from ._families import Family, _kb1_bound, family, starts
 from ._fabric import FIELDS, Fabric
 from ._response import spectral_resolution, stress
 from ._scenes import HalfPlane, Layer
 from ._stiffness import stiffness
 
-SOLVERS = ("lm", "lbfgs", "adam")
+SOLVERS = ("lm", "lbfgs", "adam", "projected-adam")
 NUISANCES = ("force_scale", "offset", "baseline")
 
 
@@ -99,14 +102,42 @@ class Model:
         # fixed family parameters enter the transform at their own unconstrained values
         zfix = self.family.from_physical({**self.family.neutral, **self.fixed})
         full = {n: zf.get(n, zfix[n]) for n in self.family.params}
-        p = self.family.to_physical(full)
+        p = self.family.to_physical(full, self.fixed)
         return jnp.concatenate([jnp.stack([p[n] for n in self.free]) if nf else jnp.zeros(0), z[nf:]])
 
     def unconstrained(self, p):
         nf = len(self.free)
         vals = {**self.family.neutral, **self.fixed, **{n: p[i] for i, n in enumerate(self.free)}}
-        z = self.family.from_physical(vals)
+        z = self.family.from_physical(vals, self.fixed)
         return jnp.concatenate([jnp.stack([z[n] for n in self.free]) if nf else jnp.zeros(0), jnp.asarray(p[nf:], dtype=float)])
+
+    def project(self, p):
+        """Euclidean projection of a physical vector onto the admissible set (orthotropic families;
+        nuisances unchanged): (kb1, kb3) onto {(2 kb1^2 - 1)/4 <= kb3 <= 1/4} (the foot on the parabola
+        solves x^3/2 + (3/4 - kb3) x - kb1 = 0, by Newton), |kb1| < bound, r into (0, 1)."""
+        eps = 1e-9
+        nf = len(self.free)
+        q = {n: p[i] for i, n in enumerate(self.free)}
+        if "kb1" in q and "kb3" in q:
+            x0, y0 = q["kb1"], q["kb3"]
+            x = x0
+            for _ in range(30):
+                x = x - (0.5 * x**3 + (0.75 - y0) * x - x0) / (1.5 * x**2 + 0.75 - y0)
+            x = jnp.clip(x, -1.0 + eps, 1.0 - eps)
+            below = y0 < 0.5 * x0**2 - 0.25
+            above = y0 > 0.25
+            xa = jnp.clip(x0, -1.0 + eps, 1.0 - eps)
+            q["kb1"] = jnp.where(below, x, jnp.where(above, xa, x0))
+            q["kb3"] = jnp.where(below, 0.5 * x**2 - 0.25, jnp.where(above, 0.25, y0))
+            q["kb1"] = jnp.clip(q["kb1"], -1.0 + eps, 1.0 - eps)
+        elif "kb1" in q:
+            b = _kb1_bound(self.fixed)
+            q["kb1"] = jnp.clip(q["kb1"], -b + eps, b - eps)
+        elif "kb3" in q:
+            q["kb3"] = jnp.clip(q["kb3"], (2 * self.fixed["kb1"] ** 2 - 1) / 4, 0.25)
+        if "r" in q:
+            q["r"] = jnp.clip(q["r"], eps, 1.0 - eps)
+        return jnp.concatenate([jnp.stack([q[n] for n in self.free]) if nf else jnp.zeros(0), p[nf:]])
 
     def fabric(self, p) -> Fabric:
         vals, _, _, _ = self.unpack(p)
@@ -131,8 +162,7 @@ def build_model(data, family_name="incompressible-orthotropic", *, fixed=None, n
             raise ValueError(f"cannot fix {n!r}: family {fam.name!r} has parameters {', '.join(fam.params)}")
     if fam.name == "general" and fixed:
         raise ValueError("the general family cannot fix single moments; choose a narrower family")
-    if "kb3" in fixed and "kb1" not in fixed:
-        raise ValueError("fixing kb3 needs kb1 fixed too (the admissible range of kb3 depends on kb1)")
+    _check_fixed(fam, fixed)
     for n in nuisances:
         if n not in NUISANCES:
             raise ValueError(f"unknown nuisance {n!r}: choose from {', '.join(NUISANCES)}")
@@ -146,6 +176,22 @@ def build_model(data, family_name="incompressible-orthotropic", *, fixed=None, n
         n_k, tail = spectral_resolution(model.fabric(_neutral_vector(model)), scene, grid[1], grid[0], rtol)
         model = dataclasses.replace(model, n_k=max(n_k, 256), tail=tail)
     return model
+
+
+def _check_fixed(fam, fixed):
+    """Fixed family values must lie in the admissible range (kb0 = 1): one-line error otherwise."""
+    bounds = {"kb1": (-1.0, 1.0, "open"), "r": (0.0, 1.0, "open")}
+    kb1 = float(fixed.get("kb1", 0.0))
+    bounds["kb3"] = ((2 * kb1**2 - 1) / 4 if "kb1" in fixed else -0.25, 0.25, "closed")
+    for n, v in fixed.items():
+        v = float(v)
+        if not np.isfinite(v):
+            raise ValueError(f"fixed {n} is not finite: {v}")
+        if n in bounds:
+            lo, hi, kind = bounds[n]
+            bad = not (lo < v < hi) if kind == "open" else not (lo <= v <= hi)
+            if bad:
+                raise ValueError(f"fixed {n} = {v:g} is inadmissible: it must lie in {'(' if kind == 'open' else '['}{lo:g}, {hi:g}{')' if kind == 'open' else ']'}")
 
 
 def _neutral_vector(model):
@@ -203,10 +249,43 @@ class FitResult:
     seconds: dict
     versions: dict
     warnings: list = dataclasses.field(default_factory=list)
+    depths: list = dataclasses.field(default_factory=list)
+    resolution: dict = dataclasses.field(default_factory=dict)
 
     @property
     def fabric(self) -> Fabric:
         return Fabric(**{k: jnp.asarray(v) for k, v in self.moments.items()})
+
+    def predict(self, x, depths=None):
+        """The fitted model sigma_yy, shape (len(depths), len(x)), at the resolution the fit used:
+        s sigma_yy(fabric, scene, x - x0, depth) + b_depth. ``depths`` defaults to the fitted
+        depths; with per-depth baselines only those depths have a baseline, so no others are allowed."""
+        du = np.asarray(self.depths if depths is None else depths, dtype=float).reshape(-1)
+        base = np.zeros(du.size)
+        if any(n.startswith("baseline[") for n in self.names):
+            fitted = np.asarray(self.depths, dtype=float)
+            idx = [int(np.argmin(np.abs(fitted - d))) for d in du]
+            if not np.allclose(fitted[idx], du, rtol=1e-12, atol=0):
+                raise ValueError("this fit has per-depth baselines: predict only at its fitted depths")
+            base = np.array([self.values[f"baseline[{i}]"] for i in idx])
+        scene = _scene_from_dict(self.scene)
+        opts = dict(n_k=int(self.resolution["n_k"]), tail=float(self.resolution["tail"])) if isinstance(scene, Layer) else {}
+        x0 = self.values.get("offset", 0.0)
+        s = np.asarray(stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts).yy)
+        return self.values.get("force_scale", 1.0) * s + base[:, None]
+
+    def compare(self, fabric: Fabric) -> dict:
+        """The fit against a known fabric (e.g. the moments measured from a packing's contacts):
+        name -> (known, fitted, standard error) for kb1/kb0, kb3/kb0 and r = k0/(k0 + kb0) (the
+        uniform k_perp/k_par ratio of :meth:`Fabric.with_ratio`; 2/3 for incompressible grains)."""
+        f = fabric.scale(1.0 / float(fabric.kb0))
+        m, e, C = self.moments, self.moment_errors, np.asarray(self.moment_covariance)
+        out = {"kb1": (float(f.kb1), m["kb1"], e["kb1"]), "kb3": (float(f.kb3), m["kb3"], e["kb3"])}
+        # r = k0 / (k0 + kb0) with kb0 = 1: dr/dk0 = 1/(1 + k0)^2 (kb0 is fixed at 1)
+        r_fit = m["k0"] / (m["k0"] + m["kb0"])
+        r_err = self.errors["r"] if "r" in self.errors else float(np.sqrt(max(C[0, 0], 0.0))) / (1 + m["k0"]) ** 2
+        out["r"] = (float(f.k0) / (float(f.k0) + 1.0), r_fit, r_err)
+        return out
 
     def report(self) -> str:
         """A text report in the spirit of lmfit's fit_report."""
@@ -257,8 +336,42 @@ def _scene_dict(scene):
     return d
 
 
-def _residual(model, z, grid, target, weights):
+def _scene_from_dict(d):
+    kw = {k: v for k, v in d.items() if k != "type"}
+    return Layer(**kw) if d["type"] == "layer" else HalfPlane(**kw)
+
+
+def _forward_jacobian(f):
+    """``f(v, *args)`` with a JVP that materialises J = df/dv by forward mode (one column per entry of
+    v; no derivative in ``args``), so the solvers' linearisation and transpose reduce to products
+    with J. Measured on the bundled layer (orthotropic + force scale): Levenberg-Marquardt compiles
+    in 26 s instead of 87 s and runs in 0.8 s instead of 1.4 s (x86_64, 2 cores)."""
+    g = jax.custom_jvp(f)
+
+    @g.defjvp
+    def _jvp(primals, tangents):
+        v, *args = primals
+        J, out = jax.jacfwd(lambda u: (f(u, *args), f(u, *args)), has_aux=True)(v)
+        return out, J @ tangents[0]
+
+    return g
+
+
+@_forward_jacobian
+def _residual(z, model, grid, target, weights):
+    """Weighted residuals r(z) = (model - data) / err in the unconstrained coordinates z."""
     return (model.predict(model.physical(z), grid) - target) * weights
+
+
+@_forward_jacobian
+def _residual_physical(p, model, grid, target, weights):
+    """Weighted residuals in the physical parameters p (the projected solver's coordinates)."""
+    return (model.predict(p, grid) - target) * weights
+
+
+def _chi2(model, z, grid, target, weights):
+    r = _residual(z, model, grid, target, weights)
+    return jnp.sum(r * r)
 
 
 @functools.partial(jax.jit, static_argnames=("rtol", "atol", "max_steps"))
@@ -269,7 +382,7 @@ def _solve_lm(model, z0, grid, target, weights, rtol, atol, max_steps):
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
     def run(z):
-        sol = optx.least_squares(lambda zz, _: _residual(model, zz, grid, target, weights), solver, z, max_steps=max_steps, throw=False)
+        sol = optx.least_squares(lambda zz, _: _residual(zz, model, grid, target, weights), solver, z, max_steps=max_steps, throw=False)
         return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
 
     return jax.vmap(run)(z0)
@@ -277,33 +390,44 @@ def _solve_lm(model, z0, grid, target, weights, rtol, atol, max_steps):
 
 @functools.partial(jax.jit, static_argnames=("name", "rtol", "max_steps", "learning_rate"))
 def _solve_optax(model, z0, grid, target, weights, name, rtol, max_steps, learning_rate):
-    """optax L-BFGS (with its zoom line search) or Adam (cosine schedule) on chi^2/2, vmapped over z0."""
+    """optax on chi^2/2, vmapped over the rows of z0: "lbfgs" (L-BFGS with its zoom line search) and
+    "adam" (cosine schedule) in the unconstrained coordinates; "projected-adam" in the physical
+    parameters, each step followed by the projection onto the admissible set (:meth:`Model.project`)."""
     import optax
 
-    def loss(z):
-        r = _residual(model, z, grid, target, weights)
+    projected = name == "projected-adam"
+
+    def loss(v):
+        r = (_residual_physical if projected else _residual)(v, model, grid, target, weights)
         return 0.5 * jnp.sum(r * r)
 
-    opt = optax.lbfgs() if name == "lbfgs" else optax.adam(optax.cosine_decay_schedule(learning_rate, max_steps, 1e-3))
+    if name == "lbfgs":
+        opt = optax.lbfgs()
+    else:
+        opt = optax.adam(optax.cosine_decay_schedule(learning_rate, max_steps, 1e-3))
     vg = optax.value_and_grad_from_state(loss) if name == "lbfgs" else jax.value_and_grad(loss)
 
     def run(z0):
+        v0 = model.project(model.physical(z0)) if projected else z0
+
         def step(carry):
-            z, state, i, prev, _ = carry
+            v, state, i, prev, _ = carry
             if name == "lbfgs":
-                v, g = vg(z, state=state)
-                upd, state = opt.update(g, state, z, value=v, grad=g, value_fn=loss)
+                val, g = vg(v, state=state)
+                upd, state = opt.update(g, state, v, value=val, grad=g, value_fn=loss)
             else:
-                v, g = vg(z)
-                upd, state = opt.update(g, state, z)
-            z = optax.apply_updates(z, upd)
-            return z, state, i + 1, v, jnp.abs(prev - v) <= rtol * jnp.abs(v) + 1e-300
+                val, g = vg(v)
+                upd, state = opt.update(g, state, v)
+            v = optax.apply_updates(v, upd)
+            if projected:
+                v = model.project(v)
+            return v, state, i + 1, val, jnp.abs(prev - val) <= rtol * jnp.abs(val) + 1e-300
 
         def cond(carry):
             return (carry[2] < max_steps) & ~carry[4]
 
-        z, _, i, _, done = jax.lax.while_loop(cond, step, (z0, opt.init(z0), 0, jnp.inf, False))
-        return z, done, i
+        v, _, i, _, done = jax.lax.while_loop(cond, step, (v0, opt.init(v0), 0, jnp.inf, False))
+        return (model.unconstrained(v) if projected else v), done, i
 
     return jax.vmap(run)(z0)
 
@@ -312,6 +436,117 @@ def _solve(model, z0, grid, target, weights, solver, rtol, atol, max_steps, lear
     if solver == "lm":
         return _solve_lm(model, z0, grid, target, weights, rtol=rtol, atol=atol, max_steps=max_steps)
     return _solve_optax(model, z0, grid, target, weights, name=solver, rtol=rtol, max_steps=max_steps, learning_rate=learning_rate)
+
+
+@functools.partial(jax.jit, static_argnames=("solver", "rtol", "atol", "max_steps", "learning_rate"))
+def _solve_batch(model, z0, grid, target, weights, solver, rtol, atol, max_steps, learning_rate):
+    """Every dataset of a batch: rows of z0 (batch, starts, n), target and weights (batch, points).
+    Returns (z, converged, steps, chi2), each with leading axes (batch, starts)."""
+
+    def one(z, t, w):
+        zs, ok, steps = _solve(model, z, grid, t, w, solver, rtol, atol, max_steps, learning_rate)
+        return zs, ok, steps, jax.vmap(lambda zz: _chi2(model, zz, grid, t, w))(zs)
+
+    return jax.vmap(one)(z0, target, weights)
+
+
+@jax.jit
+def _derivatives(model, p, grid, target, weights):
+    """Everything the analysis needs at the optimum p of each dataset (vmapped over p, target, weights):
+    the residual Jacobian J = d r / d p, chi^2, the moments and M with their Jacobians, the margin."""
+
+    def one(q, t, w):
+        res = lambda u: (model.predict(u, grid) - t) * w
+        fab = lambda u: model.fabric(u).to_array()
+        Mf = lambda u: stiffness(model.fabric(u)).reshape(-1)
+        r = res(q)
+        return dict(J=jax.jacfwd(res)(q), chi2=jnp.sum(r * r), moments=fab(q), G=jax.jacfwd(fab)(q),
+                    M=Mf(q), GM=jax.jacfwd(Mf)(q), margin=admissibility_margin(model.fabric(q)))
+
+    return jax.vmap(one)(p, target, weights)
+
+
+def _check_solver(solver, family_name, n_starts):
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}: choose one of {', '.join(SOLVERS)}")
+    if solver == "projected-adam" and family_name == "general":
+        raise ValueError("the projected solver needs an orthotropic family (the general family's admissible set is a "
+                         "Toeplitz cone with no cheap projection): use solver='lm', 'lbfgs' or 'adam'")
+    if n_starts < 1:
+        raise ValueError(f"n_starts must be >= 1, got {n_starts}")
+
+
+def _versions():
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"jax": jax.__version__, "numpy": np.__version__}
+    for pkg in ("fabricfit", "optax", "optimistix"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:  # pragma: no cover - not installed
+            pass
+    return out
+
+
+def _data_arrays(data):
+    target = np.asarray(data.sigma_yy, dtype=float)
+    weights = 1.0 / np.asarray(data.sigma_err, dtype=float) if data.sigma_err is not None else np.ones_like(target)
+    return target, weights
+
+
+def _fit_batch(model, grid, targets, weights, has_err, z0, solve_kw, model_rtol, identify_tol, n_starts, t_setup):
+    """Solve and analyse a batch of datasets that share ``model`` and ``grid``: (model, FitResults); the
+    returned model carries the resolution a layer's optima needed (later batches start from it)."""
+    B = targets.shape[0]
+    t1 = time.perf_counter()
+    z0b = jnp.broadcast_to(z0, (B,) + z0.shape)
+    zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, z0b, grid, targets, weights, **solve_kw))
+    if isinstance(model.scene, Layer):  # an optimum may need a finer resolution than the start did
+        chis_np = np.where(np.isfinite(np.asarray(chis)), np.asarray(chis), np.inf)
+        need, tail = model.n_k, model.tail
+        for b in range(B):
+            zb = zs[b, int(np.argmin(chis_np[b]))]
+            n_b, t_b = spectral_resolution(model.fabric(model.physical(zb)), model.scene, np.asarray(grid[1]), np.asarray(grid[0]), model_rtol)
+            if n_b > need:
+                need, tail = n_b, t_b
+        if need > model.n_k:
+            model = dataclasses.replace(model, n_k=need, tail=tail)
+            zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, zs, grid, targets, weights, **solve_kw))
+    t2 = time.perf_counter()
+    chis = np.asarray(chis)
+    chis = np.where(np.isfinite(chis), chis, np.inf)
+    best = np.argmin(chis, axis=1)
+    z_best = zs[jnp.arange(B), jnp.asarray(best)]
+    p_best = jax.vmap(model.physical)(z_best)
+    ps = np.asarray(jax.vmap(jax.vmap(model.physical))(zs))
+    nf = len(model.free)
+    # the starts agree when they reach the same fabric and nuisances (parameters may differ by a symmetry,
+    # e.g. phi + pi/2 with -kb1 in the rotated family)
+    same = jax.vmap(jax.vmap(lambda z: jnp.concatenate([model.fabric(model.physical(z)).to_array(), model.physical(z)[nf:]])))
+    sig = np.asarray(same(zs))
+    d = jax.tree.map(np.asarray, _derivatives(model, p_best, grid, targets, weights))
+    t3 = time.perf_counter()
+    versions = _versions()
+    out = []
+    for b in range(B):
+        pb, sb = ps[b, best[b]], sig[b, best[b]]
+        close = np.abs(sig[b] - sb) <= 1e-4 * (1 + np.abs(sb))
+        agree = bool(np.all(np.isfinite(chis[b])) and np.all(close))
+        result = _analyse(model, {k: v[b] for k, v in d.items()}, has_err, pb, identify_tol)
+        res = FitResult(
+            family=model.family.name, names=list(model.names), solver=solve_kw["solver"],
+            status="converged" if bool(ok[b, best[b]]) else "max_steps", converged=bool(ok[b, best[b]]),
+            steps=int(np.asarray(steps)[b, best[b]]), starts=int(n_starts), starts_agree=agree,
+            scene=_scene_dict(model.scene), versions=versions,
+            seconds={"setup": t_setup, "solve (incl. compile)": (t2 - t1) / B, "analysis": (t3 - t2) / B,
+                     "total": t_setup + (t3 - t1) / B},
+            depths=[float(v) for v in np.asarray(grid[0])], resolution={"n_k": int(model.n_k), "tail": float(model.tail)},
+            **result,
+        )
+        if not agree:
+            res.warnings.append("the starts did not agree: the best of them is reported; the problem may have several minima")
+        out.append(res)
+    return model, out
 
 
 def fit(
@@ -334,73 +569,102 @@ def fit(
 
     Runs ``n_starts`` deterministic starts (the neutral fabric first) with ``solver`` ("lm":
     optimistix Levenberg-Marquardt; "lbfgs": optax L-BFGS; "adam": optax Adam with a cosine
-    schedule), keeps the best, and reports whether the starts agreed. See the module docstring
-    for the uncertainty and identifiability analysis.
+    schedule, both in the admissibility bijection's unconstrained coordinates; "projected-adam":
+    Adam in the physical parameters, projected onto the admissible set after every step), keeps
+    the best, and reports whether the starts agreed. ``fixed`` holds family parameters at given
+    values (the rest are free). See the module docstring for the uncertainty and identifiability
+    analysis; a direction the data do not determine raises an :class:`IdentifiabilityWarning`.
     """
-    if solver not in SOLVERS:
-        raise ValueError(f"unknown solver {solver!r}: choose one of {', '.join(SOLVERS)}")
-    if n_starts < 1:
-        raise ValueError(f"n_starts must be >= 1, got {n_starts}")
-    t0 = time.perf_counter()
-    model = build_model(data, family, fixed=fixed, nuisances=nuisances, scene=scene, rtol=model_rtol)
-    grid = tuple(jnp.asarray(g) for g in data.grid())
-    target = jnp.asarray(data.sigma_yy)
-    has_err = data.sigma_err is not None
-    weights = jnp.asarray(1.0 / data.sigma_err) if has_err else jnp.ones_like(target)
-    if len(model.names) >= target.size:
-        raise ValueError(f"{target.size} data points cannot determine {len(model.names)} free parameters")
-    z0 = _start_vectors(model, n_starts)
-    t1 = time.perf_counter()
-    solve = functools.partial(_solve, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
-    zs, ok, steps = jax.block_until_ready(solve(model, z0, grid, target, weights))
-    t2 = time.perf_counter()
-
-    def chi2_of(z):
-        r = (model.predict(model.physical(z), grid) - target) * weights
-        return jnp.sum(r * r)
-
-    chis = np.asarray(jax.vmap(chi2_of)(zs))
-    if isinstance(model.scene, Layer):  # the optimum may need a finer resolution than the start did
-        need, tail = spectral_resolution(model.fabric(model.physical(zs[int(np.nanargmin(chis))])),
-                                         model.scene, np.asarray(grid[1]), np.asarray(grid[0]), model_rtol)
-        if need > model.n_k:
-            model = dataclasses.replace(model, n_k=need, tail=tail)
-            zs, ok, steps = jax.block_until_ready(solve(model, zs, grid, target, weights))
-            chis = np.asarray(jax.vmap(chi2_of)(zs))
-    chis = np.where(np.isfinite(chis), chis, np.inf)
-    best = int(np.argmin(chis))
-    p = model.physical(zs[best])
-    ps = np.asarray(jax.vmap(model.physical)(zs))
-    close = np.abs(ps - ps[best]) <= 1e-4 * (1 + np.abs(ps[best]))
-    agree = bool(np.all(close[np.isfinite(chis)]) and np.all(np.isfinite(chis)))
-    result = _analyse(model, grid, target, weights, has_err, p, float(chis[best]), identify_tol)
-    t3 = time.perf_counter()
-    status = "converged" if bool(ok[best]) else "max_steps"
-    versions = {"jax": jax.__version__, "numpy": np.__version__}
-    try:
-        from importlib.metadata import version
-
-        versions["fabricfit"] = version("fabricfit")
-    except Exception:  # pragma: no cover - not installed
-        pass
-    res = FitResult(
-        family=model.family.name, names=list(model.names), solver=solver,
-        status=status, converged=bool(ok[best]), steps=int(np.asarray(steps)[best]), starts=int(n_starts), starts_agree=agree,
-        scene=_scene_dict(model.scene), versions=versions,
-        seconds={"setup": t1 - t0, "solve (incl. compile)": t2 - t1, "analysis": t3 - t2, "total": t3 - t0},
-        **result,
-    )
-    if not agree:
-        res.warnings.append("the starts did not agree: the best of them is reported; the problem may have several minima")
+    (res,) = _fit_many([data], family, fixed=fixed, nuisances=nuisances, scene=scene, solver=solver, n_starts=n_starts,
+                       rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate, model_rtol=model_rtol,
+                       identify_tol=identify_tol, batch_size=1, progress=False)
     for u in res.undetermined:
         warnings.warn(u, IdentifiabilityWarning, stacklevel=2)
     return res
 
 
-def _analyse(model, grid, target, weights, has_err, p, chi2, identify_tol):
-    """Covariance, correlations, delta-method moments and M, identifiability, boundary."""
-    res_p = lambda q: (model.predict(q, grid) - target) * weights
-    J = np.asarray(jax.jacfwd(res_p)(p))
+def fit_many(
+    datasets,
+    family: str = "incompressible-orthotropic",
+    *,
+    n_starts: int = 1,
+    batch_size: int = 64,
+    progress: bool | None = None,
+    **options,
+) -> list[FitResult]:
+    """:func:`fit` for many datasets of one shape at once (ensembles, bootstrap): one list of FitResults.
+
+    The datasets must share depths, positions, scene and whether they carry uncertainties (their
+    sigma_yy and sigma_err may differ). They are solved ``batch_size`` at a time by one vmapped,
+    jitted solver (compiled once: the last batch is padded), with a tqdm progress bar over the
+    batches (``progress=None``: shown when stderr is a terminal). The model (scene, family,
+    resolution) is built from the first dataset. Identifiability warnings are issued once, with
+    the number of fits they concern. ``options`` are :func:`fit`'s keyword arguments, with its defaults.
+    """
+    defaults = {k: p.default for k, p in inspect.signature(fit).parameters.items() if p.kind is p.KEYWORD_ONLY}
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise TypeError(f"fit_many() got unexpected keyword arguments: {', '.join(unknown)}")
+    out = _fit_many(datasets, family, **{**defaults, **options, "n_starts": n_starts}, batch_size=batch_size, progress=progress)
+    counts: dict[str, int] = {}
+    for r in out:
+        for u in r.undetermined:
+            key = re.sub(r" \(relative singular value [^)]*\)", "", u)
+            counts[key] = counts.get(key, 0) + 1
+    for key, c in counts.items():
+        warnings.warn(f"in {c} of {len(out)} fits: {key}", IdentifiabilityWarning, stacklevel=2)
+    return out
+
+
+def _fit_many(datasets, family, *, fixed, nuisances, scene, solver, n_starts, rtol, atol, max_steps, learning_rate,
+              model_rtol, identify_tol, batch_size, progress):
+    datasets = list(datasets)
+    if not datasets:
+        raise ValueError("fit_many needs at least one dataset")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    _check_solver(solver, family, n_starts)
+    t0 = time.perf_counter()
+    first = datasets[0]
+    scene = scene if scene is not None else first.scene
+    for i, d in enumerate(datasets[1:], 1):
+        same = (d.n_points == first.n_points and np.array_equal(d.depth, first.depth) and np.array_equal(d.x, first.x))
+        if not same:
+            raise ValueError(f"dataset {i} ({d.name or d.source}) has other depths or positions than dataset 0: fit_many needs one shape")
+        if (d.sigma_err is None) != (first.sigma_err is None):
+            raise ValueError(f"dataset {i} ({d.name or d.source}) differs from dataset 0 in whether it carries sigma_err")
+        if scene is first.scene and _scene_dict(d.scene) != _scene_dict(first.scene):
+            raise ValueError(f"dataset {i} ({d.name or d.source}) has another scene than dataset 0: give scene= to fit them with one")
+    model = build_model(first, family, fixed=fixed, nuisances=nuisances, scene=scene, rtol=model_rtol)
+    if len(model.names) >= first.n_points:
+        raise ValueError(f"{first.n_points} data points cannot determine {len(model.names)} free parameters")
+    grid = tuple(jnp.asarray(g) for g in first.grid())
+    targets, weights = map(np.stack, zip(*(_data_arrays(d) for d in datasets)))
+    has_err = first.sigma_err is not None
+    z0 = _start_vectors(model, n_starts)
+    solve_kw = dict(solver=solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
+    t_setup = time.perf_counter() - t0
+    n = len(datasets)
+    bs = min(batch_size, n)
+    from tqdm.auto import tqdm
+
+    out = []
+    with tqdm(total=n, desc=f"fabricfit fit_many ({family})", unit="fit", disable=True if progress is False else (None if progress is None else False),
+              leave=False) as bar:
+        for start in range(0, n, bs):
+            stop = min(start + bs, n)
+            t = np.concatenate([targets[start:stop], np.repeat(targets[stop - 1:stop], bs - (stop - start), axis=0)])
+            w = np.concatenate([weights[start:stop], np.repeat(weights[stop - 1:stop], bs - (stop - start), axis=0)])
+            model, res = _fit_batch(model, grid, jnp.asarray(t), jnp.asarray(w), has_err, z0, solve_kw, model_rtol, identify_tol,
+                             n_starts, t_setup / n)
+            out += res[: stop - start]
+            bar.update(stop - start)
+    return out
+
+
+def _analyse(model, d, has_err, p, identify_tol):
+    """Covariance, correlations, delta-method moments and M, identifiability, boundary (numpy, one dataset)."""
+    J, chi2 = d["J"], float(d["chi2"])
     n, k = J.shape
     dof = n - k
     red = chi2 / dof if dof > 0 else float("nan")
@@ -428,15 +692,10 @@ def _analyse(model, grid, target, weights, has_err, p, chi2, identify_tol):
     err = np.sqrt(np.clip(np.diag(cov), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(err, err)
-    fab = lambda q: model.fabric(q).to_array()
-    G = np.asarray(jax.jacfwd(fab)(p))
+    G, GM = d["G"], d["GM"]
     cov_k = G @ cov @ G.T
-    mom = np.asarray(fab(p))
-    Mf = lambda q: stiffness(model.fabric(q)).reshape(-1)
-    GM = np.asarray(jax.jacfwd(Mf)(p))
-    M = np.asarray(Mf(p))
     M_err = np.sqrt(np.clip(np.diag(GM @ cov @ GM.T), 0, None))
-    margin = float(admissibility_margin(model.fabric(p)))
+    margin = float(d["margin"])
     values = {nm: float(v) for nm, v in zip(names, np.asarray(p))}
     intervals, one_sided = {}, []
     for nm, e in zip(names, err):
@@ -445,15 +704,16 @@ def _analyse(model, grid, target, weights, has_err, p, chi2, identify_tol):
         intervals[nm] = [max(v - e, lo), min(v + e, hi)]
         if v - e < lo or v + e > hi:
             one_sided.append(f"{nm}: the 1-sigma interval {v:.4g} +/- {e:.2g} reaches the admissible boundary "
-                             f"({lo if v - e < lo else hi:.4g}); the interval is cut there (one-sided)")
+                             f"({lo if v - e < lo else hi:.4g}); the interval is cut there (one-sided); "
+                             f"fabricfit.profile(data, {nm!r}, ...) gives its profile-likelihood interval")
     return dict(
         values=values, errors={nm: float(e) for nm, e in zip(names, err)},
         covariance=cov.tolist(), correlation=np.nan_to_num(corr).tolist(),
-        moments={f: float(v) for f, v in zip(FIELDS, mom)},
+        moments={f: float(v) for f, v in zip(FIELDS, d["moments"])},
         moment_errors={f: float(np.sqrt(max(cov_k[i, i], 0.0))) for i, f in enumerate(FIELDS)},
         moment_covariance=cov_k.tolist(),
-        stiffness=M.reshape(3, 3).tolist(), stiffness_errors=M_err.reshape(3, 3).tolist(),
-        chi2=float(chi2), dof=int(dof), reduced_chi2=float(red),
+        stiffness=d["M"].reshape(3, 3).tolist(), stiffness_errors=M_err.reshape(3, 3).tolist(),
+        chi2=chi2, dof=int(dof), reduced_chi2=float(red),
         singular_values=rel.tolist(), undetermined=undetermined,
         at_boundary=margin < 1e-6, admissibility_margin=margin,
         intervals=intervals, warnings=one_sided,
@@ -465,9 +725,102 @@ def _admissible_range(name, values, model):
     vals = {**{k: float(v) for k, v in model.fixed.items()}, **values}
     if model.family.name != "general":
         if name == "kb1":
-            return -1.0, 1.0
+            b = float(_kb1_bound(model.fixed))
+            return -b, b
         if name == "kb3":
             return (2 * vals["kb1"] ** 2 - 1) / 4, 0.25
         if name == "r":
             return 0.0, 1.0
     return -np.inf, np.inf
+
+
+@dataclasses.dataclass
+class Profile:
+    """Profile likelihood of one family parameter: chi^2 minimised over all the others at each value.
+
+    ``interval`` is {value : chi^2 - min chi^2 <= delta * s} with delta = 1 (68 %; 4 for 95 %) and s = 1
+    with measured uncertainties, s = the best fit's reduced chi^2 without; an end that reaches the
+    admissible boundary is one-sided there (``lo_bound`` / ``hi_bound``), an end beyond the scanned
+    values is NaN.
+    """
+
+    name: str
+    values: list
+    chi2: list
+    best_value: float
+    best_chi2: float
+    scale: float
+    admissible: tuple
+
+    def interval(self, delta: float = 1.0) -> tuple[float, float]:
+        v, c = np.asarray(self.values), np.asarray(self.chi2)
+        inside = (c - self.best_chi2) <= delta * self.scale
+        ends = []
+        for side in (-1, 1):
+            # walk from the best value outwards to the first scanned value outside the level
+            order = np.argsort(v) if side == 1 else np.argsort(-v)
+            vv, cc, ok = v[order], c[order], inside[order]
+            beyond = side * (vv - self.best_value) > 0
+            vv, cc, ok = vv[beyond], cc[beyond], ok[beyond]
+            prev_v, prev_c = self.best_value, self.best_chi2
+            end = np.nan
+            for a, b, good in zip(vv, cc, ok):
+                if not good:  # linear interpolation of the crossing
+                    t = (self.best_chi2 + delta * self.scale - prev_c) / (b - prev_c)
+                    end = prev_v + t * (a - prev_v)
+                    break
+                prev_v, prev_c = a, b
+            else:
+                bound = self.admissible[0 if side == -1 else 1]
+                if vv.size and abs(vv[-1] - bound) <= 1e-9 * max(1.0, abs(bound)):
+                    end = bound
+            ends.append(float(end))
+        return ends[0], ends[1]
+
+    @property
+    def lo_bound(self) -> bool:
+        return self.interval()[0] == self.admissible[0]
+
+    @property
+    def hi_bound(self) -> bool:
+        return self.interval()[1] == self.admissible[1]
+
+
+def profile(data, name: str, values=None, family: str = "incompressible-orthotropic", *, fixed: dict | None = None,
+            nuisances=("force_scale",), scene=None, n_values: int = 21, width: float = 4.0, **fit_options) -> Profile:
+    """Profile likelihood of the family parameter ``name``: refit every other parameter with ``name``
+    held at each of ``values`` (default: ``n_values`` points over best +/- ``width`` standard errors,
+    cut to the admissible range and including its ends when reached). Each refit starts from the
+    neutral fabric and compiles once for all values (the held value is a leaf of the model)."""
+    fixed = dict(fixed or {})
+    fam = _families.family(family)
+    if name not in fam.params or name in fixed:
+        raise ValueError(f"cannot profile {name!r}: it is not a free parameter of family {fam.name!r} ({', '.join(p for p in fam.params if p not in fixed)})")
+    if fam.name == "general":
+        raise ValueError("profiles are for the orthotropic families (the general family's single moments have no closed admissible range)")
+    opts = dict(n_starts=1, **fit_options)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        best = fit(data, family, fixed=fixed, nuisances=nuisances, scene=scene, **opts)
+    model = build_model(data, family, fixed=fixed, nuisances=nuisances, scene=scene)
+    lo, hi = _admissible_range(name, best.values, model)
+    if name == "kb3":  # over every kb1 the profile may visit
+        lo = -0.25 if "kb1" not in fixed else lo
+    if name == "kb1" and "kb3" not in fixed:
+        lo, hi = -1.0 + 1e-6, 1.0 - 1e-6  # |kb1| -> 1 is a columnar, unstable packing
+    v0, e0 = best.values[name], best.errors[name]
+    if values is None:
+        span = width * e0 if np.isfinite(e0) and e0 > 0 else 0.1
+        values = np.linspace(max(v0 - span, lo), min(v0 + span, hi), n_values)
+    values = np.asarray(values, dtype=float).reshape(-1)
+    if np.any(values < lo) or np.any(values > hi):
+        raise ValueError(f"profile values of {name} must lie in its admissible range [{lo:g}, {hi:g}]")
+    chi2 = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentifiabilityWarning)
+        for v in values:
+            r = fit(data, family, fixed={**fixed, name: float(v)}, nuisances=nuisances, scene=scene, **opts)
+            chi2.append(r.chi2)
+    scale = 1.0 if data.sigma_err is not None else best.reduced_chi2
+    c_min = min(best.chi2, min(chi2))
+    return Profile(name=name, values=values.tolist(), chi2=chi2, best_value=v0, best_chi2=c_min, scale=scale, admissible=(lo, hi))

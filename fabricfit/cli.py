@@ -37,6 +37,26 @@ def _parse_fixed(items):
     return fixed
 
 
+def _fixed_from_args(args):
+    """--fix values, and with --free every family parameter not listed held at its --fix value."""
+    from ._families import family
+
+    fixed = _parse_fixed(args.fix)
+    if args.free is None:
+        return fixed
+    fam = family(args.family)
+    free = [n.strip() for n in args.free.split(",") if n.strip()]
+    for n in free:
+        if n not in fam.params:
+            raise ValueError(f"--free {n}: family {fam.name!r} has parameters {', '.join(fam.params)}")
+        if n in fixed:
+            raise ValueError(f"{n} is both --free and --fix")
+    for n in fam.params:
+        if n not in free and n not in fixed:
+            raise ValueError(f"{n} is neither --free nor fixed: give --fix {n}=VALUE or list it in --free")
+    return fixed
+
+
 def _scene_from_args(args):
     """The scene the flags describe (None without --scene: the data's sidecar scene is used)."""
     from ._scenes import HalfPlane, Layer
@@ -79,33 +99,19 @@ def _fit(args) -> int:
         data = dataset.Profiles.from_csv(args.data, scene=scene)
     scene = data.scene
     nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
-    result = fit(data, args.family, fixed=_parse_fixed(args.fix), nuisances=nuisances, scene=scene,
+    result = fit(data, args.family, fixed=_fixed_from_args(args), nuisances=nuisances, scene=scene,
                  solver=args.solver, n_starts=args.starts)
     print(f"data: {data.source} ({data.n_points} points at {len(data.depths)} depths)")
     print(result.report())
     if data.fabric is not None:
-        print("[[Moments measured from the packing's contacts]]")
-        truth = data.fabric.scale(1.0 / float(data.fabric.kb0))
-        for name in ("kb1", "kb3", "k0"):
-            print(f"    {name:14s} = {float(getattr(truth, name)): .6g}   (fit {result.moments[name]: .6g} +/- {result.moment_errors[name]:.2g})")
+        print("[[Against the moments measured from the packing's contacts]]")
+        for name, (known, fitted, err) in result.compare(data.fabric).items():
+            print(f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, {(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)")
     fig = None
     if args.plot:
-        import jax.numpy as jnp
-
-        from ._fit import build_model
         from .plot import fit_figure
 
-        model = build_model(data, args.family, fixed=_parse_fixed(args.fix), nuisances=nuisances, scene=scene)
-        p = jnp.asarray([result.values[n] for n in model.names])
-
-        def curve(x, depths):
-            import numpy as np
-
-            du, xu = np.asarray(depths, dtype=float), np.asarray(x, dtype=float)
-            i_d, i_x = np.meshgrid(np.arange(du.size), np.arange(xu.size), indexing="ij")
-            return np.asarray(model.predict(p, (jnp.asarray(du), jnp.asarray(xu), i_d, i_x)))
-
-        fig = fit_figure(data, result, curve)
+        fig = fit_figure(data, result)  # the model at the fit's own resolution (FitResult.predict)
     # write both outputs or neither
     with contextlib.ExitStack() as stack:
         tmps = {path: stack.enter_context(atomic_path(path)) for path in outputs}
@@ -135,10 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
                         f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.")
     ft.add_argument("data", nargs="?", default=None, help="CSV file (default: the bundled example)")
     ft.add_argument("--family", default="orthotropic", help="incompressible-orthotropic, orthotropic (default), rotated or general")
+    ft.add_argument("--free", default=None, metavar="NAMES",
+                    help="comma-separated free family parameters (e.g. kb1,kb3); every other one needs --fix")
     ft.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a family parameter fixed (repeatable), e.g. --fix r=0.1")
     ft.add_argument("--nuisance", action="append", choices=["force_scale", "offset", "baseline", "none"],
                     help="nuisance parameters to fit (repeatable; default force_scale; 'none' for none)")
-    ft.add_argument("--solver", default="lm", choices=["lm", "lbfgs", "adam"], help="optimiser (default lm: Levenberg-Marquardt)")
+    ft.add_argument("--solver", default="lm", choices=["lm", "lbfgs", "adam", "projected-adam"],
+                    help="optimiser (default lm: Levenberg-Marquardt, measured fastest: see README)")
     ft.add_argument("--starts", type=int, default=4, help="deterministic multi-starts (default 4)")
     ft.add_argument("--scene", choices=["halfplane", "layer"], default=None,
                     help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)")

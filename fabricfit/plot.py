@@ -50,10 +50,11 @@ def figure1(n_theta: int = 721):
     return fig
 
 
-def fit_figure(data, result, model_curve):
+def fit_figure(data, result, model_curve=None):
     """Data with error bars and the fitted model per depth, residuals, and the admissible domain.
 
-    ``model_curve(x, depth)`` evaluates the fitted model (sigma_yy, shape depth x x). The domain
+    ``model_curve(x, depth)`` evaluates the fitted model (sigma_yy, shape depth x x); default
+    :meth:`FitResult.predict <fabricfit.FitResult.predict>` (the fit's own resolution). The domain
     panel shows (kb1/kb0, 4 kb3/kb0) with its boundary 2 rho1^2 - 1 <= rho2 <= 1, the Fig. 1
     fabrics, the fit and its 1 and 2 sigma ellipses (delta-method covariance of kb1, kb3).
     """
@@ -63,6 +64,7 @@ def fit_figure(data, result, model_curve):
     import matplotlib.pyplot as plt
 
     depths = np.asarray(data.depths)
+    model_curve = result.predict if model_curve is None else model_curve
     fig = plt.figure(figsize=(13, 4.6))
     ax_d = fig.add_subplot(1, 3, 1)
     ax_r = fig.add_subplot(1, 3, 2)
@@ -112,5 +114,39 @@ def fit_figure(data, result, model_curve):
     ax_k.set_ylabel(r"$4\bar\kappa_3/\bar\kappa_0$")
     ax_k.set_title("admissible domain (grey squares: Fig. 1)")
     ax_k.legend(fontsize=7, frameon=False, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def sensitivity_figure(maps, x, depth, names=None):
+    """Maps of d sigma_yy / d(parameter) over (x, depth), one panel per parameter, from
+    :func:`fabricfit.sensitivity` (``maps``: name -> array of shape depth x x). A diverging colour
+    scale symmetric about 0 per panel; ``names`` picks and orders the panels (default: all)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(maps) if names is None else list(names)
+    unknown = [n for n in names if n not in maps]
+    if unknown:
+        raise ValueError(f"no sensitivity map for {', '.join(unknown)}: choose from {', '.join(maps)}")
+    x, depth = np.asarray(x, dtype=float), np.asarray(depth, dtype=float)
+    ncol = min(4, len(names))
+    nrow = -(-len(names) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 2.6 * nrow), squeeze=False, sharex=True, sharey=True)
+    for ax, n in zip(axes.flat, names):
+        m = np.asarray(maps[n]).reshape(depth.size, x.size)
+        lim = float(np.max(np.abs(m))) or 1.0
+        im = ax.pcolormesh(x, depth, m, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="nearest")
+        ax.set_title(rf"$\partial\sigma_{{yy}}/\partial$ {n}", fontsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.85)
+    for ax in axes.flat[len(names):]:
+        ax.set_visible(False)
+    axes[0, 0].invert_yaxis()
+    for ax in axes[-1]:
+        ax.set_xlabel("x")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("depth y")
     fig.tight_layout()
     return fig

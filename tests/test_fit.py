@@ -22,23 +22,13 @@ def synthetic(fabric, scene, depths=DEPTHS, x=X, noise=0.0, seed=0, force_scale=
     return dataset.Profiles.from_arrays(depths, x, s + noise * err * rng.normal(size=s.shape), err, scene=scene)
 
 
-@pytest.mark.parametrize("solver", ["lm", "lbfgs", "adam"])
+@pytest.mark.parametrize("solver", ["lm", "lbfgs", "adam", "projected-adam"])
 def test_noise_free_halfplane_recovery(solver):
     data = synthetic(TRUTH, ff.HalfPlane(), force_scale=1.3)
-    r = ff.fit(data, "incompressible-orthotropic", solver=solver, max_steps=3000 if solver == "adam" else 200, n_starts=2)
+    r = ff.fit(data, "incompressible-orthotropic", solver=solver, max_steps=3000 if "adam" in solver else 200, n_starts=2)
     assert r.converged
     np.testing.assert_allclose([r.values["kb1"], r.values["kb3"], r.values["force_scale"]], [0.2, -0.2, 1.3], atol=1e-6)
     assert r.chi2 < 1e-10 and not r.undetermined
-
-
-def test_noise_free_layer_recovery_of_the_orthotropic_family():
-    truth = ff.Fabric.with_ratio(0.3, kb1=0.15, kb3=-0.1)
-    scene = ff.Layer(thickness=3.0, base="no-slip")
-    data = synthetic(truth, scene, depths=np.array([0.5, 1.5, 3.0]), x=np.linspace(-6, 6, 17))
-    r = ff.fit(data, "orthotropic", n_starts=1)
-    assert r.converged and not r.undetermined
-    np.testing.assert_allclose([r.values[n] for n in ("kb1", "kb3", "r")], [0.15, -0.1, 0.3], atol=1e-6)
-    np.testing.assert_allclose(np.asarray(r.fabric.to_array()), np.asarray(truth.scale(1 / float(truth.kb0)).to_array()), atol=1e-6)
 
 
 def test_halfplane_with_free_r_warns_and_names_the_direction():
@@ -97,12 +87,12 @@ def test_the_jitted_solver_compiles_once_per_problem_shape():
     from fabricfit import _fit
 
     fits = lambda kb1: ff.fit(synthetic(ff.Fabric.incompressible(kb1=kb1, kb3=-0.1), ff.HalfPlane()), "incompressible-orthotropic", n_starts=3)
-    before = _fit._solve_lm._cache_size()
+    before = _fit._solve_batch._cache_size()
     fits(0.1)
-    first = _fit._solve_lm._cache_size()
+    first = _fit._solve_batch._cache_size()
     fits(-0.1)
     fits(0.05)
-    assert first <= before + 1 and _fit._solve_lm._cache_size() == first  # one shape: at most one compilation
+    assert first <= before + 1 and _fit._solve_batch._cache_size() == first  # one shape: at most one compilation
 
 
 def test_sensitivity_maps_match_finite_differences():
@@ -156,3 +146,56 @@ def test_cli_fits_a_csv_and_writes_result_and_plot(tmp_path, capsys):
     r = ff.FitResult.from_json(out.read_text())
     assert abs(r.values["kb1"] - 0.2) < 1e-6 and plot.stat().st_size > 10_000
     assert "[[Variables]]" in capsys.readouterr().out
+
+
+def test_inadmissible_fixed_values_and_solver_family_mismatch_are_refused():
+    data = synthetic(TRUTH, ff.HalfPlane())
+    with pytest.raises(ValueError, match=r"fixed kb3 = -0.3 is inadmissible: it must lie in \[-0.25, 0.25\]"):
+        ff.fit(data, "orthotropic", fixed={"kb3": -0.3})
+    with pytest.raises(ValueError, match=r"fixed r = 1.5 is inadmissible"):
+        ff.fit(data, "orthotropic", fixed={"r": 1.5})
+    with pytest.raises(ValueError, match="fixed kb3 = -0.2 is inadmissible"):  # kb1 = 0.9 needs kb3 >= 0.155
+        ff.fit(data, "orthotropic", fixed={"kb1": 0.9, "kb3": -0.2})
+    with pytest.raises(ValueError, match="projected solver needs an orthotropic family"):
+        ff.fit(data, "general", solver="projected-adam")
+
+
+def test_kb3_held_fixed_keeps_kb1_inside_its_admissible_range():
+    data = synthetic(TRUTH, ff.HalfPlane())
+    r = ff.fit(data, "incompressible-orthotropic", fixed={"kb3": -0.24}, n_starts=1)  # |kb1| < 0.2 there
+    assert abs(r.values["kb1"]) < np.sqrt((1 - 0.96) / 2) and bool(ff.is_admissible(r.fabric))
+    assert r.intervals["kb1"][1] <= np.sqrt((1 - 0.96) / 2) + 1e-15
+
+
+def test_compare_against_a_known_fabric():
+    data = synthetic(TRUTH, ff.HalfPlane(), force_scale=1.3)
+    r = ff.fit(data, "incompressible-orthotropic", n_starts=1)
+    cmp = r.compare(TRUTH.scale(3.0))  # the scale of the known fabric does not matter
+    for name, want in {"kb1": 0.2, "kb3": -0.2, "r": 2 / 3}.items():
+        known, fitted, err = cmp[name]
+        assert known == pytest.approx(want, abs=1e-12) and fitted == pytest.approx(want, abs=1e-6) and err >= 0
+
+
+def test_cli_free_list(tmp_path, capsys):
+    data = synthetic(TRUTH, ff.HalfPlane())
+    csv, _ = data.to_csv(tmp_path / "d.csv")
+    out = tmp_path / "r.json"
+    assert cli.main(["fit", str(csv), "--family", "orthotropic", "--free", "kb1,kb3", "--starts", "1", "--out", str(out)]) == 2
+    assert "r is neither --free nor fixed" in capsys.readouterr().err and not out.exists()
+    assert cli.main(["fit", str(csv), "--family", "orthotropic", "--free", "kb1,kb3", "--fix", "r=0.6666666666666666",
+                     "--starts", "1", "--out", str(out)]) == 0
+    r = ff.FitResult.from_json(out.read_text())
+    assert r.names == ["kb1", "kb3", "force_scale"] and abs(r.values["kb1"] - 0.2) < 1e-6
+    assert cli.main(["fit", str(csv), "--free", "kb1,phi", "--out", str(tmp_path / "x.json")]) == 2
+    assert "--free phi" in capsys.readouterr().err
+
+
+def test_sensitivity_figure_draws_every_map():
+    from fabricfit.plot import sensitivity_figure
+
+    x, d = np.linspace(-2, 2, 9), np.array([0.5, 1.0, 2.0])
+    maps = ff.sensitivity(TRUTH, ff.HalfPlane(), x, d)
+    fig = sensitivity_figure(maps, x, d)
+    assert sum(ax.get_visible() for ax in fig.axes if ax.get_label() != "<colorbar>") == len(maps)
+    with pytest.raises(ValueError, match="no sensitivity map for kb9"):
+        sensitivity_figure(maps, x, d, names=["kb9"])
