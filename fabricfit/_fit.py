@@ -494,12 +494,25 @@ def _data_arrays(data):
     return target, weights
 
 
+def _shard_batch(*arrays):
+    """Split the leading (dataset) axis of each array across every JAX device (a 1-D mesh "batch"), so the
+    jitted batch solver runs data-parallel on several CPUs, GPUs or hosts; unchanged on one device."""
+    devices = jax.devices()
+    if len(devices) == 1 or arrays[0].shape[0] % len(devices):
+        return arrays
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    return tuple(jax.device_put(a, NamedSharding(mesh, PartitionSpec("batch", *([None] * (a.ndim - 1))))) for a in arrays)
+
+
 def _fit_batch(model, grid, targets, weights, has_err, z0, solve_kw, model_rtol, identify_tol, n_starts, t_setup):
     """Solve and analyse a batch of datasets that share ``model`` and ``grid``: (model, FitResults); the
     returned model carries the resolution a layer's optima needed (later batches start from it)."""
     B = targets.shape[0]
     t1 = time.perf_counter()
     z0b = jnp.broadcast_to(z0, (B,) + z0.shape)
+    targets, weights, z0b = _shard_batch(targets, weights, z0b)
     zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, z0b, grid, targets, weights, **solve_kw))
     if isinstance(model.scene, Layer):  # an optimum may need a finer resolution than the start did
         chis_np = np.where(np.isfinite(np.asarray(chis)), np.asarray(chis), np.inf)
@@ -597,7 +610,10 @@ def fit_many(
     The datasets must share depths, positions, scene and whether they carry uncertainties (their
     sigma_yy and sigma_err may differ). They are solved ``batch_size`` at a time by one vmapped,
     jitted solver (compiled once: the last batch is padded), with a tqdm progress bar over the
-    batches (``progress=None``: shown when stderr is a terminal). The model (scene, family,
+    batches (``progress=None``: shown when stderr is a terminal). With several JAX devices
+    (GPUs, ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` on CPU, or the processes of a
+    ``jax.distributed`` cluster) each batch is rounded up to a multiple of the device count and
+    split across them (:mod:`jax.sharding`); results equal the single-device run's. The model (scene, family,
     resolution) is built from the first dataset. Identifiability warnings are issued once, with
     the number of fits they concern. ``options`` are :func:`fit`'s keyword arguments, with its defaults.
     """
@@ -645,7 +661,10 @@ def _fit_many(datasets, family, *, fixed, nuisances, scene, solver, n_starts, rt
     solve_kw = dict(solver=solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
     t_setup = time.perf_counter() - t0
     n = len(datasets)
+    n_dev = jax.device_count()
     bs = min(batch_size, n)
+    if n > 1 and n_dev > 1:  # whole batches per device: round the batch up to a multiple of the device count
+        bs = -(-bs // n_dev) * n_dev
     from tqdm.auto import tqdm
 
     out = []
