@@ -37,6 +37,7 @@ from ._stiffness import stiffness
 
 SOLVERS = ("lm", "lbfgs", "adam", "projected-adam")
 NUISANCES = ("force_scale", "offset", "baseline")
+CPU_MAX_BATCH = 512  # fits per device in one vmapped solve on the CPU backend
 
 
 class IdentifiabilityWarning(UserWarning):
@@ -205,6 +206,7 @@ def _neutral_vector(model):
     return jnp.asarray(p, dtype=float)
 
 
+@functools.partial(jax.jit, static_argnums=1)
 def _start_vectors(model, n_starts):
     out = []
     nz = _neutral_vector(model)
@@ -451,6 +453,20 @@ def _solve_batch(model, z0, grid, target, weights, solver, rtol, atol, max_steps
 
 
 @jax.jit
+def _physical_and_signature(model, zs):
+    """Physical parameters of every (dataset, start) and the signature the starts are compared by: the
+    fabric's moments and the nuisances (parameters may differ by a symmetry of the same fabric, e.g.
+    phi + pi/2 with -kb1 in the rotated family)."""
+    nf = len(model.free)
+
+    def one(z):
+        p = model.physical(z)
+        return p, jnp.concatenate([model.fabric(p).to_array(), p[nf:]])
+
+    return jax.vmap(jax.vmap(one))(zs)
+
+
+@jax.jit
 def _derivatives(model, p, grid, target, weights):
     """Everything the analysis needs at the optimum p of each dataset (vmapped over p, target, weights):
     the residual Jacobian J = d r / d p, chi^2, the moments and M with their Jacobians, the margin."""
@@ -476,6 +492,7 @@ def _check_solver(solver, family_name, n_starts):
         raise ValueError(f"n_starts must be >= 1, got {n_starts}")
 
 
+@functools.lru_cache(maxsize=1)
 def _versions():
     from importlib.metadata import PackageNotFoundError, version
 
@@ -529,17 +546,11 @@ def _fit_batch(model, grid, targets, weights, has_err, z0, solve_kw, model_rtol,
     chis = np.asarray(chis)
     chis = np.where(np.isfinite(chis), chis, np.inf)
     best = np.argmin(chis, axis=1)
-    z_best = zs[jnp.arange(B), jnp.asarray(best)]
-    p_best = jax.vmap(model.physical)(z_best)
-    ps = np.asarray(jax.vmap(jax.vmap(model.physical))(zs))
-    nf = len(model.free)
-    # the starts agree when they reach the same fabric and nuisances (parameters may differ by a symmetry,
-    # e.g. phi + pi/2 with -kb1 in the rotated family)
-    same = jax.vmap(jax.vmap(lambda z: jnp.concatenate([model.fabric(model.physical(z)).to_array(), model.physical(z)[nf:]])))
-    sig = np.asarray(same(zs))
+    ps, sig = map(np.asarray, _physical_and_signature(model, zs))
+    p_best = jnp.asarray(ps[np.arange(B), best])
     d = jax.tree.map(np.asarray, _derivatives(model, p_best, grid, targets, weights))
     t3 = time.perf_counter()
-    versions = _versions()
+    versions = dict(_versions())
     out = []
     for b in range(B):
         pb, sb = ps[b, best[b]], sig[b, best[b]]
@@ -609,7 +620,7 @@ def fit_many(
 
     The datasets must share depths, positions, scene and whether they carry uncertainties (their
     sigma_yy and sigma_err may differ). They are solved ``batch_size`` at a time by one vmapped,
-    jitted solver (compiled once: the last batch is padded), with a tqdm progress bar over the
+    jitted solver (compiled once: the last batch is padded; at most 512 per CPU device), with a tqdm progress bar over the
     batches (``progress=None``: shown when stderr is a terminal). With several JAX devices
     (GPUs, ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` on CPU, or the processes of a
     ``jax.distributed`` cluster) each batch is rounded up to a multiple of the device count and
@@ -663,6 +674,8 @@ def _fit_many(datasets, family, *, fixed, nuisances, scene, solver, n_starts, rt
     n = len(datasets)
     n_dev = jax.device_count()
     bs = min(batch_size, n)
+    if jax.default_backend() == "cpu":  # XLA:CPU stalls on larger vmapped LM batches (measured: 512 fits 1.8 s, 1024 > 400 s)
+        bs = min(bs, CPU_MAX_BATCH * n_dev)
     if n > 1 and n_dev > 1:  # whole batches per device: round the batch up to a multiple of the device count
         bs = -(-bs // n_dev) * n_dev
     from tqdm.auto import tqdm
