@@ -11,8 +11,9 @@ Keys (ratios > 1 mean fabricfit wins; times are medians of repeated calls after 
   fit_speedup_vs_scipy            fabricfit.fit (LM) vs scipy least_squares with finite differences, same
                                   noisy data, same start, both to max |p - p*| <= 1e-6
   compile_seconds_forward, compile_seconds_fit   first-call latency
-  layer_speedup_vs_fem            spectral layer at rtol 1e-6 vs scikit-fem at its most accurate level
-                                  within the time limit (60 s full), both errors against rtol 1e-10
+  layer_speedup_vs_fem            spectral layer at rtol 1e-6 vs scikit-fem, refined level by level until one
+                                  level takes more than a third of the time limit (60 s full; the next
+                                  costs ~4x), at that last level; both errors against rtol 1e-10
   fits_per_second_batched         fit_many throughput, two-parameter half-plane fits
   growth_exponent_points/_depths  log-log slope of the forward time against points / depths
   pareto (full run only)          error and time of the spectral layer over n_k, float64 and float32,
