@@ -14,6 +14,7 @@ singular values of J with unit-norm columns: a direction whose singular value is
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import inspect
@@ -550,22 +551,23 @@ def _fit_batch(model, grid, targets, weights, has_err, z0, solve_kw, model_rtol,
     p_best = jnp.asarray(ps[np.arange(B), best])
     d = jax.tree.map(np.asarray, _derivatives(model, p_best, grid, targets, weights))
     t3 = time.perf_counter()
-    versions = dict(_versions())
+    # everything shared by the batch, and every device array, brought to the host once
+    ok, steps = np.asarray(ok), np.asarray(steps)
+    shared = dict(family=model.family.name, names=list(model.names), solver=solve_kw["solver"], starts=int(n_starts),
+                  scene=_scene_dict(model.scene), versions=dict(_versions()),
+                  seconds={"setup": t_setup, "solve (incl. compile)": (t2 - t1) / B, "analysis": (t3 - t2) / B,
+                           "total": t_setup + (t3 - t1) / B},
+                  depths=[float(v) for v in np.asarray(grid[0])], resolution={"n_k": int(model.n_k), "tail": float(model.tail)})
     out = []
     for b in range(B):
         pb, sb = ps[b, best[b]], sig[b, best[b]]
         close = np.abs(sig[b] - sb) <= 1e-4 * (1 + np.abs(sb))
         agree = bool(np.all(np.isfinite(chis[b])) and np.all(close))
         result = _analyse(model, {k: v[b] for k, v in d.items()}, has_err, pb, identify_tol)
+        converged = bool(ok[b, best[b]])
         res = FitResult(
-            family=model.family.name, names=list(model.names), solver=solve_kw["solver"],
-            status="converged" if bool(ok[b, best[b]]) else "max_steps", converged=bool(ok[b, best[b]]),
-            steps=int(np.asarray(steps)[b, best[b]]), starts=int(n_starts), starts_agree=agree,
-            scene=_scene_dict(model.scene), versions=versions,
-            seconds={"setup": t_setup, "solve (incl. compile)": (t2 - t1) / B, "analysis": (t3 - t2) / B,
-                     "total": t_setup + (t3 - t1) / B},
-            depths=[float(v) for v in np.asarray(grid[0])], resolution={"n_k": int(model.n_k), "tail": float(model.tail)},
-            **result,
+            status="converged" if converged else "max_steps", converged=converged, steps=int(steps[b, best[b]]),
+            starts_agree=agree, **copy.deepcopy(shared), **result,
         )
         if not agree:
             res.warnings.append("the starts did not agree: the best of them is reported; the problem may have several minima")
