@@ -155,3 +155,22 @@ def test_profile_interval_matches_the_covariance_inside_and_is_one_sided_at_the_
     assert np.all(np.diff(prof.chi2) > 0)  # the profile rises away from the boundary
     with pytest.raises(ValueError, match="cannot profile 'force_scale'"):
         ff.profile(sq, "force_scale")
+
+
+@pytest.mark.parametrize("z_kb3", [0.3, -np.pi / 2])  # interior, and the kb3 boundary face (square lattice)
+def test_the_solvers_forward_jacobian_matches_finite_differences(z_kb3):
+    data = noisy(TRUTH, ff.HalfPlane(), [0])[0]
+    model = _fit.build_model(data, "orthotropic", nuisances=("force_scale", "offset"))
+    grid = tuple(np.asarray(g) for g in data.grid())
+    t, w = _fit._data_arrays(data)
+    z = np.array([0.2, z_kb3, -2.0, 1.1, 0.05])  # r = sigmoid(-2) = 0.12: low friction
+    import jax
+
+    J = np.asarray(jax.jacfwd(lambda u: _fit._residual(u, model, grid, t, w))(z))
+    g = np.asarray(jax.grad(lambda u: 0.5 * (_fit._residual(u, model, grid, t, w) ** 2).sum())(z))
+    h = 1e-6
+    fd = np.stack([(np.asarray(_fit._residual(z + h * e, model, grid, t, w)) - np.asarray(_fit._residual(z - h * e, model, grid, t, w))) / (2 * h)
+                   for e in np.eye(z.size)], axis=1)
+    np.testing.assert_allclose(J, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+    r = np.asarray(_fit._residual(z, model, grid, t, w))
+    np.testing.assert_allclose(g, fd.T @ r, rtol=0, atol=1e-6 * np.abs(fd.T @ r).max())  # the reverse mode (transpose)
