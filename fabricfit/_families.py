@@ -44,6 +44,25 @@ def _kb1_bound(fixed):
     return 1.0
 
 
+def admissible_range(name: str, kb1=None, kb3=None):
+    """(lo, hi, closed) of one orthotropic-family parameter, kb0 = 1, given the values it depends on.
+
+    kb1 in (-b, b) with b = 1, or b = sqrt((1 + 4 kb3)/2) when ``kb3`` is given (held);
+    kb3 in [(2 kb1^2 - 1)/4, 1/4] when ``kb1`` is given, [-1/4, 1/4] otherwise (Toeplitz /
+    Cauchy-Schwarz: 2 rho1^2 - 1 <= rho2 <= 1); r in (0, 1); anything else (phi, nuisances) unbounded.
+    ``closed`` says whether the ends are admissible. Works elementwise on arrays of kb1 / kb3.
+    """
+    if name == "kb1":
+        b = np.sqrt(0.5 * (1.0 + 4.0 * np.asarray(kb3, dtype=float))) if kb3 is not None else 1.0
+        return -b, b, False
+    if name == "kb3":
+        lo = (2.0 * np.asarray(kb1, dtype=float) ** 2 - 1.0) / 4.0 if kb1 is not None else -0.25
+        return lo, 0.25, True
+    if name == "r":
+        return 0.0, 1.0, False
+    return -np.inf, np.inf, False
+
+
 def _orth_fabric(p):
     r = p.get("r", 2.0 / 3.0)
     f = Fabric.with_ratio(r, kb0=1.0, kb1=p["kb1"], kb3=p["kb3"]) if "r" in p else Fabric.incompressible(kb1=p["kb1"], kb3=p["kb3"])

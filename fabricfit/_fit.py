@@ -14,7 +14,6 @@ singular values of J with unit-norm columns: a direction whose singular value is
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import functools
 import inspect
@@ -182,18 +181,14 @@ def build_model(data, family_name="incompressible-orthotropic", *, fixed=None, n
 
 def _check_fixed(fam, fixed):
     """Fixed family values must lie in the admissible range (kb0 = 1): one-line error otherwise."""
-    bounds = {"kb1": (-1.0, 1.0, "open"), "r": (0.0, 1.0, "open")}
-    kb1 = float(fixed.get("kb1", 0.0))
-    bounds["kb3"] = ((2 * kb1**2 - 1) / 4 if "kb1" in fixed else -0.25, 0.25, "closed")
     for n, v in fixed.items():
         v = float(v)
         if not np.isfinite(v):
             raise ValueError(f"fixed {n} is not finite: {v}")
-        if n in bounds:
-            lo, hi, kind = bounds[n]
-            bad = not (lo < v < hi) if kind == "open" else not (lo <= v <= hi)
-            if bad:
-                raise ValueError(f"fixed {n} = {v:g} is inadmissible: it must lie in {'(' if kind == 'open' else '['}{lo:g}, {hi:g}{')' if kind == 'open' else ']'}")
+        lo, hi, closed = _families.admissible_range(n, kb1=fixed.get("kb1") if n == "kb3" else None)
+        lo, hi = float(lo), float(hi)
+        if not ((lo <= v <= hi) if closed else (lo < v < hi)):
+            raise ValueError(f"fixed {n} = {v:g} is inadmissible: it must lie in {'[' if closed else '('}{lo:g}, {hi:g}{']' if closed else ')'}")
 
 
 def _neutral_vector(model):
@@ -531,48 +526,56 @@ def _fit_batch(model, grid, targets, weights, has_err, z0, solve_kw, model_rtol,
     t1 = time.perf_counter()
     z0b = jnp.broadcast_to(z0, (B,) + z0.shape)
     targets, weights, z0b = _shard_batch(targets, weights, z0b)
-    zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, z0b, grid, targets, weights, **solve_kw))
+
+    def solved(z):
+        zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, z, grid, targets, weights, **solve_kw))
+        chis = np.asarray(chis)
+        chis = np.where(np.isfinite(chis), chis, np.inf)
+        ps, sig = map(np.asarray, _physical_and_signature(model, zs))
+        return zs, np.asarray(ok), np.asarray(steps), chis, np.argmin(chis, axis=1), ps, sig
+
+    zs, ok, steps, chis, best, ps, sig = solved(z0b)
+    rows = np.arange(B)
     if isinstance(model.scene, Layer):  # an optimum may need a finer resolution than the start did
-        chis_np = np.where(np.isfinite(np.asarray(chis)), np.asarray(chis), np.inf)
         need, tail = model.n_k, model.tail
-        for b in range(B):
-            zb = zs[b, int(np.argmin(chis_np[b]))]
-            n_b, t_b = spectral_resolution(model.fabric(model.physical(zb)), model.scene, np.asarray(grid[1]), np.asarray(grid[0]), model_rtol)
+        x_np, d_np = np.asarray(grid[1]), np.asarray(grid[0])
+        for moments in sig[rows, best, : len(FIELDS)]:  # the signature starts with the fabric's moments
+            n_b, t_b = spectral_resolution(Fabric.from_array(moments), model.scene, x_np, d_np, model_rtol)
             if n_b > need:
                 need, tail = n_b, t_b
         if need > model.n_k:
             model = dataclasses.replace(model, n_k=need, tail=tail)
-            zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, zs, grid, targets, weights, **solve_kw))
+            zs, ok, steps, chis, best, ps, sig = solved(zs)
     t2 = time.perf_counter()
-    chis = np.asarray(chis)
-    chis = np.where(np.isfinite(chis), chis, np.inf)
-    best = np.argmin(chis, axis=1)
-    ps, sig = map(np.asarray, _physical_and_signature(model, zs))
-    p_best = jnp.asarray(ps[np.arange(B), best])
-    d = jax.tree.map(np.asarray, _derivatives(model, p_best, grid, targets, weights))
+    p_best = ps[rows, best]
+    d = jax.tree.map(np.asarray, _derivatives(model, jnp.asarray(p_best), grid, targets, weights))
+    results = _analyse(model, d, has_err, p_best, identify_tol)
     t3 = time.perf_counter()
-    # everything shared by the batch, and every device array, brought to the host once
-    ok, steps = np.asarray(ok), np.asarray(steps)
+    # everything shared by the batch, brought to the host once
     shared = dict(family=model.family.name, names=list(model.names), solver=solve_kw["solver"], starts=int(n_starts),
                   scene=_scene_dict(model.scene), versions=dict(_versions()),
                   seconds={"setup": t_setup, "solve (incl. compile)": (t2 - t1) / B, "analysis": (t3 - t2) / B,
                            "total": t_setup + (t3 - t1) / B},
                   depths=[float(v) for v in np.asarray(grid[0])], resolution={"n_k": int(model.n_k), "tail": float(model.tail)})
+    sig_best = sig[rows, best]
+    close = np.abs(sig - sig_best[:, None, :]) <= 1e-4 * (1 + np.abs(sig_best[:, None, :]))
+    agree = np.all(np.isfinite(chis), axis=1) & np.all(close, axis=(1, 2))
+    converged, steps = ok[rows, best], steps[rows, best]
     out = []
-    for b in range(B):
-        pb, sb = ps[b, best[b]], sig[b, best[b]]
-        close = np.abs(sig[b] - sb) <= 1e-4 * (1 + np.abs(sb))
-        agree = bool(np.all(np.isfinite(chis[b])) and np.all(close))
-        result = _analyse(model, {k: v[b] for k, v in d.items()}, has_err, pb, identify_tol)
-        converged = bool(ok[b, best[b]])
+    for b, result in enumerate(results):
         res = FitResult(
-            status="converged" if converged else "max_steps", converged=converged, steps=int(steps[b, best[b]]),
-            starts_agree=agree, **copy.deepcopy(shared), **result,
+            status="converged" if converged[b] else "max_steps", converged=bool(converged[b]), steps=int(steps[b]),
+            starts_agree=bool(agree[b]), **_copy_shared(shared), **result,
         )
-        if not agree:
+        if not agree[b]:
             res.warnings.append("the starts did not agree: the best of them is reported; the problem may have several minima")
         out.append(res)
     return model, out
+
+
+def _copy_shared(shared):
+    """A fresh copy of the batch-wide fields for one FitResult (two levels of plain dicts and lists)."""
+    return {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in shared.items()}
 
 
 def fit(
@@ -696,76 +699,90 @@ def _fit_many(datasets, family, *, fixed, nuisances, scene, solver, n_starts, rt
     return out
 
 
-def _analyse(model, d, has_err, p, identify_tol):
-    """Covariance, correlations, delta-method moments and M, identifiability, boundary (numpy, one dataset)."""
-    J, chi2 = d["J"], float(d["chi2"])
-    n, k = J.shape
-    dof = n - k
-    red = chi2 / dof if dof > 0 else float("nan")
-    norms = np.linalg.norm(J, axis=0)
-    norms = np.where(norms > 0, norms, 1.0)
-    Jn = J / norms
-    _, sv, vt = np.linalg.svd(Jn, full_matrices=False)
-    rel = sv / sv[0] if sv.size and sv[0] > 0 else sv
-    undetermined = []
-    names = model.names
+def _undetermined(names, rel, vt, norms, identify_tol):
+    """The directions of parameter space whose relative singular value is below ``identify_tol``, in words."""
+    out = []
     for s, v in zip(rel, vt):
         if s < identify_tol:
             kind = "not determined" if s < 1e-8 else "poorly determined"
             comb = v / norms
             comb = comb / np.max(np.abs(comb))
             terms = " ".join(f"{c:+.3g}·{names[i]}" for i, c in enumerate(comb) if abs(c) > 0.05)
-            undetermined.append(
+            out.append(
                 f"these data fix only combinations of {', '.join(names[i] for i, c in enumerate(comb) if abs(c) > 0.05)}: "
                 f"the direction {terms} is {kind} (relative singular value {s:.1e}); "
                 "fix one of these parameters, add layer (finite-depth) data, or load at another force angle"
             )
-    cov = np.linalg.pinv(J.T @ J, rcond=1e-15, hermitian=True)
+    return out
+
+
+def _analyse(model, d, has_err, P, identify_tol):
+    """Covariance, correlations, delta-method moments and M, identifiability, boundary, for a batch:
+    ``d`` holds :func:`_derivatives` with a leading dataset axis, ``P`` (batch, k) the optima. The linear
+    algebra runs once on the stacked arrays (numpy); one dict of FitResult fields per dataset."""
+    J, chi2 = d["J"], np.asarray(d["chi2"], dtype=float)
+    B, n, k = J.shape
+    dof = n - k
+    red = chi2 / dof if dof > 0 else np.full(B, np.nan)
+    norms = np.linalg.norm(J, axis=1)
+    norms = np.where(norms > 0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(J / norms[:, None, :], full_matrices=False)
+    top = sv[:, :1]
+    rel = np.divide(sv, top, out=sv.copy(), where=top > 0)
+    cov = np.linalg.pinv(np.swapaxes(J, 1, 2) @ J, rcond=1e-15, hermitian=True)
     if not has_err:
-        cov = cov * red
-    err = np.sqrt(np.clip(np.diag(cov), 0, None))
+        cov = cov * red[:, None, None]
+    err = np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(err, err)
+        corr = np.nan_to_num(cov / (err[:, :, None] * err[:, None, :]))
     G, GM = d["G"], d["GM"]
-    cov_k = G @ cov @ G.T
-    M_err = np.sqrt(np.clip(np.diag(GM @ cov @ GM.T), 0, None))
-    margin = float(d["margin"])
-    values = {nm: float(v) for nm, v in zip(names, np.asarray(p))}
-    intervals, one_sided = {}, []
-    for nm, e in zip(names, err):
-        lo, hi = _admissible_range(nm, values, model)
-        v = values[nm]
-        intervals[nm] = [max(v - e, lo), min(v + e, hi)]
-        if v - e < lo or v + e > hi:
+    cov_k = G @ cov @ np.swapaxes(G, 1, 2)
+    moment_err = np.sqrt(np.clip(np.diagonal(cov_k, axis1=1, axis2=2), 0, None))
+    M_err = np.sqrt(np.clip(np.diagonal(GM @ cov @ np.swapaxes(GM, 1, 2), axis1=1, axis2=2), 0, None))
+    margin = np.asarray(d["margin"], dtype=float)
+    names = model.names
+    columns = {nm: P[:, i] for i, nm in enumerate(names)}
+    lo_hi = [_admissible_range(nm, columns, model) for nm in names]
+    lo = np.stack([np.broadcast_to(np.asarray(a, dtype=float), (B,)) for a, _ in lo_hi], axis=1)
+    hi = np.stack([np.broadcast_to(np.asarray(b, dtype=float), (B,)) for _, b in lo_hi], axis=1)
+    below, above = P - err < lo, P + err > hi
+    iv_lo, iv_hi = np.maximum(P - err, lo), np.minimum(P + err, hi)
+    poor = np.any(rel < identify_tol, axis=1)
+    (P_l, err_l, cov_l, corr_l, mom_l, merr_l, covk_l, M_l, Merr_l, chi2_l, red_l, rel_l, margin_l, lo_l, hi_l, ivlo_l,
+     ivhi_l) = (a.tolist() for a in (P, err, cov, corr, d["moments"], moment_err, cov_k, d["M"].reshape(B, 3, 3),
+                                     M_err.reshape(B, 3, 3), chi2, red, rel, margin, lo, hi, iv_lo, iv_hi))
+    out = []
+    for b in range(B):
+        values = dict(zip(names, P_l[b]))
+        one_sided = []
+        for i in np.flatnonzero(below[b] | above[b]):
+            nm, v, e = names[i], P_l[b][i], err_l[b][i]
             one_sided.append(f"{nm}: the 1-sigma interval {v:.4g} +/- {e:.2g} reaches the admissible boundary "
-                             f"({lo if v - e < lo else hi:.4g}); the interval is cut there (one-sided); "
+                             f"({lo_l[b][i] if below[b, i] else hi_l[b][i]:.4g}); the interval is cut there (one-sided); "
                              f"fabricfit.profile(data, {nm!r}, ...) gives its profile-likelihood interval")
-    return dict(
-        values=values, errors={nm: float(e) for nm, e in zip(names, err)},
-        covariance=cov.tolist(), correlation=np.nan_to_num(corr).tolist(),
-        moments={f: float(v) for f, v in zip(FIELDS, d["moments"])},
-        moment_errors={f: float(np.sqrt(max(cov_k[i, i], 0.0))) for i, f in enumerate(FIELDS)},
-        moment_covariance=cov_k.tolist(),
-        stiffness=d["M"].reshape(3, 3).tolist(), stiffness_errors=M_err.reshape(3, 3).tolist(),
-        chi2=chi2, dof=int(dof), reduced_chi2=float(red),
-        singular_values=rel.tolist(), undetermined=undetermined,
-        at_boundary=margin < 1e-6, admissibility_margin=margin,
-        intervals=intervals, warnings=one_sided,
-    )
+        out.append(dict(
+            values=values, errors=dict(zip(names, err_l[b])),
+            covariance=cov_l[b], correlation=corr_l[b],
+            moments=dict(zip(FIELDS, mom_l[b])), moment_errors=dict(zip(FIELDS, merr_l[b])),
+            moment_covariance=covk_l[b],
+            stiffness=M_l[b], stiffness_errors=Merr_l[b],
+            chi2=chi2_l[b], dof=int(dof), reduced_chi2=red_l[b],
+            singular_values=rel_l[b], undetermined=_undetermined(names, rel[b], vt[b], norms[b], identify_tol) if poor[b] else [],
+            at_boundary=margin_l[b] < 1e-6, admissibility_margin=margin_l[b],
+            intervals={nm: [ivlo_l[b][i], ivhi_l[b][i]] for i, nm in enumerate(names)}, warnings=one_sided,
+        ))
+    return out
 
 
 def _admissible_range(name, values, model):
-    """(lo, hi) of one family parameter given the others (kb0 = 1); unbounded for nuisances."""
-    vals = {**{k: float(v) for k, v in model.fixed.items()}, **values}
-    if model.family.name != "general":
-        if name == "kb1":
-            b = float(_kb1_bound(model.fixed))
-            return -b, b
-        if name == "kb3":
-            return (2 * vals["kb1"] ** 2 - 1) / 4, 0.25
-        if name == "r":
-            return 0.0, 1.0
-    return -np.inf, np.inf
+    """(lo, hi) of one free parameter of ``model`` given the others' ``values`` (scalars or arrays over a
+    batch): kb1's range depends on kb3 only when kb3 is held; unbounded for nuisances and the general family."""
+    if model.family.name == "general":
+        return -np.inf, np.inf
+    vals = {**{k: np.asarray(v, dtype=float) for k, v in model.fixed.items()}, **values}
+    lo, hi, _ = _families.admissible_range(name, kb1=vals.get("kb1") if name == "kb3" else None,
+                                           kb3=model.fixed.get("kb3") if name == "kb1" else None)
+    return lo, hi
 
 
 @dataclasses.dataclass
@@ -836,10 +853,10 @@ def profile(data, name: str, values=None, family: str = "incompressible-orthotro
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)
         best = fit(data, family, fixed=fixed, nuisances=nuisances, scene=scene, **opts)
-    model = build_model(data, family, fixed=fixed, nuisances=nuisances, scene=scene)
-    lo, hi = _admissible_range(name, best.values, model)
-    if name == "kb3":  # over every kb1 the profile may visit
-        lo = -0.25 if "kb1" not in fixed else lo
+    # the range over every value the other parameters may take (kb3: every kb1 the profile may visit)
+    lo, hi, _ = _families.admissible_range(name, kb1=fixed.get("kb1") if name == "kb3" else None,
+                                           kb3=fixed.get("kb3") if name == "kb1" else None)
+    lo, hi = float(lo), float(hi)
     if name == "kb1" and "kb3" not in fixed:
         lo, hi = -1.0 + 1e-6, 1.0 - 1e-6  # |kb1| -> 1 is a columnar, unstable packing
     v0, e0 = best.values[name], best.errors[name]
