@@ -61,6 +61,17 @@ def radial_coefficients(S, force, angle, n_theta: int = DEFAULT_N_THETA):
     return a, b
 
 
+def radial_nodes_needed(fabric: Fabric, rtol: float = 1e-12) -> int:
+    """Trapezoid nodes the radial route needs for ``rtol``: its pi-periodic integrands 1/s(t) are analytic
+    in the strip |Im t| < d, d = min_j Im arctan p_j (s vanishes where tan t = p_j, the roots of
+    H(p, 1) = 0), so the rule's error falls as e^{-2 n d}: n >= (ln(1/rtol) + 2) / (2 d). Low friction
+    (r -> 0) brings the roots to the real axis (rays) and d -> 0. Concrete inputs (numpy roots)."""
+    S = np.asarray(compliance(fabric), dtype=float)
+    p = np.roots([S[0, 0], 2 * S[0, 2], 2 * S[0, 1] + S[2, 2], 2 * S[1, 2], S[1, 1]])
+    d = float(np.min(np.abs(np.imag(np.arctan(p.astype(complex))))))
+    return int(np.ceil((np.log(1.0 / rtol) + 2.0) / (2.0 * max(d, 1e-300)))) if d > 0 else 2**31 - 1
+
+
 def _quartic_form(S, x, y):
     """H(x, y) = S11 x^4 + 2 S13 x^3 y + (2 S12 + S33) x^2 y^2 + 2 S23 x y^3 + S22 y^4 = r^4 s(t)."""
     return (S[0, 0] * x**4 + 2 * S[0, 2] * x**3 * y + (2 * S[0, 1] + S[2, 2]) * x**2 * y**2

@@ -130,6 +130,20 @@ def _resolve_spectral(fabric, scene, x, depth, n_k, tail, rtol):
     return n_k, tail
 
 
+def _check_radial(fabric, n_theta):
+    """Warn (eager calls only) when the radial route's n_theta is below what 1e-12 needs (low friction)."""
+    if not is_concrete(fabric) or np.ndim(fabric.k0) != 0:
+        return
+    need = _halfplane.radial_nodes_needed(fabric, 1e-12)
+    if n_theta < need:
+        warnings.warn(
+            f"radial route under-resolved (rays: the fabric is near the low-friction limit): n_theta={n_theta} < {need} "
+            f"needed for 1e-12 (pass n_theta={need}, or use method='closed')",
+            ResolutionWarning,
+            stacklevel=3,
+        )
+
+
 @functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "tail", "n_window"))
 def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window):
     widths = _widths(scene)
@@ -198,7 +212,8 @@ def stress(
         the default), ``"radial"`` (the root-free simple radial distribution; point load and
         sensor only) or ``"spectral"`` (Fourier modes). A layer always adds the spectrally
         integrated field reflected by its base to the closed-form half-plane.
-      n_theta: trapezoid nodes of the radial route's force-balance integrals.
+      n_theta: trapezoid nodes of the radial route's force-balance integrals; an eager call warns
+        (``ResolutionWarning``) below what 1e-12 needs (:func:`fabricfit._halfplane.radial_nodes_needed`).
       n_k, tail: Gauss-Legendre nodes and truncation (in decay lengths of the slowest mode) of
         spectral quadratures; an eager call warns (``ResolutionWarning``) when n_k is below what
         the error model needs.
@@ -220,6 +235,8 @@ def stress(
         h = float(np.min(np.asarray(scene.thickness)))
         if np.any(np.asarray(depth) > h * (1 + 1e-12)):
             raise ValueError(f"depth must lie in [0, thickness={h:g}], got {float(np.max(depth)):g}")
+    if method == "radial":
+        _check_radial(fabric, int(n_theta))
     if isinstance(scene, Layer) or method == "spectral":
         n_k, tail = _resolve_spectral(fabric, scene, x, depth, int(n_k), float(tail), rtol)
     dt = _dtype(fabric)
@@ -255,6 +272,7 @@ def halfplane_polar(fabric: Fabric, theta, force=1.0, angle=0.0, *, n_theta: int
     _check_fabric_eager(fabric)
     _check_scene(HalfPlane(force, angle))
     _check_array("theta", theta)
+    _check_radial(fabric, int(n_theta))
     dt = _dtype(fabric)
     return _halfplane_polar(fabric, jnp.asarray(theta, dtype=dt), jnp.asarray(force, dtype=dt), jnp.asarray(angle, dtype=dt), int(n_theta))
 

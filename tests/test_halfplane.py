@@ -235,3 +235,27 @@ def test_spectral_error_model(ratio):
         with pytest.warns(ff.ResolutionWarning, match=f"n_k={need // 2} < {need}"):
             coarse = np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, 1.0, method="spectral", n_k=need // 2))
         assert np.max(np.abs(coarse - ref)) / ref.max() > 1e-9  # the warning is not a false alarm
+
+
+@pytest.mark.parametrize("r", [0.1, 1e-2, 1e-3, 1e-4])
+def test_radial_route_error_model_towards_the_rays(r):
+    """The radial route's trapezoid error falls as e^{-2 n d}, d = min Im arctan p: at the n_theta that
+    radial_nodes_needed gives for 1e-12 it matches the closed route to 1e-11, at half of it not, and an
+    eager call below it warns (at r = 1e-4 the default 256 nodes err by 5 %)."""
+    import warnings
+
+    from fabricfit import _halfplane
+
+    f = ff.Fabric.with_ratio(r, kb1=0.0, kb3=-0.25)
+    x, d = np.linspace(-3, 3, 121), np.array([1.0, 2.0])
+    ref = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, d))
+    need = _halfplane.radial_nodes_needed(f, 1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, d, method="radial", n_theta=need))
+    assert np.max(np.abs(s - ref)) <= 1e-11 * np.max(np.abs(ref))
+    with pytest.warns(ff.ResolutionWarning, match=f"n_theta={need}"):
+        coarse = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, d, method="radial", n_theta=need // 4))
+    assert np.max(np.abs(coarse - ref)) > 1e-11 * np.max(np.abs(ref))
+    with pytest.warns(ff.ResolutionWarning, match="radial route under-resolved"):
+        ff.halfplane_polar(f, np.linspace(-1, 1, 5), n_theta=need // 4)
