@@ -7,8 +7,16 @@ import contextlib
 import sys
 
 
+def _headless() -> None:
+    """The command line only writes figure files: the non-interactive backend (plot leaves the choice to notebooks)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+
 def _figure1(args) -> int:
     from ._io import atomic_path
+    _headless()
     from .plot import figure1
 
     fmt = args.out.rsplit(".", 1)[-1].lower() if "." in args.out else ""
@@ -109,6 +117,7 @@ def _fit(args) -> int:
             print(f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, {(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)")
     fig = None
     if args.plot:
+        _headless()
         from .plot import fit_figure
 
         fig = fit_figure(data, result)  # the model at the fit's own resolution (FitResult.predict)

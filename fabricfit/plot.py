@@ -23,9 +23,6 @@ _WIDTHS = [2.4, 2.4, 2.4, 1.8, 0.9]
 def figure1(n_theta: int = 721):
     """The paper's Fig. 1 in the infinite plane: (a) r sigma_rr(theta) for the five fabrics,
     (b) r omega(theta) for kb1 = 1/5, kb3 = -1/5. Returns the matplotlib Figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     theta = np.linspace(-np.pi / 2, np.pi / 2, n_theta)
@@ -58,9 +55,6 @@ def fit_figure(data, result, model_curve=None):
     panel shows (kb1/kb0, 4 kb3/kb0) with its boundary 2 rho1^2 - 1 <= rho2 <= 1, the Fig. 1
     fabrics, the fit and its 1 and 2 sigma ellipses (delta-method covariance of kb1, kb3).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     depths = np.asarray(data.depths)
@@ -122,9 +116,6 @@ def sensitivity_figure(maps, x, depth, names=None):
     """Maps of d sigma_yy / d(parameter) over (x, depth), one panel per parameter, from
     :func:`fabricfit.sensitivity` (``maps``: name -> array of shape depth x x). A diverging colour
     scale symmetric about 0 per panel; ``names`` picks and orders the panels (default: all)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(maps) if names is None else list(names)
