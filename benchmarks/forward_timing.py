@@ -10,16 +10,7 @@ import jax
 import numpy as np
 
 import fabricfit as ff
-
-
-def median_time(fun, *args, n=200):
-    fun(*args).block_until_ready()
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fun(*args).block_until_ready()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+from _timing import median_time
 
 
 def main():
@@ -36,9 +27,9 @@ def main():
         t0 = time.perf_counter()
         fun(f.to_array()).block_until_ready()
         first = time.perf_counter() - t0
-        t = median_time(fun, f.to_array())
+        t = median_time(lambda: fun(f.to_array()).block_until_ready(), 200)
         g = jax.jit(jax.grad(lambda m, scene=scene, opts=opts: ff.sigma_yy(ff.Fabric.from_array(m), scene, x, d, **opts).sum()))
-        tg = median_time(g, f.to_array())
+        tg = median_time(lambda: g(f.to_array()).block_until_ready(), 200)
         print(f"{name:20s} forward {t * 1e6:9.1f} us   gradient (8 moments) {tg * 1e6:9.1f} us   first call (compile) {first:5.1f} s")
 
 if __name__ == "__main__":

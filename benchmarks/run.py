@@ -35,20 +35,11 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 import fabricfit as ff  # noqa: E402
+from _timing import median_time  # noqa: E402
 from baselines import incompressible, numpy_sigma_yy, scipy_fit  # noqa: E402
 from fabricfit import dataset  # noqa: E402
 
 TRUTH = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
-
-
-def median_time(fun, n):
-    fun()
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fun()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def machine():
@@ -86,7 +77,7 @@ def forward(out, n_rep, n_batch):
                forward_batch_size=n_batch, forward_batch_speedup_vs_numpy=t_nb / t_vb, grad_over_forward=t_grad / t_jax)
 
 
-def fitting(out, n_rep, n_many):
+def fitting(out, n_rep, n_many, batch_sizes, tolerances):
     x, d = np.linspace(-6, 6, 41), np.array([1.0, 2.0, 3.0, 4.0])
     s = 1.2 * np.asarray(ff.sigma_yy(TRUTH, ff.HalfPlane(), x, d))
     err = 0.03 * np.abs(s) + 1e-3
@@ -106,14 +97,32 @@ def fitting(out, n_rep, n_many):
     t_sp = median_time(lambda: scipy_fit(x, d, y, err, p0), n_rep)
     out.update(fit_seconds=t_ff, scipy_fit_seconds=t_sp, fit_max_error=dev_ff, scipy_fit_max_error=dev_sp,
                scipy_fit_evaluations=int(nfev), fit_steps=r.steps, fit_speedup_vs_scipy=t_sp / t_ff)
-    # throughput: two-parameter fits (no nuisance), fit_many, compiled
+    # throughput: two-parameter fits (no nuisance), fit_many, compiled, over batch sizes (default: 64)
     many = [dataset.Profiles.from_arrays(d, x, s / 1.2 + err * np.random.default_rng(i).normal(size=s.shape), err, scene=ff.HalfPlane())
             for i in range(n_many)]
-    bs = min(n_many, 512)
-    ff.fit_many(many[:bs], nuisances=(), batch_size=bs, progress=False)
-    t = time.perf_counter()
-    ff.fit_many(many, nuisances=(), batch_size=bs, progress=False)
-    out.update(fits_batched=n_many, fits_per_second_batched=n_many / (time.perf_counter() - t))
+    by_batch = {}
+    for bs in batch_sizes:
+        ff.fit_many(many[:bs], nuisances=(), batch_size=bs, progress=False)
+        t = time.perf_counter()
+        ff.fit_many(many, nuisances=(), batch_size=bs, progress=False)
+        by_batch[str(bs)] = n_many / (time.perf_counter() - t)
+    out.update(fits_batched=n_many, fits_per_second_by_batch_size=by_batch, fits_per_second_batched=by_batch["64"])
+    # the fit tolerance trade: parameter error (in units of the statistical error) against fits per second
+    ref = ff.fit_many(many, nuisances=(), rtol=1e-14, atol=1e-14, progress=False)
+    p_ref = np.array([[r.values[n] for n in ("kb1", "kb3")] for r in ref])
+    sd = np.array([[r.errors[n] for n in ("kb1", "kb3")] for r in ref])
+    rows = []
+    for rtol in tolerances:
+        kw = dict(nuisances=(), rtol=rtol, atol=rtol / 100, progress=False)
+        ff.fit_many(many[:64], **kw)
+        t = time.perf_counter()
+        res = ff.fit_many(many, **kw)
+        dt = time.perf_counter() - t
+        p = np.array([[r.values[n] for n in ("kb1", "kb3")] for r in res])
+        steps = np.array([r.steps for r in res])
+        rows.append({"rtol": rtol, "fits_per_second": n_many / dt, "max_error_over_sigma": float(np.max(np.abs(p - p_ref) / sd)),
+                     "mean_steps": float(steps.mean()), "max_steps": int(steps.max())})
+    out["fit_tolerance"] = rows
 
 
 def layer(out, fem_limit, levels):
@@ -173,8 +182,15 @@ def pareto(out, path):
             f = jax.jit(lambda a, xs=xs, ds=ds, n_k=n_k: ff.sigma_yy(ff.Fabric.from_array(a), scene, xs, ds, n_k=n_k, tail=tail))
             e = float(np.linalg.norm(np.asarray(f(m), dtype=float) - ref) / np.linalg.norm(ref))
             rows.append({"dtype": np.dtype(dtype).name, "n_k": n_k, "seconds": median_time(lambda: f(m).block_until_ready(), 10), "error": e})
-    chosen = ff.spectral_resolution(TRUTH, scene, x, d, 1e-6)[0]
-    out.update(pareto=rows, pareto_default_n_k_at_rtol_1e6=int(chosen))
+    chosen, tail6 = ff.spectral_resolution(TRUTH, scene, x, d, 1e-6)
+    tails = []  # the other resolution knob: the tail of the wavenumber grid, at the n_k rtol=1e-6 picks
+    for factor in (0.25, 0.5, 1.0, 2.0, 4.0):
+        f = jax.jit(lambda a, t=factor * tail6: ff.sigma_yy(ff.Fabric.from_array(a), scene, x, d, n_k=chosen, tail=t))
+        m = TRUTH.to_array()
+        e = float(np.linalg.norm(np.asarray(f(m)) - ref) / np.linalg.norm(ref))
+        tails.append({"tail": factor * tail6, "tail_over_chosen": factor, "n_k": int(chosen), "error": e,
+                      "seconds": median_time(lambda: f(m).block_until_ready(), 10)})
+    out.update(pareto=rows, pareto_tail=tails, pareto_default_n_k_at_rtol_1e6=int(chosen))
     if path:
         import matplotlib
 
@@ -203,13 +219,15 @@ def main(argv=None):
     ap.add_argument("--pareto", default="docs/pareto.png", help="figure of the full run's speed-accuracy trade")
     args = ap.parse_args(argv)
     mode = "smoke" if args.smoke else "quick" if args.quick else "full"
-    sizes = {"smoke": dict(n_rep=3, n_batch=20, n_many=40, fem_limit=5, levels=[0], growth=[64, 128, 256, 512]),
-             "quick": dict(n_rep=50, n_batch=1000, n_many=2000, fem_limit=20, levels=[0, 1, 2], growth=[256, 1024, 4096, 16384]),
+    sizes = {"smoke": dict(n_rep=3, n_batch=20, n_many=40, fem_limit=5, levels=[0], growth=[64, 128, 256, 512], batch_sizes=[16, 64], tolerances=[1e-6]),
+             "quick": dict(n_rep=50, n_batch=1000, n_many=2000, fem_limit=20, levels=[0, 1, 2], growth=[256, 1024, 4096, 16384],
+                           batch_sizes=[16, 64, 512], tolerances=[1e-4, 1e-6, 1e-8, 1e-10]),
              "full": dict(n_rep=200, n_batch=1000, n_many=20000, fem_limit=60, levels=[0, 1, 2, 3, 4],
-                      growth=[256, 1024, 4096, 16384, 65536])}[mode]
+                      growth=[256, 1024, 4096, 16384, 65536], batch_sizes=[8, 16, 32, 64, 128, 256, 512],
+                      tolerances=[1e-4, 1e-6, 1e-8, 1e-10])}[mode]
     out = {"mode": mode, "machine": machine()}
     sections = [("forward", lambda: forward(out, sizes["n_rep"], sizes["n_batch"])),
-                ("fitting", lambda: fitting(out, max(3, sizes["n_rep"] // 10), sizes["n_many"])),
+                ("fitting", lambda: fitting(out, max(3, sizes["n_rep"] // 10), sizes["n_many"], sizes["batch_sizes"], sizes["tolerances"])),
                 ("layer vs FEM", lambda: layer(out, sizes["fem_limit"], sizes["levels"])),
                 ("cost growth", lambda: growth(out, sizes["growth"]))]
     if mode == "full":
@@ -220,7 +238,7 @@ def main(argv=None):
         print(f"[{name}: {time.perf_counter() - t:.1f} s]", file=sys.stderr, flush=True)
     width = max(len(k) for k in out)
     for k, v in out.items():
-        if k != "pareto":
+        if k not in ("pareto", "fit_tolerance", "pareto_tail"):
             print(f"{k:{width}s}  {v:.4g}" if isinstance(v, float) else f"{k:{width}s}  {v}")
     if args.json:
         from fabricfit._io import atomic_path
