@@ -14,12 +14,14 @@ singular values of J with unit-norm columns: a direction whose singular value is
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import inspect
 import json
 import re
 import time
+import types
 import warnings
 from typing import Any
 
@@ -300,8 +302,12 @@ class FitResult:
         ]
         for n in self.names:
             lo, hi = self.intervals[n]
-            lines.append(f"    {n:14s} = {self.values[n]: .8g} +/- {self.errors[n]:.3g}   (1-sigma interval [{lo:.6g}, {hi:.6g}])")
-        lines.append("[[Moments]] (delta method)")
+            if np.isfinite(self.errors[n]):
+                lines.append(f"    {n:14s} = {self.values[n]: .8g} +/- {self.errors[n]:.3g}   (1-sigma interval [{lo:.6g}, {hi:.6g}])")
+            else:
+                lines.append(f"    {n:14s} = {self.values[n]: .8g} +/- inf   (not determined, see below: fabricfit.profile(data, {n!r}, ...) "
+                             "gives the values the data allow)")
+        lines.append("[[Moments]] (delta method; inf: changes along a direction the data do not determine)")
         for n in FIELDS:
             lines.append(f"    {n:14s} = {self.moments[n]: .8g} +/- {self.moment_errors[n]:.3g}")
         lines.append("[[Correlations]] (|C| > 0.1)")
@@ -683,11 +689,14 @@ def _fit_many(datasets, family, *, fixed, nuisances, scene, solver, n_starts, rt
         bs = min(bs, CPU_MAX_BATCH * n_dev)
     if n > 1 and n_dev > 1:  # whole batches per device: round the batch up to a multiple of the device count
         bs = -(-bs // n_dev) * n_dev
-    from tqdm.auto import tqdm
+    if progress is False:  # fit(): no bar, and no tqdm import (tqdm.auto warns in kernels without ipywidgets)
+        bar = contextlib.nullcontext(types.SimpleNamespace(update=lambda k: None))
+    else:
+        from tqdm.auto import tqdm
 
+        bar = tqdm(total=n, desc=f"fabricfit fit_many ({family})", unit="fit", disable=None if progress is None else False, leave=False)
     out = []
-    with tqdm(total=n, desc=f"fabricfit fit_many ({family})", unit="fit", disable=True if progress is False else (None if progress is None else False),
-              leave=False) as bar:
+    with bar as bar:
         for start in range(0, n, bs):
             stop = min(start + bs, n)
             t = np.concatenate([targets[start:stop], np.repeat(targets[stop - 1:stop], bs - (stop - start), axis=0)])
@@ -699,19 +708,28 @@ def _fit_many(datasets, family, *, fixed, nuisances, scene, solver, n_starts, rt
     return out
 
 
-def _undetermined(names, rel, vt, norms, identify_tol):
-    """The directions of parameter space whose relative singular value is below ``identify_tol``, in words."""
+def _undetermined(names, rel, vt, norms, identify_tol, scene):
+    """The directions of parameter space whose relative singular value is below ``identify_tol``, in words,
+    with what would determine them (notebook 03: a half-plane's sigma_yy depends on M only through the
+    directional compliance, whatever the force angle; a no-slip base separates kb3 from r, a frictionless
+    one does not)."""
+    if isinstance(scene, Layer) and scene.base == "no-slip":
+        advice = "fix one of these parameters, or add depths nearer the base (where the base's reflection separates them)"
+    elif isinstance(scene, Layer):
+        advice = "fix one of these parameters, or add data over a no-slip base (a frictionless base does not separate them)"
+    else:
+        advice = ("fix one of these parameters, or add finite-depth data over a no-slip base (half-plane profiles do not "
+                  "separate them at any force angle)")
     out = []
     for s, v in zip(rel, vt):
         if s < identify_tol:
             kind = "not determined" if s < 1e-8 else "poorly determined"
             comb = v / norms
             comb = comb / np.max(np.abs(comb))
-            terms = " ".join(f"{c:+.3g}·{names[i]}" for i, c in enumerate(comb) if abs(c) > 0.05)
+            terms = " ".join(f"{c:+.3g}·{names[i]}" for i, c in enumerate(comb) if abs(c) > 0.01)
             out.append(
-                f"these data fix only combinations of {', '.join(names[i] for i, c in enumerate(comb) if abs(c) > 0.05)}: "
-                f"the direction {terms} is {kind} (relative singular value {s:.1e}); "
-                "fix one of these parameters, add layer (finite-depth) data, or load at another force angle"
+                f"these data fix only combinations of {', '.join(names[i] for i, c in enumerate(comb) if abs(c) > 0.01)}: "
+                f"the direction {terms} is {kind} (relative singular value {s:.1e}); {advice}"
             )
     return out
 
@@ -739,14 +757,25 @@ def _analyse(model, d, has_err, P, identify_tol):
     cov_k = G @ cov @ np.swapaxes(G, 1, 2)
     moment_err = np.sqrt(np.clip(np.diagonal(cov_k, axis1=1, axis2=2), 0, None))
     M_err = np.sqrt(np.clip(np.diagonal(GM @ cov @ np.swapaxes(GM, 1, 2), axis1=1, axis2=2), 0, None))
+    # a quantity that changes along a direction the data do not determine at all (relative singular
+    # value < 1e-8) has no finite error: the pseudo-inverse would silently drop that direction
+    moment_err, M_err = moment_err.copy(), M_err.copy()
+    for b in np.flatnonzero(np.any(rel < 1e-8, axis=1)):
+        for v in vt[b][rel[b] < 1e-8]:
+            comb = v / norms[b]
+            comb = comb / np.max(np.abs(comb))
+            err[b, np.abs(comb) > 1e-6] = np.inf
+            for out_err, D in ((moment_err, G[b]), (M_err, GM[b])):
+                out_err[b, np.abs(D @ comb) > 1e-6] = np.inf
     margin = np.asarray(d["margin"], dtype=float)
     names = model.names
     columns = {nm: P[:, i] for i, nm in enumerate(names)}
     lo_hi = [_admissible_range(nm, columns, model) for nm in names]
     lo = np.stack([np.broadcast_to(np.asarray(a, dtype=float), (B,)) for a, _ in lo_hi], axis=1)
     hi = np.stack([np.broadcast_to(np.asarray(b, dtype=float), (B,)) for _, b in lo_hi], axis=1)
-    below, above = P - err < lo, P + err > hi
-    iv_lo, iv_hi = np.maximum(P - err, lo), np.minimum(P + err, hi)
+    finite = np.isfinite(err)
+    below, above = finite & (P - err < lo), finite & (P + err > hi)
+    iv_lo, iv_hi = np.maximum(P - err, lo), np.minimum(P + err, hi)  # an undetermined one: the whole range
     poor = np.any(rel < identify_tol, axis=1)
     (P_l, err_l, cov_l, corr_l, mom_l, merr_l, covk_l, M_l, Merr_l, chi2_l, red_l, rel_l, margin_l, lo_l, hi_l, ivlo_l,
      ivhi_l) = (a.tolist() for a in (P, err, cov, corr, d["moments"], moment_err, cov_k, d["M"].reshape(B, 3, 3),
@@ -767,7 +796,7 @@ def _analyse(model, d, has_err, P, identify_tol):
             moment_covariance=covk_l[b],
             stiffness=M_l[b], stiffness_errors=Merr_l[b],
             chi2=chi2_l[b], dof=int(dof), reduced_chi2=red_l[b],
-            singular_values=rel_l[b], undetermined=_undetermined(names, rel[b], vt[b], norms[b], identify_tol) if poor[b] else [],
+            singular_values=rel_l[b], undetermined=_undetermined(names, rel[b], vt[b], norms[b], identify_tol, model.scene) if poor[b] else [],
             at_boundary=margin_l[b] < 1e-6, admissibility_margin=margin_l[b],
             intervals={nm: [ivlo_l[b][i], ivhi_l[b][i]] for i, nm in enumerate(names)}, warnings=one_sided,
         ))

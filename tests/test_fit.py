@@ -33,12 +33,18 @@ def test_noise_free_halfplane_recovery(solver):
 
 def test_halfplane_with_free_r_warns_and_names_the_direction():
     data = synthetic(TRUTH, ff.HalfPlane())
-    with pytest.warns(ff.IdentifiabilityWarning, match=r"kb3, r.*not determined.*fix one of these"):
+    with pytest.warns(ff.IdentifiabilityWarning, match=r"kb3, r.*not determined.*fix one of these.*no-slip base"):
         r = ff.fit(data, "orthotropic", n_starts=1)
     assert len(r.undetermined) == 1
+    # no finite error for what moves along the blind direction (the pseudo-inverse would drop it): every
+    # family parameter and the moments they set; the force scale stays determined
+    assert all(np.isinf(r.errors[n]) for n in ("kb1", "kb3", "r")) and np.isfinite(r.errors["force_scale"])
+    assert np.isinf(r.moment_errors["k0"]) and r.moment_errors["kb0"] == 0
+    assert r.intervals["r"] == [0.0, 1.0] and "+/- inf   (not determined" in r.report()
     with warnings.catch_warnings():
         warnings.simplefilter("error", ff.IdentifiabilityWarning)
-        ff.fit(data, "orthotropic", fixed={"r": 2 / 3}, n_starts=1)  # fixing r makes it determined
+        held = ff.fit(data, "orthotropic", fixed={"r": 2 / 3}, n_starts=1)  # fixing r makes it determined
+    assert all(np.isfinite(list(held.errors.values())))
 
 
 def test_random_data_never_give_an_inadmissible_fabric():
