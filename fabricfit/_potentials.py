@@ -128,12 +128,12 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
 
     import numpy as np
 
-    nodes, weights = np.polynomial.legendre.leggauss(n_gl)
+    nodes, weights = (v.astype(x.dtype) for v in np.polynomial.legendre.leggauss(n_gl))  # keep float32 float32
     comps = components(s, q, b0, b1)
     X, Y = x[None, None, :], y[None, :, None]
     total = {c: 0.0 for c in comps}
     for flags in itertools.product((False, True), repeat=len(widths)):
-        coefs, shifts, level = jnp.ones(1), jnp.zeros(1), 0
+        coefs, shifts, level = jnp.ones(1, dtype=x.dtype), jnp.zeros(1, dtype=x.dtype), 0
         choose = jnp.ones_like(y, dtype=bool)
         for width, large in zip(widths, flags):
             is_large = width >= 0.25 * y * beta

@@ -175,7 +175,7 @@ def test_jit_vmap_and_float32():
     assert out.shape == (4, 4, 33)
     np.testing.assert_allclose(out[1], ff.sigma_yy(jax.tree_util.tree_map(lambda v: v[1], batch), ff.HalfPlane(), X, DEPTHS), rtol=1e-13)
     f32 = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), ff.Fabric.incompressible(kb1=0.2, kb3=-0.2))
-    for method in ("radial", "spectral"):
+    for method in ("closed", "radial", "spectral"):
         s32 = ff.sigma_yy(f32, ff.HalfPlane(force=jnp.float32(1), angle=jnp.float32(0)), X.astype(np.float32), DEPTHS.astype(np.float32), method=method)
         s64 = ff.sigma_yy(ff.Fabric.incompressible(kb1=0.2, kb3=-0.2), ff.HalfPlane(), X, DEPTHS)
         assert s32.dtype == jnp.float32
