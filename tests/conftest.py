@@ -1,4 +1,10 @@
-import jax
+import os
+import shutil
+import tempfile
+
+os.environ.setdefault("MPLBACKEND", "Agg")  # figures are written, never shown (notebook kernels inherit it)
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -6,6 +12,27 @@ import fabricfit  # noqa: E402,F401  (x64 also switched on by the package)
 
 
 import pytest  # noqa: E402
+
+
+def pytest_configure(config):
+    """One on-disk XLA compilation cache for this test run, shared by the xdist workers, the CLI
+    subprocesses and the notebook kernels (they inherit the environment): a program compiled once
+    in the run (the bundled-layer fit, say) is not compiled again after ``jax.clear_caches`` or in
+    another process. It starts empty and is removed at the end, so every run, local or CI, pays
+    every first compilation."""
+    if hasattr(config, "workerinput") or "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return  # an xdist worker (inherits the controller's), or the caller chose one
+    path = tempfile.mkdtemp(prefix="fabricfit-test-jax-cache-")
+    config._fabricfit_cache = path
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+    os.environ["FABRICFIT_CACHE"] = path  # the command line's own cache setting
+    jax.config.update("jax_compilation_cache_dir", path)  # this process imported jax already
+
+
+def pytest_unconfigure(config):
+    path = getattr(config, "_fabricfit_cache", None)
+    if path:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 @pytest.fixture(autouse=True, scope="module")
