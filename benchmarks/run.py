@@ -14,10 +14,13 @@ Keys (ratios > 1 mean fabricfit wins; times are medians of repeated calls after 
   layer_speedup_vs_fem            spectral layer at rtol 1e-6 vs scikit-fem, refined level by level until one
                                   level takes more than a third of the time limit (60 s full; the next
                                   costs ~4x), at that last level; both errors against rtol 1e-10
-  fits_per_second_batched         fit_many throughput, two-parameter half-plane fits
+  fits_per_second_batched         fit_many throughput, two-parameter half-plane fits (default batch 64)
+  fits_per_second_by_batch_size   the same over batch sizes (at most 4096 fits each)
+  fit_tolerance                   per fit rtol: max |p - p*| / sigma over the datasets (p* at rtol 1e-14),
+                                  fits per second, mean and max LM steps
   growth_exponent_points/_depths  log-log slope of the forward time against points / depths
-  pareto (full run only)          error and time of the spectral layer over n_k, float64 and float32,
-                                  drawn to docs/pareto.png
+  pareto, pareto_tail (full run)  error and time of the spectral layer over n_k, float64 and float32,
+                                  and over the tail at the n_k rtol=1e-6 picks; drawn to docs/pareto.png
 """
 
 from __future__ import annotations
@@ -100,14 +103,20 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
     # throughput: two-parameter fits (no nuisance), fit_many, compiled, over batch sizes (default: 64)
     many = [dataset.Profiles.from_arrays(d, x, s / 1.2 + err * np.random.default_rng(i).normal(size=s.shape), err, scene=ff.HalfPlane())
             for i in range(n_many)]
+    ff.fit_many(many[:64], nuisances=(), progress=False)  # compile the default batch (64)
+    t = time.perf_counter()
+    ff.fit_many(many, nuisances=(), progress=False)
+    out.update(fits_batched=n_many, fits_per_second_batched=n_many / (time.perf_counter() - t))
+    few = many[: min(n_many, 4096)]  # the sweeps below: at most 4096 fits per setting
     by_batch = {}
     for bs in batch_sizes:
-        ff.fit_many(many[:bs], nuisances=(), batch_size=bs, progress=False)
+        ff.fit_many(few[:bs], nuisances=(), batch_size=bs, progress=False)
         t = time.perf_counter()
-        ff.fit_many(many, nuisances=(), batch_size=bs, progress=False)
-        by_batch[str(bs)] = n_many / (time.perf_counter() - t)
-    out.update(fits_batched=n_many, fits_per_second_by_batch_size=by_batch, fits_per_second_batched=by_batch["64"])
+        ff.fit_many(few, nuisances=(), batch_size=bs, progress=False)
+        by_batch[str(bs)] = len(few) / (time.perf_counter() - t)
+    out["fits_per_second_by_batch_size"] = by_batch
     # the fit tolerance trade: parameter error (in units of the statistical error) against fits per second
+    many = few
     ref = ff.fit_many(many, nuisances=(), rtol=1e-14, atol=1e-14, progress=False)
     p_ref = np.array([[r.values[n] for n in ("kb1", "kb3")] for r in ref])
     sd = np.array([[r.errors[n] for n in ("kb1", "kb3")] for r in ref])
@@ -120,7 +129,7 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
         dt = time.perf_counter() - t
         p = np.array([[r.values[n] for n in ("kb1", "kb3")] for r in res])
         steps = np.array([r.steps for r in res])
-        rows.append({"rtol": rtol, "fits_per_second": n_many / dt, "max_error_over_sigma": float(np.max(np.abs(p - p_ref) / sd)),
+        rows.append({"rtol": rtol, "fits_per_second": len(many) / dt, "max_error_over_sigma": float(np.max(np.abs(p - p_ref) / sd)),
                      "mean_steps": float(steps.mean()), "max_steps": int(steps.max())})
     out["fit_tolerance"] = rows
 
@@ -197,16 +206,27 @@ def pareto(out, path):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(5.5, 4))
+        fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
         for dt, mk in (("float64", "o-"), ("float32", "s--")):
             r = [row for row in rows if row["dtype"] == dt]
-            ax.loglog([row["seconds"] for row in r], [max(row["error"], 1e-17) for row in r], mk, label=dt)
+            ax.loglog([row["seconds"] for row in r], [max(row["error"], 1e-17) for row in r], mk, label=f"{dt}, over n_k")
             for row in r:
                 ax.annotate(str(row["n_k"]), (row["seconds"], max(row["error"], 1e-17)), fontsize=6)
+        ax.loglog([t["seconds"] for t in tails], [max(t["error"], 1e-17) for t in tails], "^:", label=f"float64, over the tail (n_k={chosen})")
+        for t in tails:
+            ax.annotate(f"{t['tail_over_chosen']:g}x", (t["seconds"], max(t["error"], 1e-17)), fontsize=6)
         ax.set_xlabel("seconds per call (301 x 4 points)")
         ax.set_ylabel("relative L2 error of sigma_yy")
-        ax.set_title(f"spectral layer: error vs time over n_k (rtol=1e-6 picks n_k={chosen})", fontsize=8)
-        ax.legend()
+        ax.set_title(f"spectral layer (rtol=1e-6 picks n_k={chosen})", fontsize=8)
+        ax.legend(fontsize=7)
+        tol = out.get("fit_tolerance", [])
+        if tol:
+            bx.loglog([1 / t["fits_per_second"] for t in tol], [max(t["max_error_over_sigma"], 1e-17) for t in tol], "o-")
+            for t in tol:
+                bx.annotate(f"rtol {t['rtol']:g}", (1 / t["fits_per_second"], max(t["max_error_over_sigma"], 1e-17)), fontsize=7)
+        bx.set_xlabel("seconds per fit (fit_many, two-parameter half-plane)")
+        bx.set_ylabel("max |p - p*| / sigma over the datasets")
+        bx.set_title("fit tolerance (default rtol 1e-10)", fontsize=8)
         fig.tight_layout()
         fig.savefig(path, dpi=120)
 
@@ -221,7 +241,7 @@ def main(argv=None):
     mode = "smoke" if args.smoke else "quick" if args.quick else "full"
     sizes = {"smoke": dict(n_rep=3, n_batch=20, n_many=40, fem_limit=5, levels=[0], growth=[64, 128, 256, 512], batch_sizes=[16, 64], tolerances=[1e-6]),
              "quick": dict(n_rep=50, n_batch=1000, n_many=2000, fem_limit=20, levels=[0, 1, 2], growth=[256, 1024, 4096, 16384],
-                           batch_sizes=[16, 64, 512], tolerances=[1e-4, 1e-6, 1e-8, 1e-10]),
+                           batch_sizes=[16, 64, 512], tolerances=[1e-6, 1e-10]),
              "full": dict(n_rep=200, n_batch=1000, n_many=20000, fem_limit=60, levels=[0, 1, 2, 3, 4],
                       growth=[256, 1024, 4096, 16384, 65536], batch_sizes=[8, 16, 32, 64, 128, 256, 512],
                       tolerances=[1e-4, 1e-6, 1e-8, 1e-10])}[mode]

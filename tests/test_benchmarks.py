@@ -33,3 +33,6 @@ def test_benchmark_smoke_run_writes_every_key(tmp_path):
     assert all(k in data for k in keys)
     assert all(np.isfinite(data[k]) and data[k] > 0 for k in keys if k != "machine")
     assert data["fit_max_error"] <= 1e-6 and data["scipy_fit_max_error"] <= 1e-6  # equal accuracy, as the ratio assumes
+    assert set(data["fits_per_second_by_batch_size"]) == {"16", "64"}
+    (row,) = data["fit_tolerance"]
+    assert row["rtol"] == 1e-6 and row["max_error_over_sigma"] < 1e-2 and row["mean_steps"] >= 1
