@@ -454,6 +454,47 @@ def _solve_batch(model, z0, grid, target, weights, solver, rtol, atol, max_steps
     return jax.vmap(one)(z0, target, weights)
 
 
+LM_PASS_STEPS = 25  # Levenberg-Marquardt steps per pass of a batch (see _solve_in_passes)
+MIN_PAIRS_TO_COMPACT = 64  # smaller batches (and every single fit) run in one pass
+
+
+def _solve_in_passes(model, z, grid, targets, weights, solve_kw):
+    """:func:`_solve_batch` for LM in passes of LM_PASS_STEPS steps (numpy results, same shapes).
+
+    A vmapped solve runs every fit for as long as its slowest one; fits whose optimum lies on the
+    admissible boundary converge only linearly there (the face coordinate's derivative vanishes),
+    so after each pass the (dataset, start) pairs that have not converged continue from where
+    they stopped, LM restarted, in a compacted batch of just them (one extra compilation), until
+    they converge or ``max_steps`` (rounded up to whole passes) are spent. Each pair's path does
+    not depend on the batch it is in. Batches of fewer than MIN_PAIRS_TO_COMPACT (dataset, start)
+    pairs — every single :func:`fit` — and the first-order solvers (whose schedules would
+    restart) run in one pass of ``max_steps``.
+    """
+    max_steps = solve_kw["max_steps"]
+    n_pairs = z.shape[0] * z.shape[1]
+    if solve_kw["solver"] != "lm" or max_steps <= LM_PASS_STEPS or n_pairs < MIN_PAIRS_TO_COMPACT:
+        return tuple(np.array(a) for a in jax.block_until_ready(_solve_batch(model, z, grid, targets, weights, **solve_kw)))
+    kw = dict(solve_kw, max_steps=LM_PASS_STEPS)
+    zs, ok, steps, chis = (np.array(a) for a in jax.block_until_ready(_solve_batch(model, z, grid, targets, weights, **kw)))
+    S = ok.shape[1]
+    targets_np, weights_np = np.asarray(targets), np.asarray(weights)
+    chunk = max(8, n_pairs // 8)
+    for _ in range(-(-max_steps // LM_PASS_STEPS) - 1):
+        todo = np.flatnonzero(~ok.reshape(-1))
+        if todo.size == 0:
+            break
+        for start in range(0, todo.size, chunk):
+            idx = todo[start:start + chunk]
+            pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - idx.size)])
+            b, s_ = np.divmod(pad, S)
+            z2, ok2, st2, ch2 = (np.array(a)[:, 0] for a in jax.block_until_ready(_solve_batch(
+                model, jnp.asarray(zs[b, s_][:, None]), grid, jnp.asarray(targets_np[b]), jnp.asarray(weights_np[b]), **kw)))
+            b, s_, k = b[: idx.size], s_[: idx.size], slice(0, idx.size)
+            zs[b, s_], ok[b, s_], chis[b, s_] = z2[k], ok2[k], ch2[k]
+            steps[b, s_] += st2[k]
+    return zs, ok, steps, chis
+
+
 @jax.jit
 def _physical_and_signature(model, zs):
     """Physical parameters of every (dataset, start) and the signature the starts are compared by: the
@@ -534,11 +575,10 @@ def _fit_batch(model, grid, targets, weights, has_err, z0, solve_kw, model_rtol,
     targets, weights, z0b = _shard_batch(targets, weights, z0b)
 
     def solved(z):
-        zs, ok, steps, chis = jax.block_until_ready(_solve_batch(model, z, grid, targets, weights, **solve_kw))
-        chis = np.asarray(chis)
+        zs, ok, steps, chis = _solve_in_passes(model, z, grid, targets, weights, solve_kw)
         chis = np.where(np.isfinite(chis), chis, np.inf)
-        ps, sig = map(np.asarray, _physical_and_signature(model, zs))
-        return zs, np.asarray(ok), np.asarray(steps), chis, np.argmin(chis, axis=1), ps, sig
+        ps, sig = map(np.asarray, _physical_and_signature(model, jnp.asarray(zs)))
+        return zs, ok, steps, chis, np.argmin(chis, axis=1), ps, sig
 
     zs, ok, steps, chis, best, ps, sig = solved(z0b)
     rows = np.arange(B)

@@ -37,6 +37,22 @@ def test_fit_many_agrees_with_one_fit_at_a_time():
         assert m.chi2 == pytest.approx(one.chi2, rel=1e-9)
 
 
+def test_large_batches_solve_in_compacted_passes_with_the_answers_of_single_fits():
+    """Batches of >= 64 fits run LM in passes of 25 steps, the unconverged continuing in a compacted batch:
+    the answers equal those of single fits (one pass) far inside their error bars, whatever the batch."""
+    data = noisy(TRUTH, ff.HalfPlane(), range(96))
+    many = ff.fit_many(data, nuisances=(), batch_size=96, progress=False)
+    assert max(r.steps for r in many) > _fit.LM_PASS_STEPS  # some continued past the first pass
+    again = ff.fit_many(data[::-1], nuisances=(), batch_size=80, progress=False)[::-1]  # other batches, other chunks
+    by_steps = sorted(range(len(data)), key=lambda i: -many[i].steps)[:6]  # the slowest ones, and a few
+    for i in by_steps + [0, 1]:
+        one = ff.fit(data[i], nuisances=(), n_starts=1)
+        for n in one.names:
+            assert abs(many[i].values[n] - one.values[n]) <= 1e-5 * one.errors[n], (i, n, many[i].steps)
+            assert many[i].values[n] == again[i].values[n]
+    assert all(r.converged for r in many if r.steps < 200)
+
+
 def test_fit_many_rejects_datasets_of_another_shape():
     a = noisy(TRUTH, ff.HalfPlane(), [0])[0]
     b = noisy(TRUTH, ff.HalfPlane(), [1], x=X[:-1])[0]
