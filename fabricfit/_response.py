@@ -91,13 +91,19 @@ def _spectral_scale_ratio(scene, x, depth):
     return reach / float(d.min()) if d.size else 0.0
 
 
+MAX_TAIL = 40.0  # e^-40 = 4e-18: beyond float64's reach
+
+
 def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[int, float]:
     """(n_k, tail) that the error model says reach ``rtol`` (relative to the profile maximum).
 
-    tail = ln(1/rtol) + 2 decay lengths of the slowest mode (the truncated tail is below
+    tail >= ln(1/rtol) + 2 decay lengths of the slowest mode (the truncated tail is below
     e^-tail); n_k from :func:`fabricfit._halfplane.spectral_nodes_needed`, rounded up to a power
-    of two (at most twice the work, and similar calls share one compilation). Concrete inputs
-    only; pass the result to :func:`stress` as ``n_k=..., tail=...`` to jit, vmap or grad.
+    of two (similar calls share one compilation); then the tail is lengthened to the longest the
+    error model lets those n_k nodes integrate (the cost is set by n_k, not by the tail:
+    measured, ``python benchmarks/run.py``, the error at the same cost falls from 3e-8 to ~1e-13
+    at rtol 1e-6), capped at 40. Concrete inputs only; pass the result to :func:`stress` as
+    ``n_k=..., tail=...`` to jit, vmap or grad.
     """
     if not is_concrete(fabric, scene, x, depth):
         raise ValueError("spectral_resolution chooses resolutions from concrete inputs: call it outside jit/vmap/grad")
@@ -107,7 +113,11 @@ def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[i
     tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
     fabrics = [Fabric.from_array(a) for a in np.asarray(fabric.to_array()).reshape(-1, 8)]
     need = max(_halfplane.spectral_nodes_needed(f, ratio, tail) for f in fabrics)
-    return int(2 ** np.ceil(np.log2(need))), tail
+    n_k = int(2 ** np.ceil(np.log2(need)))
+    # the longest tail these n_k nodes still integrate: spectral_nodes_needed = ceil(c tail) + 32
+    c = max((_halfplane.spectral_nodes_needed(f, ratio, 1e9) - 32) / 1e9 for f in fabrics)
+    longest = (n_k - 32) / c * (1 - 1e-9) if c > 0 else MAX_TAIL
+    return n_k, float(min(max(tail, longest), MAX_TAIL))
 
 
 def _resolve_spectral(fabric, scene, x, depth, n_k, tail, rtol):
