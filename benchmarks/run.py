@@ -13,7 +13,8 @@ Keys (ratios > 1 mean fabricfit wins; times are medians of repeated calls after 
   compile_seconds_forward, compile_seconds_fit   first-call latency
   layer_speedup_vs_fem            spectral layer at rtol 1e-6 vs scikit-fem, refined level by level until one
                                   level takes more than a third of the time limit (60 s full; the next
-                                  costs ~4x), at that last level; both errors against rtol 1e-10
+                                  costs ~4x), at that last level; both errors against a reference with 8x the
+                                  nodes rtol 1e-12 asks for and tail 40
   fits_per_second_batched         fit_many throughput, two-parameter half-plane fits (default batch 64)
   fits_per_second_by_batch_size   the same over batch sizes (at most 4096 fits each)
   fit_tolerance                   per fit rtol: max |p - p*| / sigma over the datasets (p* at rtol 1e-14),
@@ -134,13 +135,19 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
     out["fit_tolerance"] = rows
 
 
+def reference(scene, x, d):
+    """A layer reference independent of the rtol rule: 8 times the nodes rtol 1e-12 asks for, tail 40."""
+    n_k = ff.spectral_resolution(TRUTH, scene, x, d, 1e-12)[0]
+    return np.asarray(ff.sigma_yy(TRUTH, scene, x, d, n_k=8 * n_k, tail=40.0))
+
+
 def layer(out, fem_limit, levels):
     from fabricfit import fem
 
     h, a = 1.0, 0.05
     scene = ff.Layer(thickness=h, base="no-slip", load_width=a)
     x, d = np.linspace(-3, 3, 601), np.array([0.25, 0.5, 0.75, 1.0])
-    ref = np.asarray(ff.sigma_yy(TRUTH, scene, x, d, rtol=1e-10))
+    ref = reference(scene, x, d)
     n_k, tail = ff.spectral_resolution(TRUTH, scene, x, d, 1e-6)
     spec = jax.jit(lambda m: ff.sigma_yy(ff.Fabric.from_array(m), scene, x, d, n_k=n_k, tail=tail))
     m = TRUTH.to_array()
@@ -182,7 +189,7 @@ def pareto(out, path):
     """Error against time of the spectral layer over n_k, float64 and float32 (the speed-accuracy trade)."""
     scene = ff.Layer(thickness=1.0, base="no-slip", load_width=0.05)
     x, d = np.linspace(-3, 3, 301), np.array([0.25, 0.5, 0.75, 1.0])
-    ref = np.asarray(ff.sigma_yy(TRUTH, scene, x, d, rtol=1e-12))
+    ref = reference(scene, x, d)
     _, tail = ff.spectral_resolution(TRUTH, scene, x, d, 1e-8)
     rows = []
     for dtype in (np.float64, np.float32):
