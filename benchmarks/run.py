@@ -208,34 +208,42 @@ def pareto(out, path):
                       "seconds": median_time(lambda: f(m).block_until_ready(), 10)})
     out.update(pareto=rows, pareto_tail=tails, pareto_default_n_k_at_rtol_1e6=int(chosen))
     if path:
-        import matplotlib
+        draw_pareto(out, path)
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
 
-        fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
-        for dt, mk in (("float64", "o-"), ("float32", "s--")):
-            r = [row for row in rows if row["dtype"] == dt]
-            ax.loglog([row["seconds"] for row in r], [max(row["error"], 1e-17) for row in r], mk, label=f"{dt}, over n_k")
-            for row in r:
-                ax.annotate(str(row["n_k"]), (row["seconds"], max(row["error"], 1e-17)), fontsize=6)
-        ax.loglog([t["seconds"] for t in tails], [max(t["error"], 1e-17) for t in tails], "^:", label=f"float64, over the tail (n_k={chosen})")
-        for t in tails:
-            ax.annotate(f"{t['tail_over_chosen']:g}x", (t["seconds"], max(t["error"], 1e-17)), fontsize=6)
-        ax.set_xlabel("seconds per call (301 x 4 points)")
-        ax.set_ylabel("relative L2 error of sigma_yy")
-        ax.set_title(f"spectral layer (rtol=1e-6 picks n_k={chosen})", fontsize=8)
-        ax.legend(fontsize=7)
-        tol = out.get("fit_tolerance", [])
-        if tol:
-            bx.loglog([1 / t["fits_per_second"] for t in tol], [max(t["max_error_over_sigma"], 1e-17) for t in tol], "o-")
-            for t in tol:
-                bx.annotate(f"rtol {t['rtol']:g}", (1 / t["fits_per_second"], max(t["max_error_over_sigma"], 1e-17)), fontsize=7)
-        bx.set_xlabel("seconds per fit (fit_many, two-parameter half-plane)")
-        bx.set_ylabel("max |p - p*| / sigma over the datasets")
-        bx.set_title("fit tolerance (default rtol 1e-10)", fontsize=8)
-        fig.tight_layout()
-        fig.savefig(path, dpi=120)
+def draw_pareto(out, path):
+    """docs/pareto.png from a run's results (``python -c "import json, run; run.draw_pareto(json.load(open('full.json')), 'p.png')"``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows, tails, chosen = out["pareto"], out["pareto_tail"], out["pareto_default_n_k_at_rtol_1e6"]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    for dt, mk in (("float64", "o-"), ("float32", "s--")):
+        r = [row for row in rows if row["dtype"] == dt]
+        ax.loglog([row["seconds"] for row in r], [max(row["error"], 1e-17) for row in r], mk, label=f"{dt}, over n_k")
+        for row in r:
+            ax.annotate(str(row["n_k"]), (row["seconds"], max(row["error"], 1e-17)), fontsize=6)
+    ax.loglog([t["seconds"] for t in tails], [max(t["error"], 1e-17) for t in tails], "^:", label=f"float64, over the tail (n_k={chosen})")
+    for t in tails:
+        ax.annotate(f"{t['tail_over_chosen']:g}x", (t["seconds"], max(t["error"], 1e-17)), fontsize=6)
+    ax.set_xlabel("seconds per call (301 x 4 points)")
+    ax.set_ylabel("relative L2 error of sigma_yy")
+    ax.set_title(f"spectral layer (rtol=1e-6 picks n_k={chosen}; tail 1x = what it picks)", fontsize=8)
+    ax.legend(fontsize=7)
+    tol = out.get("fit_tolerance", [])
+    if tol:
+        ms = [1e3 / t["fits_per_second"] for t in tol]
+        bx.semilogy(ms, [max(t["max_error_over_sigma"], 1e-17) for t in tol], "o")
+        for t, m in zip(tol, ms):
+            bx.annotate(f"rtol {t['rtol']:g}", (m, max(t["max_error_over_sigma"], 1e-17)), fontsize=7)
+        bx.set_xlim(0, 1.3 * max(ms))
+    bx.set_xlabel("milliseconds per fit (fit_many, two-parameter half-plane)")
+    bx.set_ylabel("max |p - p*| / sigma over the datasets")
+    bx.set_title("fit tolerance (default rtol 1e-10)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def main(argv=None):

@@ -101,8 +101,8 @@ def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[i
     e^-tail); n_k from :func:`fabricfit._halfplane.spectral_nodes_needed`, rounded up to a power
     of two (similar calls share one compilation); then the tail is lengthened to the longest the
     error model lets those n_k nodes integrate (the cost is set by n_k, not by the tail:
-    measured, ``python benchmarks/run.py``, the error at the same cost falls from 3e-8 to ~1e-13
-    at rtol 1e-6), capped at 40. Concrete inputs only; pass the result to :func:`stress` as
+    measured, ``python benchmarks/run.py``, the error at the same cost falls from 3e-8 to ~7e-13
+    at rtol 1e-6), 3 % short of the model's edge and capped at 40. Concrete inputs only; pass the result to :func:`stress` as
     ``n_k=..., tail=...`` to jit, vmap or grad.
     """
     if not is_concrete(fabric, scene, x, depth):
@@ -116,7 +116,7 @@ def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[i
     n_k = int(2 ** np.ceil(np.log2(need)))
     # the longest tail these n_k nodes still integrate: spectral_nodes_needed = ceil(c tail) + 32
     c = max((_halfplane.spectral_nodes_needed(f, ratio, 1e9) - 32) / 1e9 for f in fabrics)
-    longest = (n_k - 32) / c * (1 - 1e-9) if c > 0 else MAX_TAIL
+    longest = 0.97 * (n_k - 32) / c if c > 0 else MAX_TAIL  # 3 % short of the edge: float32 roots differ slightly
     return n_k, float(min(max(tail, longest), MAX_TAIL))
 
 
