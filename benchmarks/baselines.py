@@ -3,10 +3,10 @@
 * :func:`numpy_sigma_yy` — the half-plane point-force sigma_yy (compression positive) from the
   eight moments: M (the paper's closed form), S = M^-1, the roots p1, p2 (Im > 0) of the
   Lekhnitskii quartic by ``np.roots``, and sigma = 2 Re[(alpha x + beta y)/((x - p1 y)(x - p2 y))]
-  with the traction-free half-plane coefficients (the same formula as fabricfit._potentials).
+  with the traction-free half-plane coefficients (the same formula as fabricfit.response.potentials).
 * :func:`scipy_fit` — ``scipy.optimize.least_squares`` (trust-region reflective, 2-point finite
   difference Jacobian) of the incompressible-orthotropic model (kb1, kb3, force scale).
-The scikit-fem layer solver is :func:`fabricfit.fem.layer_fem` itself.
+The scikit-fem layer solver is :func:`fabricfit.validation.fem.layer_fem` itself.
 """
 
 from __future__ import annotations
@@ -47,6 +47,14 @@ def scipy_fit(x, depth, sigma, err, p0, xtol=1e-10):
     def residual(p):
         return ((p[2] * numpy_sigma_yy(incompressible(p[0], p[1]), x, depth) - sigma) / err).ravel()
 
-    sol = least_squares(residual, p0, method="trf", jac="2-point", xtol=xtol, ftol=1e-12, gtol=1e-12,
-                        bounds=([-0.999, -0.25, 0.0], [0.999, 0.25, np.inf]))
+    sol = least_squares(
+        residual,
+        p0,
+        method="trf",
+        jac="2-point",
+        xtol=xtol,
+        ftol=1e-12,
+        gtol=1e-12,
+        bounds=([-0.999, -0.25, 0.0], [0.999, 0.25, np.inf]),
+    )
     return sol.x, sol.nfev

@@ -2,7 +2,7 @@
 
     python benchmarks/extremes.py [--rtol 1e-6] [--json FILE]
 
-For every fabric of fabricfit.accuracy.EXTREME_FABRICS and every load footprint h/a in
+For every fabric of fabricfit.validation.accuracy.EXTREME_FABRICS and every load footprint h/a in
 {1e-2, 1, 1e4} a layer of thickness h = 1 (no-slip base) is evaluated at depth/h in
 {1e-3, 0.5, 1} on 33 points across |x| <= 3h + a, in float64 and float32, with the resolution the
 requested rtol selects, against a float64 reference at rtol = 1e-12. The point-load half-plane
@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import fabricfit as ff
-from fabricfit.accuracy import EXTREME_FABRICS, audit
+from fabricfit.validation.accuracy import EXTREME_FABRICS, audit
 
 RATIOS = (1e-2, 1.0, 1e4)
 DEPTHS = np.array([1e-3, 0.5, 1.0])
@@ -48,16 +48,23 @@ def main():
             scene, x = layer_case(ratio)
             for dt in ("float64", "float32"):
                 a = audit(f, scene, x, DEPTHS, rtol=args.rtol, dtype=getattr(jnp, dt))
-                row["layer"][f"{ratio:g}/{dt}"] = dict(error=a.error.tolist(), value_finite=a.value_finite, grad_finite=a.grad_finite, n_k=a.n_k)
+                row["layer"][f"{ratio:g}/{dt}"] = dict(
+                    error=a.error.tolist(), value_finite=a.value_finite, grad_finite=a.grad_finite, n_k=a.n_k
+                )
         for dt in ("float64", "float32"):
-            a = audit(f, ff.HalfPlane(angle=0.2), np.linspace(-3, 3, 33), np.array([1e-3, 0.5, 1.0]), dtype=getattr(jnp, dt))
+            a = audit(
+                f, ff.HalfPlane(angle=0.2), np.linspace(-3, 3, 33), np.array([1e-3, 0.5, 1.0]), dtype=getattr(jnp, dt)
+            )
             row["halfplane"][dt] = dict(error=a.error.tolist(), value_finite=a.value_finite, grad_finite=a.grad_finite)
         rows.append(row)
         print(f"# {name}: done at {time.time() - t0:.0f} s", flush=True)
         jax.clear_caches()  # each compiled executable holds memory maps; dozens of them exhaust vm.max_map_count
 
     fmt = lambda e: f"{max(e):.0e}"
-    print(f"\nrtol = {args.rtol:g}; worst depth of depth/h in {{1e-3, 0.5, 1}}; layer h = 1 on a no-slip base, load width a = h/(h/a)\n")
+    print(
+        f"\nrtol = {args.rtol:g}; worst depth of depth/h in {{1e-3, 0.5, 1}}; "
+        "layer h = 1 on a no-slip base, load width a = h/(h/a)\n"
+    )
     head = "| fabric | n_k (h/a = 1e-2, 1, 1e4) | " + " | ".join(f"layer h/a = {r:g}, f64" for r in RATIOS)
     head += " | layer f32 (worst h/a) | half-plane f64 / f32 | values & gradients finite |"
     print(head)
@@ -71,7 +78,10 @@ def main():
         cells = list(L.values()) + list(row["halfplane"].values())
         ok = all(c["value_finite"] and c["grad_finite"] for c in cells)
         print(f"| {row['fabric']} | {nks} | {f64} | {f32} | {hp} | {'yes' if ok else 'NO'} |")
-    print(f"\n{time.time() - t0:.0f} s on {platform.machine()}, {jax.device_count()} {jax.default_backend()} device(s), jax {jax.__version__}")
+    print(
+        f"\n{time.time() - t0:.0f} s on {platform.machine()}, "
+        f"{jax.device_count()} {jax.default_backend()} device(s), jax {jax.__version__}"
+    )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(dict(rtol=args.rtol, rows=rows, machine=platform.machine(), jax=jax.__version__), fh, indent=1)

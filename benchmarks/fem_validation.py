@@ -1,4 +1,4 @@
-"""Finite elements (fabricfit.fem, P2 triangles, scikit-fem) against the spectral layer solution.
+"""Finite elements (fabricfit.validation.fem, P2 triangles, scikit-fem) against the spectral layer solution.
 
 Run:  python benchmarks/fem_validation.py [--levels 0 1 2 3] [--json FILE]
 
@@ -7,7 +7,7 @@ positive) on the lines y/h = 1/4, 1/2, 3/4, 1 (base), |x| <= 3h, 601 points (spa
 every point is >= h/4 = 5a from the load). Reference: fabricfit.stress(..., rtol=1e-8).
 Error: discrete relative L2 ||sigma_fe - sigma_ref|| / ||sigma_ref|| per line; for sigma_xx
 and sigma_xy the same difference divided by ||sigma_yy_ref|| (sigma_xy vanishes on a
-frictionless base). Mesh level l = fabricfit.fem.mesh_options(l): all element sizes / 2^l.
+frictionless base). Mesh level l = fabricfit.validation.fem.mesh_options(l): all element sizes / 2^l.
 Times are wall-clock seconds on the machine that ran it (mesh = refinement + assembly of the
 stiffness pieces, solve = sparse LU; sampling not included).
 
@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import fabricfit as ff
-from fabricfit import fem
+from fabricfit.validation import fem
 
 H, A = 1.0, 0.05
 DEPTHS = np.array([0.25, 0.5, 0.75, 1.0]) * H
@@ -57,7 +57,9 @@ def reference(fabric_name, base, angle=0.0, rtol=RTOL_REF, fabric=None):
 def errors(got, ref):
     """Per-depth errors: sigma_yy relative L2; sigma_xx, sigma_xy relative to ||sigma_yy||."""
     scale = np.linalg.norm(ref.yy, axis=-1)
-    return {c: (np.linalg.norm(getattr(got, c) - getattr(ref, c), axis=-1) / scale).tolist() for c in ("yy", "xx", "xy")}
+    return {
+        c: (np.linalg.norm(getattr(got, c) - getattr(ref, c), axis=-1) / scale).tolist() for c in ("yy", "xx", "xy")
+    }
 
 
 def fmt(v):
@@ -65,9 +67,14 @@ def fmt(v):
 
 
 def refinement_study(levels, out):
-    print("\n(1) refinement: relative L2 error of sigma_yy at y/h = 1/4, 1/2, 3/4, 1; max over depths of the xx, xy errors")
-    print(f"{'fabric':34s} {'base':12s} {'lvl':>3s} {'elems':>7s} {'dofs':>7s} {'mesh s':>7s} {'solve s':>7s}   "
-          f"{'y=h/4':>8s} {'y=h/2':>8s} {'y=3h/4':>8s} {'y=h':>8s}   {'xx max':>8s} {'xy max':>8s}")
+    print(
+        "\n(1) refinement: relative L2 error of sigma_yy at y/h = 1/4, 1/2, 3/4, 1; "
+        "max over depths of the xx, xy errors"
+    )
+    print(
+        f"{'fabric':34s} {'base':12s} {'lvl':>3s} {'elems':>7s} {'dofs':>7s} {'mesh s':>7s} {'solve s':>7s}   "
+        f"{'y=h/4':>8s} {'y=h/2':>8s} {'y=3h/4':>8s} {'y=h':>8s}   {'xx max':>8s} {'xy max':>8s}"
+    )
     rows = []
     for lvl in levels:
         mesh = fem.layer_mesh(H, A, **fem.mesh_options(lvl, H, A))
@@ -75,19 +82,36 @@ def refinement_study(levels, out):
             for base in BASES:
                 sol = fem.layer_fem(fabric, H, base, load_width=A, mesh=mesh)
                 e = errors(sol.stress(X, DEPTHS), reference(name, base))
-                row = dict(fabric=name, base=base, level=lvl, elements=mesh.n_elements, dofs=mesh.n_dofs,
-                           mesh_seconds=mesh.build_seconds, solve_seconds=sol.solve_seconds, **{f"err_{k}": v for k, v in e.items()})
+                row = dict(
+                    fabric=name,
+                    base=base,
+                    level=lvl,
+                    elements=mesh.n_elements,
+                    dofs=mesh.n_dofs,
+                    mesh_seconds=mesh.build_seconds,
+                    solve_seconds=sol.solve_seconds,
+                    **{f"err_{k}": v for k, v in e.items()},
+                )
                 rows.append(row)
-                print(f"{name:34s} {base:12s} {lvl:3d} {mesh.n_elements:7d} {mesh.n_dofs:7d} {mesh.build_seconds:7.2f} "
-                      f"{sol.solve_seconds:7.2f}   {fmt(e['yy'])}   {max(e['xx']):8.1e} {max(e['xy']):8.1e}", flush=True)
+                print(
+                    f"{name:34s} {base:12s} {lvl:3d} {mesh.n_elements:7d} {mesh.n_dofs:7d} {mesh.build_seconds:7.2f} "
+                    f"{sol.solve_seconds:7.2f}   {fmt(e['yy'])}   {max(e['xx']):8.1e} {max(e['xy']):8.1e}",
+                    flush=True,
+                )
         del mesh
     if len(levels) > 1:
-        print("\nobserved order log2(e[l-1]/e[l]) of the sigma_yy error, per depth (P2: stresses converge like size^2 -> 2)")
+        print(
+            "\nobserved order log2(e[l-1]/e[l]) of the sigma_yy error, per depth "
+            "(P2: stresses converge like size^2 -> 2)"
+        )
         for name in FABRICS:
             for base in BASES:
                 es = [np.array(r["err_yy"]) for r in rows if r["fabric"] == name and r["base"] == base]
                 orders = [np.log2(a / b) for a, b in zip(es[:-1], es[1:])]
-                print(f"{name:34s} {base:12s} " + "   ".join(fmt(o).replace("e+00", "").replace("e-01", "e-1") for o in orders))
+                print(
+                    f"{name:34s} {base:12s} "
+                    + "   ".join(fmt(o).replace("e+00", "").replace("e-01", "e-1") for o in orders)
+                )
     out["refinement"] = rows
 
 
@@ -105,22 +129,45 @@ def oblique(level, out):
 
 
 def sides_and_width(level, out):
-    print(f"\n(3) side conditions and width, fabric 'fig1 rotated 0.3', level {level}: sigma_yy and sigma_xx errors per depth")
+    print(
+        f"\n(3) side conditions and width, fabric 'fig1 rotated 0.3', level {level}: "
+        "sigma_yy and sigma_xx errors per depth"
+    )
     rows = []
     for width in (20.0, 40.0):
         mesh = fem.layer_mesh(H, A, width=width, **fem.mesh_options(level, H, A))
-        for base, angle, sides in (("no-slip", 0.0, "fixed"), ("no-slip", 0.0, "free"), ("frictionless", 0.0, "pinned"),
-                                   ("frictionless", 0.0, "fixed"), ("frictionless", 0.0, "roller"),
-                                   ("frictionless", 0.3, "pinned"), ("frictionless", 0.3, "fixed")):
+        for base, angle, sides in (
+            ("no-slip", 0.0, "fixed"),
+            ("no-slip", 0.0, "free"),
+            ("frictionless", 0.0, "pinned"),
+            ("frictionless", 0.0, "fixed"),
+            ("frictionless", 0.0, "roller"),
+            ("frictionless", 0.3, "pinned"),
+            ("frictionless", 0.3, "fixed"),
+        ):
             sol = fem.layer_fem(FABRICS["fig1 rotated 0.3"], H, base, angle=angle, load_width=A, mesh=mesh, sides=sides)
             e = errors(sol.stress(X, DEPTHS), reference("fig1 rotated 0.3", base, angle=angle))
-            rows.append(dict(width=2 * mesh.half_width, base=base, angle=angle, sides=sides, **{f"err_{k}": v for k, v in e.items()}))
-            print(f"  width {2 * mesh.half_width:4.0f}h {base:12s} angle {angle:.1f} {sides:7s} yy: {fmt(e['yy'])}   xx: {fmt(e['xx'])}")
+            rows.append(
+                dict(
+                    width=2 * mesh.half_width,
+                    base=base,
+                    angle=angle,
+                    sides=sides,
+                    **{f"err_{k}": v for k, v in e.items()},
+                )
+            )
+            print(
+                f"  width {2 * mesh.half_width:4.0f}h {base:12s} angle {angle:.1f} {sides:7s} "
+                f"yy: {fmt(e['yy'])}   xx: {fmt(e['xx'])}"
+            )
     out["sides"] = rows
 
 
 def recovery(levels, out):
-    print("\n(4) sampling the stress: raw FE field vs L2 projection on continuous P2; sigma_yy errors, 'fig1 rotated 0.3', no-slip")
+    print(
+        "\n(4) sampling the stress: raw FE field vs L2 projection on continuous P2; "
+        "sigma_yy errors, 'fig1 rotated 0.3', no-slip"
+    )
     rows = []
     for lvl in levels:
         mesh = fem.layer_mesh(H, A, **fem.mesh_options(lvl, H, A))
@@ -134,7 +181,9 @@ def recovery(levels, out):
 
 
 def negative_controls(level, out):
-    print(f"\n(5) negative controls at level {level} (fabric 'fig1 rotated 0.3' unless named): sigma_yy errors per depth")
+    print(
+        f"\n(5) negative controls at level {level} (fabric 'fig1 rotated 0.3' unless named): sigma_yy errors per depth"
+    )
     mesh = fem.layer_mesh(H, A, **fem.mesh_options(level, H, A))
     name = "fig1 rotated 0.3"
     M = np.asarray(ff.stiffness(FABRICS[name]))
@@ -185,8 +234,15 @@ def main():
     parser.add_argument("--json", metavar="FILE", help="also write all numbers to FILE")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    out = dict(thickness=H, load_width=A, depths=DEPTHS.tolist(), x_range=[float(X[0]), float(X[-1])], n_x=int(X.size),
-               reference_rtol=RTOL_REF, levels={l: fem.mesh_options(l, H, A) for l in args.levels})
+    out = dict(
+        thickness=H,
+        load_width=A,
+        depths=DEPTHS.tolist(),
+        x_range=[float(X[0]), float(X[-1])],
+        n_x=int(X.size),
+        reference_rtol=RTOL_REF,
+        levels={l: fem.mesh_options(l, H, A) for l in args.levels},
+    )
     refinement_study(args.levels, out)
     oblique(min(max(args.levels), 2), out)
     sides_and_width(CI_LEVEL, out)

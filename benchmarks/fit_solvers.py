@@ -18,7 +18,6 @@ import jax
 import numpy as np
 
 import fabricfit as ff
-from fabricfit import dataset
 
 SOLVERS = {  # solver -> options (the library's defaults, with step budgets that let the first-order ones converge)
     "lm": dict(max_steps=200),
@@ -34,29 +33,38 @@ def problems(quick):
     truth = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
     s = 1.2 * np.asarray(ff.sigma_yy(truth, ff.HalfPlane(), x, d))
     err = 0.03 * np.abs(s) + 1e-3
-    half = dataset.Profiles.from_arrays(d, x, s + err * rng.normal(size=s.shape), err, scene=ff.HalfPlane())
+    half = ff.Profiles.from_arrays(d, x, s + err * rng.normal(size=s.shape), err, scene=ff.HalfPlane())
     out = [("half-plane, synthetic (164 points)", half, "incompressible-orthotropic")]
     if not quick:
-        ex = dataset.load_example("square45_r0.1")
+        ex = ff.load_example("square45_r0.1")
         out.append((f"bundled square45_r0.1 layer ({ex.n_points} points)", ex, "orthotropic"))
     return out
 
 
 def main():
     quick = "--quick" in sys.argv
-    print(f"machine: {platform.processor() or platform.machine()}, {jax.device_count()} {jax.default_backend()} device(s), jax {jax.__version__}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, "
+        f"{jax.device_count()} {jax.default_backend()} device(s), jax {jax.__version__}"
+    )
     warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
     for label, data, family in problems(quick):
         ref = ff.fit(data, family, n_starts=1, rtol=1e-14, atol=1e-14, max_steps=1000)
         print(f"\n{label}, family {family}; reference chi^2 = {ref.chi2:.6g}")
-        print(f"{'solver':16s} {'first call s':>12s} {'compiled s':>11s} {'steps':>6s} {'max |p - p*|':>13s} {'reached 1e-6':>12s}")
+        print(
+            f"{'solver':16s} {'first call s':>12s} {'compiled s':>11s} {'steps':>6s} "
+            f"{'max |p - p*|':>13s} {'reached 1e-6':>12s}"
+        )
         for solver, opts in SOLVERS.items():
             run = lambda: ff.fit(data, family, n_starts=1, solver=solver, **opts)
             r = run()
             first = r.seconds["solve (incl. compile)"]  # the solver alone (the shared analysis is not timed)
             again = [run().seconds["solve (incl. compile)"] for _ in range(3)]
             dev = max(abs(r.values[n] - ref.values[n]) for n in ref.names)
-            print(f"{solver:16s} {first:12.2f} {np.median(again):11.3f} {r.steps:6d} {dev:13.2e} {'yes' if dev <= 1e-6 else 'no':>12s}")
+            print(
+                f"{solver:16s} {first:12.2f} {np.median(again):11.3f} {r.steps:6d} {dev:13.2e} "
+                f"{'yes' if dev <= 1e-6 else 'no':>12s}"
+            )
         jax.clear_caches()
 
 

@@ -26,7 +26,10 @@ def main():
     print(f"{'fabric':24s}" + "".join(f"{n:>10d}" for n in (16, 32, 64, 128, 256)))
     for name, f in FABRICS.items():
         ref = np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, d, n_theta=4096))
-        errs = [np.max(np.abs(np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, d, n_theta=n)) - ref)) / ref.max() for n in (16, 32, 64, 128, 256)]
+        errs = [
+            np.max(np.abs(np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, d, n_theta=n)) - ref)) / ref.max()
+            for n in (16, 32, 64, 128, 256)
+        ]
         print(f"{name:24s}" + "".join(f"{e:10.1e}" for e in errs))
     print("\nspectral route (tail = 36): error vs n_k, for |x|/y <= 5 / <= 20")
     nks = (128, 256, 512, 1024)
@@ -35,7 +38,10 @@ def main():
         ref = np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, d, n_theta=4096))
         row = []
         for n in nks:
-            e = np.abs(np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, d, method="spectral", n_k=n)) - ref) / ref.max()
+            e = (
+                np.abs(np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.2), x, d, method="spectral", n_k=n)) - ref)
+                / ref.max()
+            )
             row.append(f"{e[:, np.abs(x) <= 5].max():8.1e}/{e.max():8.1e}")
         print(f"{name:24s}" + "".join(f"{r:>18s}" for r in row))
 

@@ -17,7 +17,7 @@ def main():
     print("|---|---|---|---|")
     for r in (0.1, 0.01, 0.001):
         f = ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=r)
-        c0 = float(ff.ray_slope(f))
+        c0 = float(ff.response.ray_slope(f))
         s = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, 1.0))
         i = int(np.argmax(s))
         above = np.flatnonzero(s >= 0.5 * s[i])

@@ -38,10 +38,10 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-import fabricfit as ff  # noqa: E402
 from _timing import median_time  # noqa: E402
 from baselines import incompressible, numpy_sigma_yy, scipy_fit  # noqa: E402
-from fabricfit import dataset  # noqa: E402
+
+import fabricfit as ff  # noqa: E402
 
 TRUTH = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
 
@@ -53,8 +53,14 @@ def machine():
             cpu = next(line.split(":", 1)[1].strip() for line in fh if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "devices": jax.device_count(), "backend": jax.default_backend(),
-            "jax": jax.__version__, "numpy": np.__version__}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "devices": jax.device_count(),
+        "backend": jax.default_backend(),
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+    }
 
 
 def forward(out, n_rep, n_batch):
@@ -72,13 +78,23 @@ def forward(out, n_rep, n_batch):
     grad = jax.jit(jax.grad(lambda a: jnp.sum(ff.sigma_yy(ff.Fabric.from_array(a), ff.HalfPlane(), x, d))))
     t_grad = median_time(lambda: grad(m).block_until_ready(), n_rep)
     rng = np.random.default_rng(0)
-    batch = np.stack([incompressible(kb1, kb3) for kb1, kb3 in zip(rng.uniform(-0.3, 0.3, n_batch), rng.uniform(-0.2, 0.1, n_batch))])
+    batch = np.stack(
+        [incompressible(kb1, kb3) for kb1, kb3 in zip(rng.uniform(-0.3, 0.3, n_batch), rng.uniform(-0.2, 0.1, n_batch))]
+    )
     vfwd = jax.jit(jax.vmap(lambda a: ff.sigma_yy(ff.Fabric.from_array(a), ff.HalfPlane(), x, d)))
     t_vb = median_time(lambda: vfwd(batch).block_until_ready(), max(3, n_rep // 50))
     t_nb = median_time(lambda: [numpy_sigma_yy(b, x, d) for b in batch], max(1, n_rep // 100))
-    out.update(forward_seconds=t_jax, numpy_forward_seconds=t_np, dispatch_floor_seconds=t_floor, grad_seconds=t_grad,
-               forward_speedup_vs_numpy=t_np / t_jax, forward_over_dispatch_floor=t_jax / t_floor,
-               forward_batch_size=n_batch, forward_batch_speedup_vs_numpy=t_nb / t_vb, grad_over_forward=t_grad / t_jax)
+    out.update(
+        forward_seconds=t_jax,
+        numpy_forward_seconds=t_np,
+        dispatch_floor_seconds=t_floor,
+        grad_seconds=t_grad,
+        forward_speedup_vs_numpy=t_np / t_jax,
+        forward_over_dispatch_floor=t_jax / t_floor,
+        forward_batch_size=n_batch,
+        forward_batch_speedup_vs_numpy=t_nb / t_vb,
+        grad_over_forward=t_grad / t_jax,
+    )
 
 
 def fitting(out, n_rep, n_many, batch_sizes, tolerances):
@@ -86,7 +102,7 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
     s = 1.2 * np.asarray(ff.sigma_yy(TRUTH, ff.HalfPlane(), x, d))
     err = 0.03 * np.abs(s) + 1e-3
     y = s + err * np.random.default_rng(1).normal(size=s.shape)
-    data = dataset.Profiles.from_arrays(d, x, y, err, scene=ff.HalfPlane())
+    data = ff.Profiles.from_arrays(d, x, y, err, scene=ff.HalfPlane())
     ref = ff.fit(data, n_starts=1, rtol=1e-14, atol=1e-14)
     p_ref = np.array([ref.values[n] for n in ("kb1", "kb3", "force_scale")])
     t = time.perf_counter()
@@ -99,11 +115,22 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
     p_sp, nfev = scipy_fit(x, d, y, err, p0)
     dev_sp = float(np.max(np.abs(p_sp - p_ref)))
     t_sp = median_time(lambda: scipy_fit(x, d, y, err, p0), n_rep)
-    out.update(fit_seconds=t_ff, scipy_fit_seconds=t_sp, fit_max_error=dev_ff, scipy_fit_max_error=dev_sp,
-               scipy_fit_evaluations=int(nfev), fit_steps=r.steps, fit_speedup_vs_scipy=t_sp / t_ff)
+    out.update(
+        fit_seconds=t_ff,
+        scipy_fit_seconds=t_sp,
+        fit_max_error=dev_ff,
+        scipy_fit_max_error=dev_sp,
+        scipy_fit_evaluations=int(nfev),
+        fit_steps=r.steps,
+        fit_speedup_vs_scipy=t_sp / t_ff,
+    )
     # throughput: two-parameter fits (no nuisance), fit_many, compiled, over batch sizes (default: 64)
-    many = [dataset.Profiles.from_arrays(d, x, s / 1.2 + err * np.random.default_rng(i).normal(size=s.shape), err, scene=ff.HalfPlane())
-            for i in range(n_many)]
+    many = [
+        ff.Profiles.from_arrays(
+            d, x, s / 1.2 + err * np.random.default_rng(i).normal(size=s.shape), err, scene=ff.HalfPlane()
+        )
+        for i in range(n_many)
+    ]
     ff.fit_many(many[:64], nuisances=(), progress=False)  # compile the default batch (64)
     t = time.perf_counter()
     ff.fit_many(many, nuisances=(), progress=False)
@@ -130,8 +157,15 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
         dt = time.perf_counter() - t
         p = np.array([[r.values[n] for n in ("kb1", "kb3")] for r in res])
         steps = np.array([r.steps for r in res])
-        rows.append({"rtol": rtol, "fits_per_second": len(many) / dt, "max_error_over_sigma": float(np.max(np.abs(p - p_ref) / sd)),
-                     "mean_steps": float(steps.mean()), "max_steps": int(steps.max())})
+        rows.append(
+            {
+                "rtol": rtol,
+                "fits_per_second": len(many) / dt,
+                "max_error_over_sigma": float(np.max(np.abs(p - p_ref) / sd)),
+                "mean_steps": float(steps.mean()),
+                "max_steps": int(steps.max()),
+            }
+        )
     out["fit_tolerance"] = rows
 
 
@@ -142,7 +176,7 @@ def reference(scene, x, d):
 
 
 def layer(out, fem_limit, levels):
-    from fabricfit import fem
+    from fabricfit.validation import fem
 
     h, a = 1.0, 0.05
     scene = ff.Layer(thickness=h, base="no-slip", load_width=a)
@@ -163,8 +197,15 @@ def layer(out, fem_limit, levels):
         best = (level, dt, e)
         if dt > fem_limit / 3:  # the next level costs ~4x more
             break
-    out.update(layer_seconds=t_spec, layer_error=err_spec, fem_level=best[0], fem_seconds=best[1], fem_error=best[2],
-               layer_speedup_vs_fem=best[1] / t_spec, layer_error_ratio_fem_over_spectral=best[2] / err_spec)
+    out.update(
+        layer_seconds=t_spec,
+        layer_error=err_spec,
+        fem_level=best[0],
+        fem_seconds=best[1],
+        fem_error=best[2],
+        layer_speedup_vs_fem=best[1] / t_spec,
+        layer_error_ratio_fem_over_spectral=best[2] / err_spec,
+    )
 
 
 def growth(out, sizes):
@@ -181,8 +222,14 @@ def growth(out, sizes):
     depths = [2, 8, 32, 128]
     dep = [cost(256, nd) for nd in depths]
     slope = lambda n, t: float(np.polyfit(np.log(n), np.log(t), 1)[0])
-    out.update(growth_points=list(sizes), growth_points_seconds=pts, growth_exponent_points=slope(sizes[-2:], pts[-2:]),
-               growth_depths=depths, growth_depths_seconds=dep, growth_exponent_depths=slope(depths[2:], dep[2:]))
+    out.update(
+        growth_points=list(sizes),
+        growth_points_seconds=pts,
+        growth_exponent_points=slope(sizes[-2:], pts[-2:]),
+        growth_depths=depths,
+        growth_depths_seconds=dep,
+        growth_exponent_depths=slope(depths[2:], dep[2:]),
+    )
 
 
 def pareto(out, path):
@@ -195,24 +242,41 @@ def pareto(out, path):
     for dtype in (np.float64, np.float32):
         for n_k in (32, 64, 128, 256, 512, 1024, 2048):
             xs, ds, m = x.astype(dtype), d.astype(dtype), TRUTH.to_array().astype(dtype)
-            f = jax.jit(lambda a, xs=xs, ds=ds, n_k=n_k: ff.sigma_yy(ff.Fabric.from_array(a), scene, xs, ds, n_k=n_k, tail=tail))
+            f = jax.jit(
+                lambda a, xs=xs, ds=ds, n_k=n_k: ff.sigma_yy(ff.Fabric.from_array(a), scene, xs, ds, n_k=n_k, tail=tail)
+            )
             e = float(np.linalg.norm(np.asarray(f(m), dtype=float) - ref) / np.linalg.norm(ref))
-            rows.append({"dtype": np.dtype(dtype).name, "n_k": n_k, "seconds": median_time(lambda: f(m).block_until_ready(), 10), "error": e})
+            rows.append(
+                {
+                    "dtype": np.dtype(dtype).name,
+                    "n_k": n_k,
+                    "seconds": median_time(lambda: f(m).block_until_ready(), 10),
+                    "error": e,
+                }
+            )
     chosen, tail6 = ff.spectral_resolution(TRUTH, scene, x, d, 1e-6)
     tails = []  # the other resolution knob: the tail of the wavenumber grid, at the n_k rtol=1e-6 picks
     for factor in (0.25, 0.5, 1.0, 2.0, 4.0):
         f = jax.jit(lambda a, t=factor * tail6: ff.sigma_yy(ff.Fabric.from_array(a), scene, x, d, n_k=chosen, tail=t))
         m = TRUTH.to_array()
         e = float(np.linalg.norm(np.asarray(f(m)) - ref) / np.linalg.norm(ref))
-        tails.append({"tail": factor * tail6, "tail_over_chosen": factor, "n_k": int(chosen), "error": e,
-                      "seconds": median_time(lambda: f(m).block_until_ready(), 10)})
+        tails.append(
+            {
+                "tail": factor * tail6,
+                "tail_over_chosen": factor,
+                "n_k": int(chosen),
+                "error": e,
+                "seconds": median_time(lambda: f(m).block_until_ready(), 10),
+            }
+        )
     out.update(pareto=rows, pareto_tail=tails, pareto_default_n_k_at_rtol_1e6=int(chosen))
     if path:
         draw_pareto(out, path)
 
 
 def draw_pareto(out, path):
-    """docs/pareto.png from a run's results (``python -c "import json, run; run.draw_pareto(json.load(open('full.json')), 'p.png')"``)."""
+    """docs/pareto.png from a run's results
+    (``python -c "import json, run; run.draw_pareto(json.load(open('full.json')), 'p.png')"``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -225,7 +289,12 @@ def draw_pareto(out, path):
         ax.loglog([row["seconds"] for row in r], [max(row["error"], 1e-17) for row in r], mk, label=f"{dt}, over n_k")
         for row in r:
             ax.annotate(str(row["n_k"]), (row["seconds"], max(row["error"], 1e-17)), fontsize=6)
-    ax.loglog([t["seconds"] for t in tails], [max(t["error"], 1e-17) for t in tails], "^:", label=f"float64, over the tail (n_k={chosen})")
+    ax.loglog(
+        [t["seconds"] for t in tails],
+        [max(t["error"], 1e-17) for t in tails],
+        "^:",
+        label=f"float64, over the tail (n_k={chosen})",
+    )
     for t in tails:
         ax.annotate(f"{t['tail_over_chosen']:g}x", (t["seconds"], max(t["error"], 1e-17)), fontsize=6)
     ax.set_xlabel("seconds per call (301 x 4 points)")
@@ -254,17 +323,50 @@ def main(argv=None):
     ap.add_argument("--pareto", default="docs/pareto.png", help="figure of the full run's speed-accuracy trade")
     args = ap.parse_args(argv)
     mode = "smoke" if args.smoke else "quick" if args.quick else "full"
-    sizes = {"smoke": dict(n_rep=3, n_batch=20, n_many=40, fem_limit=5, levels=[0], growth=[64, 128, 256, 512], batch_sizes=[16, 64], tolerances=[1e-6]),
-             "quick": dict(n_rep=50, n_batch=1000, n_many=2000, fem_limit=20, levels=[0, 1, 2], growth=[256, 1024, 4096, 16384],
-                           batch_sizes=[16, 64, 512], tolerances=[1e-6, 1e-10]),
-             "full": dict(n_rep=200, n_batch=1000, n_many=20000, fem_limit=60, levels=[0, 1, 2, 3, 4],
-                      growth=[256, 1024, 4096, 16384, 65536], batch_sizes=[8, 16, 32, 64, 128, 256, 512],
-                      tolerances=[1e-4, 1e-6, 1e-8, 1e-10])}[mode]
+    sizes = {
+        "smoke": dict(
+            n_rep=3,
+            n_batch=20,
+            n_many=40,
+            fem_limit=5,
+            levels=[0],
+            growth=[64, 128, 256, 512],
+            batch_sizes=[16, 64],
+            tolerances=[1e-6],
+        ),
+        "quick": dict(
+            n_rep=50,
+            n_batch=1000,
+            n_many=2000,
+            fem_limit=20,
+            levels=[0, 1, 2],
+            growth=[256, 1024, 4096, 16384],
+            batch_sizes=[16, 64, 512],
+            tolerances=[1e-6, 1e-10],
+        ),
+        "full": dict(
+            n_rep=200,
+            n_batch=1000,
+            n_many=20000,
+            fem_limit=60,
+            levels=[0, 1, 2, 3, 4],
+            growth=[256, 1024, 4096, 16384, 65536],
+            batch_sizes=[8, 16, 32, 64, 128, 256, 512],
+            tolerances=[1e-4, 1e-6, 1e-8, 1e-10],
+        ),
+    }[mode]
     out = {"mode": mode, "machine": machine()}
-    sections = [("forward", lambda: forward(out, sizes["n_rep"], sizes["n_batch"])),
-                ("fitting", lambda: fitting(out, max(3, sizes["n_rep"] // 10), sizes["n_many"], sizes["batch_sizes"], sizes["tolerances"])),
-                ("layer vs FEM", lambda: layer(out, sizes["fem_limit"], sizes["levels"])),
-                ("cost growth", lambda: growth(out, sizes["growth"]))]
+    sections = [
+        ("forward", lambda: forward(out, sizes["n_rep"], sizes["n_batch"])),
+        (
+            "fitting",
+            lambda: fitting(
+                out, max(3, sizes["n_rep"] // 10), sizes["n_many"], sizes["batch_sizes"], sizes["tolerances"]
+            ),
+        ),
+        ("layer vs FEM", lambda: layer(out, sizes["fem_limit"], sizes["levels"])),
+        ("cost growth", lambda: growth(out, sizes["growth"])),
+    ]
     if mode == "full":
         sections.append(("pareto", lambda: pareto(out, args.pareto)))
     for name, run_section in sections:
@@ -276,7 +378,7 @@ def main(argv=None):
         if k not in ("pareto", "fit_tolerance", "pareto_tail"):
             print(f"{k:{width}s}  {v:.4g}" if isinstance(v, float) else f"{k:{width}s}  {v}")
     if args.json:
-        from fabricfit._io import atomic_path
+        from fabricfit.io import atomic_path
 
         with atomic_path(args.json) as tmp, open(tmp, "w") as fh:
             json.dump(out, fh, indent=1)

@@ -3,37 +3,39 @@
 Theory: R. da Silveira, G. Vidalenc & C. Gay, "Stress propagation in two dimensional frictional
 granular matter". Float64 is switched on at import (``jax_enable_x64``); pass float32 arrays to
 run in single precision.
+
+The pipeline, one subpackage a stage (imports flow one way, docs/design.md)::
+
+    fabric     Fabric, stiffness M, admissibility, families
+    scenes     HalfPlane, Layer (a module)
+    response   stress / sigma_yy, polar responses, resolutions, rays, sensitivity
+    inverse    fit, fit_many, profile likelihood, solvers, FitResult
+    io         Profiles (CSV + JSON sidecar), bundled examples
+    validation finite elements, grain networks, accuracy audit
+    plot, cli  at the edges
+
+This namespace holds what a user needs first; the subpackages hold the rest.
 """
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._admissible import (  # noqa: E402
-    admissibility_margin,
-    from_unconstrained,
-    is_admissible,
-    is_stable,
-    stability_margin,
-    to_unconstrained,
-    toeplitz,
+from . import fabric, inverse, io, response, scenes, validation  # noqa: E402,F401  (the stages, as namespaces)
+from .fabric import FAMILIES, Fabric, is_admissible, stiffness  # noqa: E402
+from .inverse import FitResult, IdentifiabilityWarning, LikelihoodProfile, fit, fit_many, profile  # noqa: E402
+from .io import Profiles, load_example  # noqa: E402
+from .response import (  # noqa: E402
+    ResolutionWarning,
+    Stress,
+    fullplane_polar,
+    halfplane_polar,
+    sensitivity,
+    sigma_yy,
+    spectral_resolution,
+    stress,
 )
-from ._fabric import Fabric, rotate  # noqa: E402
-from ._families import FAMILIES  # noqa: E402
-from ._fit import FitResult, IdentifiabilityWarning, Profile, fit, fit_many, profile  # noqa: E402
-from ._rays import RayLimit, ray_limit, ray_slope  # noqa: E402
-from ._response import PolarResponse, ResolutionWarning, Stress, fullplane_polar, halfplane_polar, sigma_yy, spectral_resolution, stress  # noqa: E402
-from ._roots import upper_factor  # noqa: E402
-from ._scenes import HalfPlane, Layer  # noqa: E402
-from ._sensitivity import sensitivity  # noqa: E402
-from ._stiffness import (  # noqa: E402
-    compliance,
-    fabric_tensors,
-    reorientation,
-    stiffness,
-    strain_from_stress,
-    stress_from_strain,
-)
+from .scenes import HalfPlane, Layer  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -44,35 +46,20 @@ __all__ = [
     "HalfPlane",
     "IdentifiabilityWarning",
     "Layer",
-    "PolarResponse",
-    "Profile",
-    "RayLimit",
+    "LikelihoodProfile",
+    "Profiles",
     "ResolutionWarning",
     "Stress",
-    "admissibility_margin",
-    "compliance",
-    "fabric_tensors",
     "fit",
     "fit_many",
-    "from_unconstrained",
     "fullplane_polar",
     "halfplane_polar",
     "is_admissible",
-    "is_stable",
+    "load_example",
     "profile",
-    "ray_limit",
-    "ray_slope",
-    "reorientation",
-    "rotate",
     "sensitivity",
     "sigma_yy",
     "spectral_resolution",
-    "stability_margin",
     "stiffness",
     "stress",
-    "strain_from_stress",
-    "stress_from_strain",
-    "to_unconstrained",
-    "toeplitz",
-    "upper_factor",
 ]

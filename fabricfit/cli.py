@@ -6,6 +6,8 @@ import argparse
 import contextlib
 import sys
 
+from .inverse import SOLVERS
+
 
 def _headless() -> None:
     """The command line only writes figure files: the non-interactive backend (plot leaves the choice to notebooks)."""
@@ -15,7 +17,8 @@ def _headless() -> None:
 
 
 def _figure1(args) -> int:
-    from ._io import atomic_path
+    from .io import atomic_path
+
     _headless()
     from .plot import figure1
 
@@ -47,7 +50,7 @@ def _parse_fixed(items):
 
 def _fixed_from_args(args):
     """--fix values, and with --free every family parameter not listed held at its --fix value."""
-    from ._families import family
+    from .fabric import family
 
     fixed = _parse_fixed(args.fix)
     if args.free is None:
@@ -67,15 +70,22 @@ def _fixed_from_args(args):
 
 def _scene_from_args(args):
     """The scene the flags describe (None without --scene: the data's sidecar scene is used)."""
-    from ._scenes import HalfPlane, Layer
+    from .scenes import HalfPlane, Layer
 
     if args.scene is None:
         for flag in ("thickness", "base", "force", "angle", "load_width", "sensor_width"):
             if getattr(args, flag) is not None:
-                raise ValueError(f"--{flag.replace('_', '-')} needs --scene halfplane|layer (which then replaces the sidecar's scene)")
+                raise ValueError(
+                    f"--{flag.replace('_', '-')} needs --scene halfplane|layer (which then replaces the sidecar's "
+                    "scene)"
+                )
         return None
-    common = dict(force=args.force if args.force is not None else 1.0, angle=args.angle or 0.0,
-                  load_width=args.load_width, sensor_width=args.sensor_width)
+    common = dict(
+        force=args.force if args.force is not None else 1.0,
+        angle=args.angle or 0.0,
+        load_width=args.load_width,
+        sensor_width=args.sensor_width,
+    )
     if args.scene == "halfplane":
         if args.thickness is not None or args.base is not None:
             raise ValueError("--thickness and --base describe a layer: use --scene layer")
@@ -88,9 +98,8 @@ def _scene_from_args(args):
 def _fit(args) -> int:
     import os
 
-    from . import dataset
-    from ._fit import fit
-    from ._io import atomic_path
+    from .inverse import fit
+    from .io import Profiles, atomic_path, load_example
 
     outputs = [p for p in (args.out, args.plot) if p]
     for path in outputs:
@@ -101,20 +110,30 @@ def _fit(args) -> int:
         raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
     scene = _scene_from_args(args)
     if args.data is None:
-        data = dataset.load_example(DEFAULT_EXAMPLE)
+        data = load_example(DEFAULT_EXAMPLE)
         data = data if scene is None else data.replace(scene=scene)
     else:
-        data = dataset.Profiles.from_csv(args.data, scene=scene)
+        data = Profiles.from_csv(args.data, scene=scene)
     scene = data.scene
     nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
-    result = fit(data, args.family, fixed=_fixed_from_args(args), nuisances=nuisances, scene=scene,
-                 solver=args.solver, n_starts=args.starts)
+    result = fit(
+        data,
+        args.family,
+        fixed=_fixed_from_args(args),
+        nuisances=nuisances,
+        scene=scene,
+        solver=args.solver,
+        n_starts=args.starts,
+    )
     print(f"data: {data.source} ({data.n_points} points at {len(data.depths)} depths)")
     print(result.report())
     if data.fabric is not None:
         print("[[Against the moments measured from the packing's contacts]]")
         for name, (known, fitted, err) in result.compare(data.fabric).items():
-            print(f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, {(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)")
+            print(
+                f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, "
+                f"{(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)"
+            )
     fig = None
     if args.plot:
         _headless()
@@ -140,26 +159,56 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stress response of 2D granular packings from their contact fabric (da Silveira, Vidalenc & Gay).",
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    f1 = sub.add_parser("figure1", help="draw the paper's Fig. 1 (infinite plane)",
-                        description="Draw Fig. 1 of the paper: r sigma_rr(theta) for its five fabrics and r omega(theta), in the infinite plane.")
+    f1 = sub.add_parser(
+        "figure1",
+        help="draw the paper's Fig. 1 (infinite plane)",
+        description="Draw Fig. 1 of the paper: r sigma_rr(theta) for its five fabrics and r omega(theta), "
+        "in the infinite plane.",
+    )
     f1.add_argument("--out", default="figure1.png", help="output image (.png, .pdf or .svg; default figure1.png)")
     f1.add_argument("--dpi", type=int, default=150, help="resolution for .png output (default 150)")
     f1.set_defaults(func=_figure1)
-    ft = sub.add_parser("fit", help="fit fabric moments to measured sigma_yy depth profiles",
-                        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar). "
-                        f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.")
+    ft = sub.add_parser(
+        "fit",
+        help="fit fabric moments to measured sigma_yy depth profiles",
+        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar). "
+        f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.",
+    )
     ft.add_argument("data", nargs="?", default=None, help="CSV file (default: the bundled example)")
-    ft.add_argument("--family", default="orthotropic", help="incompressible-orthotropic, orthotropic (default), rotated or general")
-    ft.add_argument("--free", default=None, metavar="NAMES",
-                    help="comma-separated free family parameters (e.g. kb1,kb3); every other one needs --fix")
-    ft.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a family parameter fixed (repeatable), e.g. --fix r=0.1")
-    ft.add_argument("--nuisance", action="append", choices=["force_scale", "offset", "baseline", "none"],
-                    help="nuisance parameters to fit (repeatable; default force_scale; 'none' for none)")
-    ft.add_argument("--solver", default="lm", choices=["lm", "lbfgs", "adam", "projected-adam"],
-                    help="optimiser (default lm: Levenberg-Marquardt, measured fastest: see README)")
+    ft.add_argument(
+        "--family", default="orthotropic", help="incompressible-orthotropic, orthotropic (default), rotated or general"
+    )
+    ft.add_argument(
+        "--free",
+        default=None,
+        metavar="NAMES",
+        help="comma-separated free family parameters (e.g. kb1,kb3); every other one needs --fix",
+    )
+    ft.add_argument(
+        "--fix",
+        action="append",
+        metavar="NAME=VALUE",
+        help="hold a family parameter fixed (repeatable), e.g. --fix r=0.1",
+    )
+    ft.add_argument(
+        "--nuisance",
+        action="append",
+        choices=["force_scale", "offset", "baseline", "none"],
+        help="nuisance parameters to fit (repeatable; default force_scale; 'none' for none)",
+    )
+    ft.add_argument(
+        "--solver",
+        default="lm",
+        choices=list(SOLVERS),
+        help="optimiser (default lm: Levenberg-Marquardt, measured fastest: see README)",
+    )
     ft.add_argument("--starts", type=int, default=4, help="deterministic multi-starts (default 4)")
-    ft.add_argument("--scene", choices=["halfplane", "layer"], default=None,
-                    help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)")
+    ft.add_argument(
+        "--scene",
+        choices=["halfplane", "layer"],
+        default=None,
+        help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)",
+    )
     ft.add_argument("--thickness", type=float, default=None, help="layer thickness (with --scene layer)")
     ft.add_argument("--base", choices=["no-slip", "frictionless"], default=None, help="layer base (with --scene layer)")
     ft.add_argument("--force", type=float, default=None, help="nominal force P")
@@ -167,7 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument("--load-width", dest="load_width", type=float, default=None, help="load footprint width")
     ft.add_argument("--sensor-width", dest="sensor_width", type=float, default=None, help="sensor (grain) width")
     ft.add_argument("--out", default=None, help="write the result as JSON here")
-    ft.add_argument("--plot", default=None, help="write a figure (data and fit per depth, residuals, admissible domain)")
+    ft.add_argument(
+        "--plot", default=None, help="write a figure (data and fit per depth, residuals, admissible domain)"
+    )
     ft.set_defaults(func=_fit)
     return p
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._fabric import Fabric
-from ._response import fullplane_polar
+from .fabric import Fabric, orthotropic_rho2_range
+from .response import fullplane_polar
 
 #: The fabrics of the paper's Fig. 1 (incompressible grains, k = 2 kb, kb0 = 1): label -> (kb1, kb3).
 FIGURE1_FABRICS = {
@@ -42,7 +42,9 @@ def figure1(n_theta: int = 721):
     ax_b.set_xlabel(r"$\theta$ from the force direction (deg)")
     ax_b.set_ylabel(r"$r\,\omega$ (P = 1)")
     ax_b.set_title(r"(b) reorientation, $\bar\kappa_1 = 1/5$, $\bar\kappa_3 = -1/5$")
-    fig.suptitle("Fig. 1 of da Silveira, Vidalenc & Gay, infinite plane (point force f = P e_y inside the packing)", fontsize=10)
+    fig.suptitle(
+        "Fig. 1 of da Silveira, Vidalenc & Gay, infinite plane (point force f = P e_y inside the packing)", fontsize=10
+    )
     fig.tight_layout()
     return fig
 
@@ -85,9 +87,10 @@ def fit_figure(data, result, model_curve=None):
     ax_r.set_ylabel("residual / uncertainty" if data.sigma_err is not None else "residual")
     ax_r.set_title(f"residuals, reduced $\\chi^2$ = {result.reduced_chi2:.3g}")
     r1 = np.linspace(-1, 1, 400)
-    ax_k.fill_between(r1, 2 * r1**2 - 1, 1, color="0.92", label="admissible")
-    ax_k.plot(r1, 2 * r1**2 - 1, "k", lw=1)
-    ax_k.axhline(1, color="k", lw=1)
+    lower, upper = orthotropic_rho2_range(r1)
+    ax_k.fill_between(r1, lower, upper, color="0.92", label="admissible")
+    ax_k.plot(r1, lower, "k", lw=1)
+    ax_k.plot(r1, upper, "k", lw=1)
     for label, (kb1, kb3) in FIGURE1_FABRICS.items():
         ax_k.plot(kb1, 4 * kb3, "s", ms=4, color="0.4")
     m = result.moments
@@ -98,8 +101,11 @@ def fit_figure(data, result, model_curve=None):
     for nsig, ls in ((1, "-"), (2, "--")):
         e = v @ (nsig * np.sqrt(np.clip(w, 0, None))[:, None] * np.stack([np.cos(t), np.sin(t)]))
         ex, ey = rho1 + e[0], rho2 + e[1]
-        inside = (ey >= 2 * ex**2 - 1) & (ey <= 1)  # the Gaussian ellipse cut at the admissible boundary
-        ax_k.plot(np.where(inside, ex, np.nan), np.where(inside, ey, np.nan), "C3", ls=ls, lw=1, label=f"{nsig}$\\sigma$")
+        lo_e, hi_e = orthotropic_rho2_range(ex)
+        inside = (ey >= lo_e) & (ey <= hi_e)  # the Gaussian ellipse cut at the admissible boundary
+        ax_k.plot(
+            np.where(inside, ex, np.nan), np.where(inside, ey, np.nan), "C3", ls=ls, lw=1, label=f"{nsig}$\\sigma$"
+        )
     ax_k.plot(rho1, rho2, "C3o", ms=5, label="fit")
     if data.fabric is not None:
         f = data.fabric
@@ -132,7 +138,7 @@ def sensitivity_figure(maps, x, depth, names=None):
         im = ax.pcolormesh(x, depth, m, cmap="RdBu_r", vmin=-lim, vmax=lim, shading="nearest")
         ax.set_title(rf"$\partial\sigma_{{yy}}/\partial$ {n}", fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.85)
-    for ax in axes.flat[len(names):]:
+    for ax in axes.flat[len(names) :]:
         ax.set_visible(False)
     axes[0, 0].invert_yaxis()
     for ax in axes[-1]:

@@ -1,6 +1,6 @@
-"""Regenerate the bundled example data fabricfit/data/<name>.csv|json bit for bit.
+"""Regenerate the bundled example data fabricfit/io/data/<name>.csv|json bit for bit.
 
-Each dataset is a virtual experiment made by the grain network (fabricfit.network): a layer on a
+Each dataset is a virtual experiment made by the grain network (fabricfit.validation.network): a layer on a
 no-slip base, a unit point force on the top-centre grain, sigma_yy per grain (compression
 positive, per-grain Love stress) at several row depths, with Gaussian noise of standard deviation
 sigma_err = sqrt((noise * |sigma|)^2 + floor^2) drawn from a seeded numpy Generator (for an
@@ -23,33 +23,62 @@ import pathlib
 import numpy as np
 
 import fabricfit as ff
-import fabricfit.network as net
+import fabricfit.validation.network as net
 
 HERE = pathlib.Path(__file__).resolve().parent
-DATA = HERE.parent / "fabricfit" / "data"
+DATA = HERE.parent / "fabricfit" / "io" / "data"
 NOISE = 0.03
 FLOOR = 2e-4  # absolute noise floor, force per grain diameter (P = 1)
 
 DATASETS = {
     "square45_r0.1": dict(
-        lattice="square", angle_deg=45.0, r=0.1, disorder={}, realisations=1, seed=20261213, width=160.0, thickness=40.0,
-        depths=(5.0, 10.0, 20.0, 30.0), xmax=40.0,
+        lattice="square",
+        angle_deg=45.0,
+        r=0.1,
+        disorder={},
+        realisations=1,
+        seed=20261213,
+        width=160.0,
+        thickness=40.0,
+        depths=(5.0, 10.0, 20.0, 30.0),
+        xmax=40.0,
         description="45 deg square lattice, k_perp/k_par = 0.1, ordered: a double-peaked response",
     ),
     "triangular_r0.5": dict(
-        lattice="triangular", angle_deg=0.0, r=0.5, disorder={}, realisations=1, seed=20261214, width=160.0, thickness=40.0,
-        depths=(10.0, 15.0, 20.0, 30.0), xmax=40.0,
-        description="triangular lattice (isotropic fabric), k_perp/k_par = 0.5, ordered: a single peak (rows from 10 d: "
-                    "shallower rows carry the ~0.3 d surface-skin shift of lattices with in-row bonds)",
+        lattice="triangular",
+        angle_deg=0.0,
+        r=0.5,
+        disorder={},
+        realisations=1,
+        seed=20261214,
+        width=160.0,
+        thickness=40.0,
+        depths=(10.0, 15.0, 20.0, 30.0),
+        xmax=40.0,
+        description=(
+            "triangular lattice (isotropic fabric), k_perp/k_par = 0.5, ordered: a single peak (rows from 10 d: "
+            "shallower rows carry the ~0.3 d surface-skin shift of lattices with in-row bonds)"
+        ),
     ),
     "square45_r0.1_disordered": dict(
-        lattice="square", angle_deg=45.0, r=0.1, disorder=dict(remove=0.025, stiffness=0.25, jitter=0.2), realisations=16,
-        seed=20261215, width=120.0, thickness=40.0, depths=(5.0, 10.0, 20.0, 30.0), xmax=40.0,
-        description="45 deg square lattice, k_perp/k_par = 0.1, disordered (2.5 % bonds removed, stiffness spread +-25 %, "
-                    "position jitter 0.2 d; the benchmark's level s = 0.5): mean over 16 seeded realisations per grain site, "
-                    "sigma_err includes the ensemble standard error. The fabric is the affine estimate from all their contacts; "
-                    "non-affine relaxation makes such packings respond differently from its continuum prediction (benchmark "
-                    "part C: a shallow double peak where the affine theory predicts a single one)",
+        lattice="square",
+        angle_deg=45.0,
+        r=0.1,
+        disorder=dict(remove=0.025, stiffness=0.25, jitter=0.2),
+        realisations=16,
+        seed=20261215,
+        width=120.0,
+        thickness=40.0,
+        depths=(5.0, 10.0, 20.0, 30.0),
+        xmax=40.0,
+        description=(
+            "45 deg square lattice, k_perp/k_par = 0.1, disordered (2.5 % bonds removed, stiffness spread +-25 %, "
+            "position jitter 0.2 d; the benchmark's level s = 0.5): mean over 16 seeded realisations per grain site, "
+            "sigma_err includes the ensemble standard error. "
+            "The fabric is the affine estimate from all their contacts; "
+            "non-affine relaxation makes such packings respond differently from its continuum prediction (benchmark "
+            "part C: a shallow double peak where the affine theory predicts a single one)"
+        ),
     ),
 }
 
@@ -67,8 +96,14 @@ def build(name):
     spec = DATASETS[name]
     out = []
     for k in range(spec["realisations"]):
-        p = net.layer(lattice_of(spec), spec["width"], spec["thickness"], base="no-slip",
-                      disorder=net.Disorder(**spec["disorder"]), seed=[spec["seed"], k])
+        p = net.layer(
+            lattice_of(spec),
+            spec["width"],
+            spec["thickness"],
+            base="no-slip",
+            disorder=net.Disorder(**spec["disorder"]),
+            seed=[spec["seed"], k],
+        )
         out.append((p, net.solve(p, force=1.0)))
     return out
 
@@ -93,7 +128,8 @@ def make(name, out: pathlib.Path):
         "# made by: python scripts/make_example_data.py (see the JSON sidecar for scene, fabric and generator)",
         "# depth: from the top grain row (grain diameters); x: grain's lattice site; sigma_yy: compression positive,",
         f"# force per grain diameter for a unit force; sigma_err = sqrt(({NOISE} sigma)^2 + {FLOOR}^2"
-        + (f" + ensemble variance/{spec['realisations']})" if spec["realisations"] > 1 else ")") + ", noise already added",
+        + (f" + ensemble variance/{spec['realisations']})" if spec["realisations"] > 1 else ")")
+        + ", noise already added",
         "depth,x,sigma_yy,sigma_err",
     ]
     for d in spec["depths"]:
@@ -113,12 +149,23 @@ def make(name, out: pathlib.Path):
     side = {
         "name": name,
         "description": spec["description"],
-        "units": {"length": "grain diameter", "force": "applied force P (= 1), per unit out-of-plane thickness; "
-                  "sigma_yy in P per grain diameter"},
-        "scene": {"type": "layer", "thickness": float(p.info["thickness"]), "base": "no-slip", "force": 1.0, "angle": 0.0,
-                  "load_width": None, "sensor_width": float(p.row_step)},
+        "units": {
+            "length": "grain diameter",
+            "force": "applied force P (= 1), per unit out-of-plane thickness; sigma_yy in P per grain diameter",
+        },
+        "scene": {
+            "type": "layer",
+            "thickness": float(p.info["thickness"]),
+            "base": "no-slip",
+            "force": 1.0,
+            "angle": 0.0,
+            "load_width": None,
+            "sensor_width": float(p.row_step),
+        },
         "grain_diameter": 1.0,
-        "fabric": {f: float(np.asarray(getattr(fab, f))) for f in ("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4")},
+        "fabric": {
+            f: float(np.asarray(getattr(fab, f))) for f in ("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4")
+        },
         "generator": {
             "command": "python scripts/make_example_data.py",
             "seed": spec["seed"],
@@ -131,10 +178,14 @@ def make(name, out: pathlib.Path):
             "rows": int(p.info["n_rows"]),
             "row_spacing": float(p.row_spacing),
             "in_row_spacing": float(p.row_step),
-            "notes": "per-grain Love stress at the grain's lattice site (realisation k drawn with seed [seed, k], noise "
-                     "with seed [seed, 1000000]); depth origin at the top row, where the force acts on the top-centre grain; "
-                     "thickness = top row to base row; free sides; k_par = 1 (stiffness unit); fabric = "
-                     "Fabric.from_contacts of the contacts of all realisations pooled (fabricfit.network.contacts).",
+            "notes": (
+                "per-grain Love stress at the grain's lattice site (realisation k drawn with seed [seed, k], noise "
+                "with seed [seed, 1000000]); "
+                "depth origin at the top row, where the force acts on the top-centre grain; "
+                "thickness = top row to base row; free sides; k_par = 1 (stiffness unit); fabric = "
+                "Fabric.from_contacts of the contacts of all realisations pooled "
+                "(fabricfit.validation.network.contacts)."
+            ),
         },
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -8,10 +8,9 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-import fabricfit  # noqa: E402,F401  (x64 also switched on by the package)
-
-
 import pytest  # noqa: E402
+
+import fabricfit  # noqa: E402,F401  (x64 also switched on by the package)
 
 
 def pytest_configure(config):

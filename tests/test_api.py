@@ -25,40 +25,46 @@ def test_scene_pytree_roundtrip_through_jit():
 def test_upper_factor_closed_form_in_the_orthotropic_case():
     """Orthotropic: s = i sqrt(b + 2 sqrt(c)), q = -sqrt(c) with b = (2 S12 + S33)/S11, c = S22/S11."""
     for kb1, kb3 in [(0.2, -0.2), (-0.7, 0.0), (0.0, 0.0), (0.5, 0.2)]:
-        S = np.asarray(ff.compliance(ff.Fabric.incompressible(kb1=kb1, kb3=kb3)))
+        S = np.asarray(ff.fabric.compliance(ff.Fabric.incompressible(kb1=kb1, kb3=kb3)))
         b, c = (2 * S[0, 1] + S[2, 2]) / S[0, 0], S[1, 1] / S[0, 0]
-        s, q = ff.upper_factor(S)
+        s, q = ff.response.upper_factor(S)
         np.testing.assert_allclose(complex(s), 1j * np.sqrt(b + 2 * np.sqrt(c)), atol=1e-14)
         np.testing.assert_allclose(complex(q), -np.sqrt(c), atol=1e-14)
 
 
 def test_upper_factor_gradient_at_the_double_root():
     """d(s, q)/dS is finite at isotropy (double root) and matches finite differences."""
-    S0 = np.asarray(ff.compliance(ff.Fabric.isotropic()))
+    S0 = np.asarray(ff.fabric.compliance(ff.Fabric.isotropic()))
 
     def fun(v):
         S = jax.numpy.asarray(S0).at[0, 2].add(v[0]).at[2, 0].add(v[0]).at[1, 1].add(v[1])
-        s, q = ff.upper_factor(S)
+        s, q = ff.response.upper_factor(S)
         return jax.numpy.real(s * (1 + 0.3j)) + jax.numpy.imag(q) + jax.numpy.real(q)
 
     g = jax.grad(fun)(jax.numpy.zeros(2))
     h = 1e-6
-    fd = [(fun(jax.numpy.array([h, 0.0])) - fun(jax.numpy.array([-h, 0.0]))) / (2 * h),
-          (fun(jax.numpy.array([0.0, h])) - fun(jax.numpy.array([0.0, -h]))) / (2 * h)]
+    fd = [
+        (fun(jax.numpy.array([h, 0.0])) - fun(jax.numpy.array([-h, 0.0]))) / (2 * h),
+        (fun(jax.numpy.array([0.0, h])) - fun(jax.numpy.array([0.0, -h]))) / (2 * h),
+    ]
     np.testing.assert_allclose(g, fd, rtol=1e-7, atol=1e-9)
 
 
 def test_every_response_works_under_jit_vmap_and_grad():
     theta = np.linspace(-1.2, 1.2, 9)
     batch = ff.Fabric.incompressible(kb1=np.linspace(-0.2, 0.2, 3), kb3=-0.2)
-    for fun in (lambda f: ff.fullplane_polar(f, theta, angle=0.2).sigma_rr,
-                lambda f: ff.halfplane_polar(f, theta, angle=0.2).omega,
-                lambda f: ff.stiffness(f).ravel(),
-                lambda f: ff.admissibility_margin(f)[None] * 1.0,
-                lambda f: ff.reorientation(f, np.array([0.1, 0.2, 0.3]))[None]):
+    for fun in (
+        lambda f: ff.fullplane_polar(f, theta, angle=0.2).sigma_rr,
+        lambda f: ff.halfplane_polar(f, theta, angle=0.2).omega,
+        lambda f: ff.stiffness(f).ravel(),
+        lambda f: ff.fabric.admissibility_margin(f)[None] * 1.0,
+        lambda f: ff.fabric.reorientation(f, np.array([0.1, 0.2, 0.3]))[None],
+    ):
         out = jax.jit(jax.vmap(fun))(batch)
         assert out.shape[0] == 3 and np.all(np.isfinite(out))
-        g = jax.grad(lambda m: fun(ff.Fabric.from_array(m)).sum())(ff.Fabric.incompressible(kb1=0.1, kb3=-0.1).to_array())
+        g = jax.grad(lambda m: fun(ff.Fabric.from_array(m)).sum())(
+            ff.Fabric.incompressible(kb1=0.1, kb3=-0.1).to_array()
+        )
         assert np.all(np.isfinite(g))
-    z = jax.jit(jax.vmap(ff.from_unconstrained))(np.zeros((4, 8)))
+    z = jax.jit(jax.vmap(ff.fabric.from_unconstrained))(np.zeros((4, 8)))
     assert np.all(np.asarray(jax.jit(ff.is_admissible)(z)))

@@ -16,9 +16,15 @@ def test_numpy_baseline_is_the_same_closed_form():
     from baselines import numpy_sigma_yy
 
     x, d = np.linspace(-5, 5, 64), np.linspace(0.5, 4, 4)
-    for f in (ff.Fabric.incompressible(kb1=0.2, kb3=-0.2), ff.Fabric.isotropic(), ff.Fabric.with_ratio(0.3, kb1=-0.3, kb3=0.1).rotate(0.4)):
+    for f in (
+        ff.Fabric.incompressible(kb1=0.2, kb3=-0.2),
+        ff.Fabric.isotropic(),
+        ff.Fabric.with_ratio(0.3, kb1=-0.3, kb3=0.1).rotate(0.4),
+    ):
         want = np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=0.3), x, d))
-        np.testing.assert_allclose(numpy_sigma_yy(np.asarray(f.to_array()), x, d, angle=0.3), want, rtol=0, atol=1e-13 * np.abs(want).max())
+        np.testing.assert_allclose(
+            numpy_sigma_yy(np.asarray(f.to_array()), x, d, angle=0.3), want, rtol=0, atol=1e-13 * np.abs(want).max()
+        )
 
 
 def test_benchmark_smoke_run_writes_every_key(tmp_path):
@@ -27,9 +33,18 @@ def test_benchmark_smoke_run_writes_every_key(tmp_path):
     out = tmp_path / "bench.json"
     run.main(["--smoke", "--json", str(out)])
     data = json.loads(out.read_text())
-    keys = ["forward_speedup_vs_numpy", "forward_over_dispatch_floor", "forward_batch_speedup_vs_numpy", "grad_over_forward",
-            "fit_speedup_vs_scipy", "compile_seconds_forward", "compile_seconds_fit", "layer_speedup_vs_fem",
-            "fits_per_second_batched", "machine"]
+    keys = [
+        "forward_speedup_vs_numpy",
+        "forward_over_dispatch_floor",
+        "forward_batch_speedup_vs_numpy",
+        "grad_over_forward",
+        "fit_speedup_vs_scipy",
+        "compile_seconds_forward",
+        "compile_seconds_fit",
+        "layer_speedup_vs_fem",
+        "fits_per_second_batched",
+        "machine",
+    ]
     assert all(k in data for k in keys)
     assert all(np.isfinite(data[k]) and data[k] > 0 for k in keys if k != "machine")
     assert data["fit_max_error"] <= 1e-6 and data["scipy_fit_max_error"] <= 1e-6  # equal accuracy, as the ratio assumes

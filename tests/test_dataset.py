@@ -1,5 +1,6 @@
-"""fabricfit.dataset: reading, writing and validating measured sigma_yy depth profiles."""
+"""fabricfit.io: reading, writing and validating measured sigma_yy depth profiles."""
 
+import importlib.resources
 import json
 import math
 import os
@@ -9,15 +10,28 @@ import numpy as np
 import pytest
 
 import fabricfit as ff
-from fabricfit import dataset as fd
-from fabricfit.dataset import Profiles, example_names, load_example
+from fabricfit.io import Profiles, example_names, load_example
+from fabricfit.io import csv as csv_format
 
 LAYER = ff.Layer(thickness=40.0, base="no-slip", force=1.0, angle=0.0, load_width=None, sensor_width=1.0)
 HALF = ff.HalfPlane(force=2.5, angle=0.1, load_width=0.5, sensor_width=None)
-SIDECAR = {"name": "square", "units": {"length": "mm"}, "grain_diameter": 1.0,
-           "scene": {"type": "layer", "thickness": 40.0, "base": "no-slip", "force": 1.0, "angle": 0.0,
-                     "load_width": None, "sensor_width": 1.0}}
-GOOD_ROWS = ["depth,x,sigma_yy,sigma_err"] + [f"{d},{x},{0.1 + 0.01 * x},0.01" for d in (5.0, 10.0) for x in (-1.0, 0.0, 1.0)]
+SIDECAR = {
+    "name": "square",
+    "units": {"length": "mm"},
+    "grain_diameter": 1.0,
+    "scene": {
+        "type": "layer",
+        "thickness": 40.0,
+        "base": "no-slip",
+        "force": 1.0,
+        "angle": 0.0,
+        "load_width": None,
+        "sensor_width": 1.0,
+    },
+}
+GOOD_ROWS = ["depth,x,sigma_yy,sigma_err"] + [
+    f"{d},{x},{0.1 + 0.01 * x},0.01" for d in (5.0, 10.0) for x in (-1.0, 0.0, 1.0)
+]
 
 
 def _write(tmp_path, rows, side=SIDECAR, name="square"):
@@ -40,7 +54,7 @@ def _random(rng, n_depth=3, n_x=7, err=True, scene=LAYER, **kw):
 @pytest.mark.parametrize("name", example_names())
 def test_bundled_examples(name):
     p = load_example(name)
-    side = json.loads((fd._data_dir() / f"{name}.json").read_text())
+    side = json.loads((importlib.resources.files("fabricfit.io") / "data" / f"{name}.json").read_text())
     assert p.name == name
     assert p.n_points == p.depth.size == p.x.size == p.sigma_yy.size == p.sigma_err.size > 100
     assert p.depths.size >= 4 and np.all(np.diff(p.depths) > 0)
@@ -108,8 +122,15 @@ def test_round_trip_bundled(tmp_path):
 
 def test_round_trip_halfplane_no_err(tmp_path):
     rng = np.random.default_rng(0)
-    p = _random(rng, err=False, scene=HALF, name="half", units={"length": "m"}, meta={"note": [1, 2.5, None]},
-                fabric=ff.Fabric.incompressible(kb1=-0.2, kb3=-0.2))
+    p = _random(
+        rng,
+        err=False,
+        scene=HALF,
+        name="half",
+        units={"length": "m"},
+        meta={"note": [1, 2.5, None]},
+        fabric=ff.Fabric.incompressible(kb1=-0.2, kb3=-0.2),
+    )
     p.to_csv(tmp_path / "h.csv")
     assert (tmp_path / "h.csv").read_text().splitlines()[1] == "depth,x,sigma_yy"
     q = Profiles.from_csv(tmp_path / "h.csv")
@@ -154,20 +175,26 @@ def test_from_arrays_forms_agree():
     assert np.all(one.depth == 5.0) and one.sigma_err is None and one.source == "<arrays>"
 
 
-@pytest.mark.parametrize("args, match", [
-    ((np.ones(40), np.arange(40.0), np.ones(39)), "x has 40 points but sigma_yy has 39"),
-    ((np.ones(39), np.arange(40.0), np.ones(40)), "x has 40 points but depth has 39"),
-    ((1.0, np.arange(40.0), np.ones(40), np.ones(38)), "x has 40 points but sigma_err has 38"),
-    (([1.0, 2.0], np.arange(5.0), np.ones((3, 5))), r"sigma_yy has shape \(3, 5\) .*expected \(2, 5\)"),
-    (([1.0, 2.0], [np.arange(5.0)] * 2, [np.ones(5), np.ones(4)]), "block 1: x has 5 points but sigma_yy has 4"),
-    (([1.0], [np.arange(5.0)] * 2, [np.ones(5)] * 2), "x has 2 depth blocks but depth has 1"),
-    ((1.0, np.arange(2.0), np.ones(2)), "depth 1 has only 2 points; each depth needs at least 3"),
-    ((np.array([1.0, 1.0, 1.0]), np.array([0.0, 1.0, 0.0]), np.ones(3)), r"point 2 .*duplicate point depth=1, x=0 \(also at point 0\)"),
-    ((-1.0, np.arange(3.0), np.ones(3)), "negative depth"),
-    ((41.0, np.arange(3.0), np.ones(3)), "below the layer's base"),
-    ((1.0, [0.0, 1.0, np.nan], np.ones(3)), "point 2.*column x: NaN"),
-    ((1.0, np.arange(3.0), np.ones(3), [1.0, -1.0, 1.0]), "point 1.*column sigma_err: must be > 0"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((np.ones(40), np.arange(40.0), np.ones(39)), "x has 40 points but sigma_yy has 39"),
+        ((np.ones(39), np.arange(40.0), np.ones(40)), "x has 40 points but depth has 39"),
+        ((1.0, np.arange(40.0), np.ones(40), np.ones(38)), "x has 40 points but sigma_err has 38"),
+        (([1.0, 2.0], np.arange(5.0), np.ones((3, 5))), r"sigma_yy has shape \(3, 5\) .*expected \(2, 5\)"),
+        (([1.0, 2.0], [np.arange(5.0)] * 2, [np.ones(5), np.ones(4)]), "block 1: x has 5 points but sigma_yy has 4"),
+        (([1.0], [np.arange(5.0)] * 2, [np.ones(5)] * 2), "x has 2 depth blocks but depth has 1"),
+        ((1.0, np.arange(2.0), np.ones(2)), "depth 1 has only 2 points; each depth needs at least 3"),
+        (
+            (np.array([1.0, 1.0, 1.0]), np.array([0.0, 1.0, 0.0]), np.ones(3)),
+            r"point 2 .*duplicate point depth=1, x=0 \(also at point 0\)",
+        ),
+        ((-1.0, np.arange(3.0), np.ones(3)), "negative depth"),
+        ((41.0, np.arange(3.0), np.ones(3)), "below the layer's base"),
+        ((1.0, [0.0, 1.0, np.nan], np.ones(3)), "point 2.*column x: NaN"),
+        ((1.0, np.arange(3.0), np.ones(3), [1.0, -1.0, 1.0]), "point 1.*column sigma_err: must be > 0"),
+    ],
+)
 def test_from_arrays_errors(args, match):
     with pytest.raises(ValueError, match=match):
         Profiles.from_arrays(*args, scene=LAYER)
@@ -178,7 +205,7 @@ def test_from_arrays_bad_scene_and_fields():
         Profiles.from_arrays(1.0, np.arange(3.0), np.ones(3), scene="layer")
     with pytest.raises(ValueError, match="thickness must be > 0"):
         Profiles.from_arrays(0.0, np.arange(3.0), np.ones(3), scene=ff.Layer(thickness=-1.0))
-    with pytest.raises(ValueError, match="sensor_width must be >= 0"):
+    with pytest.raises(ValueError, match="sensor_width must be > 0"):
         Profiles.from_arrays(1.0, np.arange(3.0), np.ones(3), scene=ff.HalfPlane(sensor_width=-1.0))
     with pytest.raises(ValueError, match="grain_diameter must be > 0"):
         Profiles.from_arrays(1.0, np.arange(3.0), np.ones(3), scene=HALF, grain_diameter=0.0)
@@ -199,19 +226,34 @@ def _rows(*replace, drop=None, header=None):
 
 
 BAD_CSV = [
-    ("missing column", _rows(header="depth,x,sigma"), r"square\.csv:3: expected header depth,x,sigma_yy\[,sigma_err\], got 'depth,x,sigma'"),
+    (
+        "missing column",
+        _rows(header="depth,x,sigma"),
+        r"square\.csv:3: expected header depth,x,sigma_yy\[,sigma_err\], got 'depth,x,sigma'",
+    ),
     ("misspelled column", _rows(header="depth,x,sigma_yy,sigma_error"), r"square\.csv:3: expected header"),
     ("no header", _rows(drop={0}), r"square\.csv:3: expected header"),
-    ("field count", _rows((3, "5.0,1.0,0.1")), r"square\.csv:6: expected 4 fields \(depth,x,sigma_yy,sigma_err\), got 3"),
+    (
+        "field count",
+        _rows((3, "5.0,1.0,0.1")),
+        r"square\.csv:6: expected 4 fields \(depth,x,sigma_yy,sigma_err\), got 3",
+    ),
     ("not a number", _rows((2, "5.0,0.0,abc,0.01")), r"square\.csv:5: column sigma_yy: not a number: 'abc'"),
     ("NaN", _rows((5, "10.0,0.0,NaN,0.01")), r"square\.csv:8: column sigma_yy: NaN"),
     ("inf", _rows((1, "5.0,-inf,0.1,0.01")), r"square\.csv:4: column x: inf"),
     ("negative depth", _rows((4, "-10.0,-1.0,0.1,0.01")), r"square\.csv:7: column depth: negative depth -10"),
-    ("beyond thickness", _rows(*[(k, f"50.0,{x},0.1,0.01") for k, x in ((4, -1.0), (5, 0.0), (6, 1.0))]),
-     r"square\.csv:7: column depth: 50 lies below the layer's base \(thickness 40 from square\.json\)"),
+    (
+        "beyond thickness",
+        _rows(*[(k, f"50.0,{x},0.1,0.01") for k, x in ((4, -1.0), (5, 0.0), (6, 1.0))]),
+        r"square\.csv:7: column depth: 50 lies below the layer's base \(thickness 40 from square\.json\)",
+    ),
     ("zero sigma_err", _rows((6, "10.0,1.0,0.1,0")), r"square\.csv:9: column sigma_err: must be > 0, got 0"),
     ("negative sigma_err", _rows((6, "10.0,1.0,0.1,-0.5")), r"square\.csv:9: column sigma_err: must be > 0"),
-    ("few points", _rows(drop={5}), r"square\.csv:7: column depth: depth 10 has only 2 points; each depth needs at least 3"),
+    (
+        "few points",
+        _rows(drop={5}),
+        r"square\.csv:7: column depth: depth 10 has only 2 points; each depth needs at least 3",
+    ),
     ("duplicate", _rows((6, "10.0,0.0,0.3,0.01")), r"square\.csv:9: duplicate point depth=10, x=0 \(also at line 8\)"),
     ("no data rows", _rows(drop=set(range(1, 7))), r"square\.csv: no data rows after the header"),
     ("empty", [], r"square\.csv: empty file"),
@@ -238,24 +280,38 @@ def _side(**scene_changes):
 
 
 BAD_SIDECAR = [
-    ("invalid JSON", '{\n  "name": "square",\n  "scene" {"type": "layer"}\n}', r"square\.json: invalid JSON at line 3 column 11: Expecting ':' delimiter"),
+    (
+        "invalid JSON",
+        '{\n  "name": "square",\n  "scene" {"type": "layer"}\n}',
+        r"square\.json: invalid JSON at line 3 column 11: Expecting ':' delimiter",
+    ),
     ("not an object", "[1, 2]", r"square\.json: must hold a JSON object"),
     ("unknown type", _side(type="slab"), r"square\.json: scene: unknown type 'slab': choose 'layer' or 'halfplane'"),
-    ("unknown base", _side(base="sticky"), r"square\.json: scene: unknown base 'sticky': choose one of no-slip, frictionless"),
+    (
+        "unknown base",
+        _side(base="sticky"),
+        r"square\.json: scene: unknown base 'sticky': choose one of no-slip, frictionless",
+    ),
     ("missing base", _side(base=...), r"square\.json: scene: a layer needs 'base'"),
     ("missing thickness", _side(thickness=...), r"square\.json: scene: a layer needs 'thickness'"),
     ("zero thickness", _side(thickness=0.0), r"square\.json: scene: thickness must be > 0, got 0\.0"),
     ("negative thickness", _side(thickness=-3), r"square\.json: scene: thickness must be > 0"),
     ("string thickness", _side(thickness="40"), r"square\.json: scene: thickness must be a number, got '40'"),
-    ("negative sensor width", _side(sensor_width=-1.0), r"square\.json: scene: sensor_width must be >= 0"),
-    ("negative load width", _side(load_width=-0.5), r"square\.json: scene: load_width must be >= 0"),
+    ("negative sensor width", _side(sensor_width=-1.0), r"square\.json: scene: sensor_width must be > 0"),
+    ("negative load width", _side(load_width=-0.5), r"square\.json: scene: load_width must be > 0"),
     ("misspelled key", _side(thicknes=40.0), r"square\.json: scene: unknown key 'thicknes'"),
-    ("bad angle", _side(angle=2.0), r"square\.json: scene: angle must satisfy \|angle\| < pi/2"),
+    ("bad angle", _side(angle=2.0), r"square\.json: scene: angle must lie in \(-pi/2, pi/2\)"),
     ("halfplane with thickness", _side(type="halfplane"), r"square\.json: scene: a halfplane has no thickness"),
-    ("fabric missing keys", dict(SIDECAR, fabric={"k0": 0.1, "k1": 0, "k2": 0, "kb0": 1, "kb1": 0, "kb2": 0}),
-     r"square\.json: fabric: missing kb3, kb4 \(needs all of k0 k1 k2 kb0 kb1 kb2 kb3 kb4\)"),
-    ("fabric bad value", dict(SIDECAR, fabric=dict.fromkeys(("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4"), "x")),
-     r"square\.json: fabric: k0 must be a finite number"),
+    (
+        "fabric missing keys",
+        dict(SIDECAR, fabric={"k0": 0.1, "k1": 0, "k2": 0, "kb0": 1, "kb1": 0, "kb2": 0}),
+        r"square\.json: fabric: missing kb3, kb4 \(needs all of k0 k1 k2 kb0 kb1 kb2 kb3 kb4\)",
+    ),
+    (
+        "fabric bad value",
+        dict(SIDECAR, fabric=dict.fromkeys(("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4"), "x")),
+        r"square\.json: fabric: k0 must be a finite number",
+    ),
     ("grain diameter", dict(SIDECAR, grain_diameter=-1), r"square\.json: grain_diameter must be > 0"),
     ("units", dict(SIDECAR, units="mm"), r"square\.json: units must be an object"),
     ("no scene key", {k: v for k, v in SIDECAR.items() if k != "scene"}, r"square\.json: no scene"),
@@ -280,7 +336,9 @@ def test_scene_argument_and_missing_sidecar(tmp_path):
     # the scene argument overrides the sidecar's, even a broken one, and is checked against the depths
     _write(tmp_path, GOOD_ROWS, side=_side(type="slab"))
     assert isinstance(Profiles.from_csv(p, scene=HALF).scene, ff.HalfPlane)
-    with pytest.raises(ValueError, match=r"square\.csv:2: column depth: 5 lies below the layer's base \(thickness 2, from scene=\)"):
+    with pytest.raises(
+        ValueError, match=r"square\.csv:2: column depth: 5 lies below the layer's base \(thickness 2, from scene=\)"
+    ):
         Profiles.from_csv(p, scene=ff.Layer(thickness=2.0))
     # an explicit sidecar path or dict
     other = tmp_path / "meta.json"
@@ -303,7 +361,7 @@ def test_csv_tolerances(tmp_path):
 
 def test_docstring_example(tmp_path):
     """The format example in the module docstring (copied into the README) is a valid dataset."""
-    blocks = fd.__doc__.split("::\n")[1:3]
+    blocks = csv_format.__doc__.split("::\n")[1:3]
     csv_text, json_text = (textwrap.dedent(b.split("\n\n")[0]).strip("\n") for b in blocks)
     (tmp_path / "data.csv").write_text(csv_text + "\n")
     (tmp_path / "data.json").write_text(json_text)

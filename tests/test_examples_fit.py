@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 import fabricfit as ff
-from fabricfit import dataset
 
 #: Stated agreement with the contacts (absolute, on kb1/kb0, kb3/kb0 and r = k_perp/k_par), measured
 #: with `python benchmarks/examples_fit.py`. The network's continuum limit is exactly the fabric
@@ -24,7 +23,7 @@ ORDERED_TOL = {
 
 @pytest.mark.parametrize("name", ["square45_r0.1", "triangular_r0.5"])
 def test_ordered_lattice_fit_recovers_the_contact_moments(name):
-    data = dataset.load_example(name)
+    data = ff.load_example(name)
     # noise-free recovery on the same grid and scene, from the neutral start (truth off the neutral point)
     truth = ff.Fabric.with_ratio(0.3, kb1=0.15, kb3=-0.1)
     clean = data.replace(sigma_yy=_evaluate(truth, data))
@@ -32,7 +31,9 @@ def test_ordered_lattice_fit_recovers_the_contact_moments(name):
         warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
         r = ff.fit(clean, "orthotropic", n_starts=1)
     assert r.converged
-    np.testing.assert_allclose([r.values[n] for n in ("kb1", "kb3", "r", "force_scale")], [0.15, -0.1, 0.3, 1.0], atol=1e-6)
+    np.testing.assert_allclose(
+        [r.values[n] for n in ("kb1", "kb3", "r", "force_scale")], [0.15, -0.1, 0.3, 1.0], atol=1e-6
+    )
     # the virtual experiment against its own contacts
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ff.IdentifiabilityWarning)

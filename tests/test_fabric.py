@@ -2,10 +2,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _util import random_fabric
 
 import fabricfit as ff
-from fabricfit._fabric import FIELDS
-from _util import random_fabric
+from fabricfit.fabric import FIELDS
 
 
 def test_pytree_roundtrip_and_jit():
@@ -52,8 +52,11 @@ def test_contacts_and_lattice_agree_and_delta_pair_moments():
     # a delta pair at a0: kb0 = 1, kb1 = cos 2a0, kb3 = cos 4a0 / 4 (the paper's example)
     a0 = 0.37
     f = ff.Fabric.lattice([a0], r=0.5)
-    np.testing.assert_allclose([f.kb0, f.kb1, f.kb2, f.kb3, f.kb4],
-                               [1, np.cos(2 * a0), np.sin(2 * a0), np.cos(4 * a0) / 4, np.sin(4 * a0) / 4], atol=1e-15)
+    np.testing.assert_allclose(
+        [f.kb0, f.kb1, f.kb2, f.kb3, f.kb4],
+        [1, np.cos(2 * a0), np.sin(2 * a0), np.cos(4 * a0) / 4, np.sin(4 * a0) / 4],
+        atol=1e-15,
+    )
     # contacts counted once, at either orientation: same moments for alpha and alpha + pi
     angles = np.array([0.1, 1.2, 2.0])
     c1 = ff.Fabric.from_contacts(angles, 1.0, 0.4, 1.0, area=2.0)
@@ -70,10 +73,10 @@ def test_rotation_turns_the_density():
     mu, kp, kt, d = random_density(rng)
     phi = 0.41
     f = ff.Fabric.from_density(mu, kp, kt, d, n=512)
-    shift = lambda fun: (lambda a: fun(a - phi))
+    shift = lambda fun: lambda a: fun(a - phi)
     g = ff.Fabric.from_density(*[shift(h) for h in (mu, kp, kt, d)], n=512)
     np.testing.assert_allclose(f.rotate(phi).to_array(), g.to_array(), rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(ff.rotate(f, 2 * np.pi).to_array(), f.to_array(), atol=1e-13)
+    np.testing.assert_allclose(ff.fabric.rotate(f, 2 * np.pi).to_array(), f.to_array(), atol=1e-13)
     np.testing.assert_allclose(f.rotate(phi).rotate(-phi).to_array(), f.to_array(), atol=1e-14)
 
 
@@ -97,3 +100,18 @@ def test_bad_ratio_rejected():
         ff.Fabric.with_ratio(-0.1)
     with pytest.raises(ValueError, match="area"):
         ff.Fabric.from_contacts([0.0], 1.0, 0.5, 1.0, area=0.0)
+
+
+def test_dictionary_round_trip_and_errors():
+    f = ff.Fabric.incompressible(kb1=0.2, kb3=-0.1).rotate(0.3)
+    d = f.to_dict()
+    assert set(d) == set(ff.fabric.FIELDS) and all(isinstance(v, float) for v in d.values())
+    np.testing.assert_array_equal(ff.Fabric.from_dict(d).to_array(), f.to_array())
+    with pytest.raises(ValueError, match="^sidecar: fabric: missing kb4"):
+        ff.Fabric.from_dict({k: 0.0 for k in ff.fabric.FIELDS if k != "kb4"}, "sidecar: fabric")
+    with pytest.raises(ValueError, match="unknown key 'kb5'"):
+        ff.Fabric.from_dict({**d, "kb5": 0.0})
+    with pytest.raises(ValueError, match="kb1 must be a finite number"):
+        ff.Fabric.from_dict({**d, "kb1": float("nan")})
+    with pytest.raises(ValueError, match="one fabric, not a batch"):
+        ff.Fabric.from_array(np.ones((2, 8))).to_dict()

@@ -1,4 +1,4 @@
-"""Finite elements (fabricfit.fem, P2 scikit-fem) against the spectral layer solution.
+"""Finite elements (fabricfit.validation.fem, P2 scikit-fem) against the spectral layer solution.
 
 The reference is always ``fabricfit.sigma_yy`` on a Layer (an independent solver); nothing here
 compares the FE code with numbers it produced itself. Sampled lines: y/h = 1/4, 1/2, 3/4 and
@@ -22,7 +22,7 @@ import pytest
 pytest.importorskip("skfem")
 
 import fabricfit as ff  # noqa: E402
-from fabricfit import fem  # noqa: E402
+from fabricfit.validation import fem  # noqa: E402
 
 H, A = 1.0, 0.05
 DEPTHS = np.array([0.25, 0.5, 0.75, 1.0]) * H

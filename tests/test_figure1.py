@@ -1,7 +1,6 @@
 """The shape claims of the paper's Fig. 1, asserted on the numbers (infinite plane)."""
 
 import numpy as np
-import pytest
 
 import fabricfit as ff
 

@@ -1,14 +1,12 @@
 """The inverse fitter: recovery from noise-free data, identifiability, admissibility, results, CLI."""
 
-import json
 import warnings
 
-import jax
 import numpy as np
 import pytest
 
 import fabricfit as ff
-from fabricfit import cli, dataset
+from fabricfit import cli
 
 X = np.linspace(-6, 6, 41)
 DEPTHS = np.array([1.0, 2.0, 3.0, 4.0])
@@ -19,13 +17,15 @@ def synthetic(fabric, scene, depths=DEPTHS, x=X, noise=0.0, seed=0, force_scale=
     s = force_scale * np.asarray(ff.sigma_yy(fabric, scene, x, depths))
     err = 0.03 * np.abs(s) + 1e-4
     rng = np.random.default_rng(seed)
-    return dataset.Profiles.from_arrays(depths, x, s + noise * err * rng.normal(size=s.shape), err, scene=scene)
+    return ff.Profiles.from_arrays(depths, x, s + noise * err * rng.normal(size=s.shape), err, scene=scene)
 
 
 @pytest.mark.parametrize("solver", ["lm", "lbfgs", "adam", "projected-adam"])
 def test_noise_free_halfplane_recovery(solver):
     data = synthetic(TRUTH, ff.HalfPlane(), force_scale=1.3)
-    r = ff.fit(data, "incompressible-orthotropic", solver=solver, max_steps=3000 if "adam" in solver else 200, n_starts=2)
+    r = ff.fit(
+        data, "incompressible-orthotropic", solver=solver, max_steps=3000 if "adam" in solver else 200, n_starts=2
+    )
     assert r.converged
     np.testing.assert_allclose([r.values["kb1"], r.values["kb3"], r.values["force_scale"]], [0.2, -0.2, 1.3], atol=1e-6)
     assert r.chi2 < 1e-10 and not r.undetermined
@@ -51,12 +51,12 @@ def test_random_data_never_give_an_inadmissible_fabric():
     rng = np.random.default_rng(5)
     for seed in range(3):
         noise = rng.normal(size=(DEPTHS.size, X.size))
-        data = dataset.Profiles.from_arrays(DEPTHS, X, noise, 1.0 + 0 * noise, scene=ff.HalfPlane())
+        data = ff.Profiles.from_arrays(DEPTHS, X, noise, 1.0 + 0 * noise, scene=ff.HalfPlane())
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
             r = ff.fit(data, "incompressible-orthotropic", n_starts=2, max_steps=50)
         f = r.fabric
-        assert bool(ff.is_admissible(f)) and bool(ff.is_stable(f))
+        assert bool(ff.is_admissible(f)) and bool(ff.fabric.is_stable(f))
         assert all(np.isfinite(list(r.values.values())))
 
 
@@ -90,15 +90,17 @@ def test_result_round_trips_through_json_and_reports():
 
 
 def test_the_jitted_solver_compiles_once_per_problem_shape():
-    from fabricfit import _fit
+    from fabricfit.inverse import batching
 
-    fits = lambda kb1: ff.fit(synthetic(ff.Fabric.incompressible(kb1=kb1, kb3=-0.1), ff.HalfPlane()), "incompressible-orthotropic", n_starts=3)
-    before = _fit._solve_batch._cache_size()
+    fits = lambda kb1: ff.fit(
+        synthetic(ff.Fabric.incompressible(kb1=kb1, kb3=-0.1), ff.HalfPlane()), "incompressible-orthotropic", n_starts=3
+    )
+    before = batching.solve_batch._cache_size()
     fits(0.1)
-    first = _fit._solve_batch._cache_size()
+    first = batching.solve_batch._cache_size()
     fits(-0.1)
     fits(0.05)
-    assert first <= before + 1 and _fit._solve_batch._cache_size() == first  # one shape: at most one compilation
+    assert first <= before + 1 and batching.solve_batch._cache_size() == first  # one shape: at most one compilation
 
 
 def test_sensitivity_maps_match_finite_differences():
@@ -148,7 +150,23 @@ def test_cli_fits_a_csv_and_writes_result_and_plot(tmp_path, capsys):
     data = synthetic(TRUTH, ff.HalfPlane())
     csv, _ = data.to_csv(tmp_path / "d.csv")
     out, plot = tmp_path / "r.json", tmp_path / "fit.png"
-    assert cli.main(["fit", str(csv), "--family", "incompressible-orthotropic", "--starts", "1", "--out", str(out), "--plot", str(plot)]) == 0
+    assert (
+        cli.main(
+            [
+                "fit",
+                str(csv),
+                "--family",
+                "incompressible-orthotropic",
+                "--starts",
+                "1",
+                "--out",
+                str(out),
+                "--plot",
+                str(plot),
+            ]
+        )
+        == 0
+    )
     r = ff.FitResult.from_json(out.read_text())
     assert abs(r.values["kb1"] - 0.2) < 1e-6 and plot.stat().st_size > 10_000
     assert "[[Variables]]" in capsys.readouterr().out
@@ -186,10 +204,30 @@ def test_cli_free_list(tmp_path, capsys):
     data = synthetic(TRUTH, ff.HalfPlane())
     csv, _ = data.to_csv(tmp_path / "d.csv")
     out = tmp_path / "r.json"
-    assert cli.main(["fit", str(csv), "--family", "orthotropic", "--free", "kb1,kb3", "--starts", "1", "--out", str(out)]) == 2
+    assert (
+        cli.main(["fit", str(csv), "--family", "orthotropic", "--free", "kb1,kb3", "--starts", "1", "--out", str(out)])
+        == 2
+    )
     assert "r is neither --free nor fixed" in capsys.readouterr().err and not out.exists()
-    assert cli.main(["fit", str(csv), "--family", "orthotropic", "--free", "kb1,kb3", "--fix", "r=0.6666666666666666",
-                     "--starts", "1", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "fit",
+                str(csv),
+                "--family",
+                "orthotropic",
+                "--free",
+                "kb1,kb3",
+                "--fix",
+                "r=0.6666666666666666",
+                "--starts",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     r = ff.FitResult.from_json(out.read_text())
     assert r.names == ["kb1", "kb3", "force_scale"] and abs(r.values["kb1"] - 0.2) < 1e-6
     assert cli.main(["fit", str(csv), "--free", "kb1,phi", "--out", str(tmp_path / "x.json")]) == 2
@@ -205,3 +243,19 @@ def test_sensitivity_figure_draws_every_map():
     assert sum(ax.get_visible() for ax in fig.axes if ax.get_label() != "<colorbar>") == len(maps)
     with pytest.raises(ValueError, match="no sensitivity map for kb9"):
         sensitivity_figure(maps, x, d, names=["kb9"])
+
+
+def test_solver_objects_equal_their_names_and_carry_their_settings():
+    from fabricfit.inverse import LBFGS, Adam, LevenbergMarquardt, ProjectedAdam, as_solver
+
+    assert as_solver("lm", rtol=1e-7, max_steps=50) == LevenbergMarquardt(rtol=1e-7, max_steps=50)
+    assert as_solver("projected-adam", learning_rate=0.1) == ProjectedAdam(learning_rate=0.1)
+    assert isinstance(as_solver("lbfgs"), LBFGS) and as_solver(Adam(max_steps=7)) == Adam(max_steps=7)
+    with pytest.raises(ValueError, match="unknown solver 'newton'"):
+        as_solver("newton")
+    data = synthetic(TRUTH, ff.HalfPlane(), noise=1.0, seed=4)
+    by_name = ff.fit(data, "incompressible-orthotropic", solver="lm", n_starts=1)
+    by_object = ff.fit(data, "incompressible-orthotropic", solver=LevenbergMarquardt(), n_starts=1)
+    assert by_object.solver == "lm" and by_object.values == by_name.values and by_object.errors == by_name.errors
+    loose = ff.fit(data, "incompressible-orthotropic", solver=LevenbergMarquardt(max_steps=1), n_starts=1)
+    assert loose.steps <= 1 and not loose.converged

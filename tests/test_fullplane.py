@@ -2,10 +2,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _util import assert_grad_close, fd_grad, random_fabric
 
 import fabricfit as ff
-from fabricfit import _fullplane, _potentials
-from _util import assert_grad_close, fd_grad, random_fabric
+from fabricfit.response import fullplane, potentials
 
 
 def kelvin_rsigma_rr(theta, lam, G, fx, fy):
@@ -14,8 +14,13 @@ def kelvin_rsigma_rr(theta, lam, G, fx, fy):
     n = np.stack([np.sin(theta), np.cos(theta)], -1)
     F = np.array([fx, fy])
     d = np.eye(2)
-    sig = -np.einsum("k,aijk->aij", F, (1 - 2 * nu) * (np.einsum("ik,aj->aijk", d, n) + np.einsum("jk,ai->aijk", d, n)
-                                                        - np.einsum("ij,ak->aijk", d, n)) + 2 * np.einsum("ai,aj,ak->aijk", n, n, n)) / (4 * np.pi * (1 - nu))
+    sig = -np.einsum(
+        "k,aijk->aij",
+        F,
+        (1 - 2 * nu)
+        * (np.einsum("ik,aj->aijk", d, n) + np.einsum("jk,ai->aijk", d, n) - np.einsum("ij,ak->aijk", d, n))
+        + 2 * np.einsum("ai,aj,ak->aijk", n, n, n),
+    ) / (4 * np.pi * (1 - nu))
     return -np.einsum("ai,aij,aj->a", n, sig, n)
 
 
@@ -33,7 +38,11 @@ def test_isotropic_infinite_plane_is_kelvin():
 def fabrics():
     rng = np.random.default_rng(20)
     out = [random_fabric(rng, orthotropic=(i % 2 == 0)) for i in range(6)]
-    out += [ff.Fabric.isotropic(), ff.Fabric.incompressible(kb1=1e-9, kb3=1e-9), ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1)]
+    out += [
+        ff.Fabric.isotropic(),
+        ff.Fabric.incompressible(kb1=1e-9, kb3=1e-9),
+        ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1),
+    ]
     return out
 
 
@@ -50,11 +59,11 @@ def test_force_balance_on_a_circle(angle):
 
 
 def _strain_field(f, fx, fy):
-    S = ff.compliance(f)
-    s, q, b0, b1 = _fullplane.potential_coefficients(S, fx, fy)
+    S = ff.fabric.compliance(f)
+    s, q, b0, b1 = fullplane.potential_coefficients(S, fx, fy)
 
     def eps(p):
-        sig = jnp.stack(_potentials.stress_tension(s, q, b0, b1, p[0], p[1]))
+        sig = jnp.stack(potentials.stress_tension(s, q, b0, b1, p[0], p[1]))
         e = S @ sig
         return jnp.array([[e[0], e[2] / 2], [e[2] / 2, e[1]]])
 
@@ -125,4 +134,6 @@ def test_gradients_match_finite_differences(point):
         return jnp.sum(w * (r.sigma_rr + 0.5 * r.sigma_rt + 3 * r.omega))
 
     m0 = np.asarray(f0.to_array())
-    assert_grad_close(jax.grad(scalar)(jnp.asarray(m0)), fd_grad(lambda m: float(scalar(jnp.asarray(m))), m0, h=1e-7), 1e-6)
+    assert_grad_close(
+        jax.grad(scalar)(jnp.asarray(m0)), fd_grad(lambda m: float(scalar(jnp.asarray(m))), m0, h=1e-7), 1e-6
+    )

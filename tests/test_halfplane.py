@@ -1,12 +1,10 @@
-import functools
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _util import assert_grad_close, fd_grad, random_fabric
 
 import fabricfit as ff
-from _util import assert_grad_close, fd_grad, random_fabric
 
 X = np.linspace(-4.0, 4.0, 33)
 DEPTHS = np.array([0.5, 1.0, 2.0, 3.0])
@@ -89,8 +87,15 @@ def test_mirror_symmetry_for_orthotropic_fabric_and_vertical_force():
 def test_scale_invariance_and_linearity_in_the_force():
     f = random_fabrics(1, seed=7)[0]
     a = ff.sigma_yy(f, ff.HalfPlane(angle=0.2), X, DEPTHS)
-    np.testing.assert_allclose(ff.sigma_yy(f.scale(37.0), ff.HalfPlane(angle=0.2), X, DEPTHS), a, rtol=1e-12, atol=1e-13 * float(np.max(a)))
-    np.testing.assert_allclose(ff.sigma_yy(f, ff.HalfPlane(force=2.5, angle=0.2), X, DEPTHS), 2.5 * np.asarray(a), rtol=1e-13, atol=1e-13 * float(np.max(a)))
+    np.testing.assert_allclose(
+        ff.sigma_yy(f.scale(37.0), ff.HalfPlane(angle=0.2), X, DEPTHS), a, rtol=1e-12, atol=1e-13 * float(np.max(a))
+    )
+    np.testing.assert_allclose(
+        ff.sigma_yy(f, ff.HalfPlane(force=2.5, angle=0.2), X, DEPTHS),
+        2.5 * np.asarray(a),
+        rtol=1e-13,
+        atol=1e-13 * float(np.max(a)),
+    )
 
 
 def test_polar_form_matches_the_cartesian_spectral_route():
@@ -98,7 +103,9 @@ def test_polar_form_matches_the_cartesian_spectral_route():
     theta = np.linspace(-1.3, 1.3, 27)
     r = ff.halfplane_polar(f, theta, force=1.0, angle=0.3)
     np.testing.assert_allclose(r.sigma_tt, 0.0)
-    syy = np.array([ff.sigma_yy(f, ff.HalfPlane(angle=0.3), np.sin(t), np.cos(t), method="spectral", n_k=2048) for t in theta])
+    syy = np.array(
+        [ff.sigma_yy(f, ff.HalfPlane(angle=0.3), np.sin(t), np.cos(t), method="spectral", n_k=2048) for t in theta]
+    )
     np.testing.assert_allclose(np.asarray(r.sigma_rr) * np.cos(theta) ** 2, syy, rtol=1e-9, atol=1e-12)
     # isotropic: r sigma_rr = 2 P cos(theta - angle) / pi and no reorientation
     iso = ff.halfplane_polar(ff.Fabric.isotropic(), theta, angle=0.3)
@@ -110,11 +117,11 @@ def test_reorientation_matches_the_strain_of_the_radial_stress():
     f = random_fabrics(1, seed=9)[0]
     theta = np.linspace(-1.0, 1.0, 5)
     r = ff.halfplane_polar(f, theta)
-    S = np.asarray(ff.compliance(f))
+    S = np.asarray(ff.fabric.compliance(f))
     for t, srr, om in zip(theta, np.asarray(r.sigma_rr), np.asarray(r.omega)):
         n = np.array([np.sin(t), np.cos(t)])
         eps = S @ (-srr * np.array([n[0] ** 2, n[1] ** 2, n[0] * n[1]]))
-        np.testing.assert_allclose(om, float(ff.reorientation(f, eps)), rtol=1e-12)
+        np.testing.assert_allclose(om, float(ff.fabric.reorientation(f, eps)), rtol=1e-12)
 
 
 # ------------------------------------------------------------------ gradients
@@ -157,15 +164,24 @@ def test_gradients_with_respect_to_force_angle_and_positions_are_finite():
     fun = lambda a, xx: ff.sigma_yy(f, ff.HalfPlane(angle=a), xx, jnp.array([1.0])).sum()
     ga, gx = jax.grad(fun, argnums=(0, 1))(0.1, jnp.linspace(-2, 2, 9))
     assert np.isfinite(ga) and np.all(np.isfinite(gx))
-    np.testing.assert_allclose(ga, (float(fun(0.1 + 1e-6, jnp.linspace(-2, 2, 9))) - float(fun(0.1 - 1e-6, jnp.linspace(-2, 2, 9)))) / 2e-6, rtol=1e-7)
+    np.testing.assert_allclose(
+        ga,
+        (float(fun(0.1 + 1e-6, jnp.linspace(-2, 2, 9))) - float(fun(0.1 - 1e-6, jnp.linspace(-2, 2, 9)))) / 2e-6,
+        rtol=1e-7,
+    )
 
 
 def test_no_nan_on_the_admissible_boundary_and_for_stiff_anisotropy():
-    for f in (ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1), ff.Fabric.lattice([0.2, 1.4], r=0.5),
-              ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=2 / 3).rotate(0.1)):
+    for f in (
+        ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1),
+        ff.Fabric.lattice([0.2, 1.4], r=0.5),
+        ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=2 / 3).rotate(0.1),
+    ):
         for method in ("radial", "spectral"):
             s = ff.sigma_yy(f, ff.HalfPlane(angle=0.1), X, DEPTHS, method=method)
-            g = jax.grad(lambda m: ff.sigma_yy(ff.Fabric.from_array(m), ff.HalfPlane(), X, DEPTHS, method=method).sum())(f.to_array())
+            g = jax.grad(
+                lambda m: ff.sigma_yy(ff.Fabric.from_array(m), ff.HalfPlane(), X, DEPTHS, method=method).sum()
+            )(f.to_array())
             assert np.all(np.isfinite(s)) and np.all(np.isfinite(g))
 
 
@@ -173,10 +189,18 @@ def test_jit_vmap_and_float32():
     batch = ff.Fabric.incompressible(kb1=jnp.linspace(-0.2, 0.2, 4), kb3=-0.2)
     out = jax.vmap(lambda f: ff.sigma_yy(f, ff.HalfPlane(), X, DEPTHS))(batch)
     assert out.shape == (4, 4, 33)
-    np.testing.assert_allclose(out[1], ff.sigma_yy(jax.tree_util.tree_map(lambda v: v[1], batch), ff.HalfPlane(), X, DEPTHS), rtol=1e-13)
+    np.testing.assert_allclose(
+        out[1], ff.sigma_yy(jax.tree_util.tree_map(lambda v: v[1], batch), ff.HalfPlane(), X, DEPTHS), rtol=1e-13
+    )
     f32 = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), ff.Fabric.incompressible(kb1=0.2, kb3=-0.2))
     for method in ("closed", "radial", "spectral"):
-        s32 = ff.sigma_yy(f32, ff.HalfPlane(force=jnp.float32(1), angle=jnp.float32(0)), X.astype(np.float32), DEPTHS.astype(np.float32), method=method)
+        s32 = ff.sigma_yy(
+            f32,
+            ff.HalfPlane(force=jnp.float32(1), angle=jnp.float32(0)),
+            X.astype(np.float32),
+            DEPTHS.astype(np.float32),
+            method=method,
+        )
         s64 = ff.sigma_yy(ff.Fabric.incompressible(kb1=0.2, kb3=-0.2), ff.HalfPlane(), X, DEPTHS)
         assert s32.dtype == jnp.float32
         assert np.max(np.abs(np.asarray(s32) - np.asarray(s64))) / np.max(np.asarray(s64)) < 1e-4
@@ -224,7 +248,7 @@ ERROR_MODEL_FABRICS = [
 def test_spectral_error_model(ratio):
     """At the node count the error model asks for, the spectral route is within 1e-11 of the
     radial route; below it, the call warns with the count it needs."""
-    from fabricfit._halfplane import spectral_nodes_needed
+    from fabricfit.response.quadrature import spectral_nodes_needed
 
     x = np.linspace(-ratio, ratio, 301)
     for f in ERROR_MODEL_FABRICS:
@@ -244,12 +268,12 @@ def test_radial_route_error_model_towards_the_rays(r):
     eager call below it warns (at r = 1e-4 the default 256 nodes err by 5 %)."""
     import warnings
 
-    from fabricfit import _halfplane
+    from fabricfit.response import quadrature
 
     f = ff.Fabric.with_ratio(r, kb1=0.0, kb3=-0.25)
     x, d = np.linspace(-3, 3, 121), np.array([1.0, 2.0])
     ref = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, d))
-    need = _halfplane.radial_nodes_needed(f, 1e-12)
+    need = quadrature.radial_nodes_needed(f, 1e-12)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         s = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, d, method="radial", n_theta=need))

@@ -1,13 +1,12 @@
 """The inverse fitter beyond single fits: fit_many, calibration of the uncertainties, profiles,
 the projected solver's projection, the rotated and general families, offset and baseline nuisances."""
 
-import warnings
-
 import numpy as np
 import pytest
 
 import fabricfit as ff
-from fabricfit import _fit, dataset
+from fabricfit.inverse import batching
+from fabricfit.inverse.model import residual
 
 X = np.linspace(-6, 6, 41)
 DEPTHS = np.array([1.0, 2.0, 3.0, 4.0])
@@ -21,7 +20,7 @@ def noisy(fabric, scene, seeds, rel=0.03, floor=1e-3, force_scale=1.0, x=X, dept
     out = []
     for seed in seeds:
         rng = np.random.default_rng(seed)
-        out.append(dataset.Profiles.from_arrays(depths, x, s + err * rng.normal(size=s.shape), err, scene=scene))
+        out.append(ff.Profiles.from_arrays(depths, x, s + err * rng.normal(size=s.shape), err, scene=scene))
     return out
 
 
@@ -42,7 +41,7 @@ def test_large_batches_solve_in_compacted_passes_with_the_answers_of_single_fits
     the answers equal those of single fits (one pass) far inside their error bars, whatever the batch."""
     data = noisy(TRUTH, ff.HalfPlane(), range(96))
     many = ff.fit_many(data, nuisances=(), batch_size=96, progress=False)
-    assert max(r.steps for r in many) > _fit.LM_PASS_STEPS  # some continued past the first pass
+    assert max(r.steps for r in many) > batching.LM_PASS_STEPS  # some continued past the first pass
     again = ff.fit_many(data[::-1], nuisances=(), batch_size=80, progress=False)[::-1]  # other batches, other chunks
     by_steps = sorted(range(len(data)), key=lambda i: -many[i].steps)[:6]  # the slowest ones, and a few
     for i in by_steps + [0, 1]:
@@ -85,14 +84,24 @@ def test_uncertainties_are_calibrated_over_a_thousand_noisy_datasets():
 def test_offset_and_per_depth_baselines_are_recovered():
     scene = ff.HalfPlane()
     s = 1.1 * np.asarray(ff.sigma_yy(TRUTH, scene, X - 0.3, DEPTHS)) + np.array([0.01, -0.02, 0.005, 0.0])[:, None]
-    data = dataset.Profiles.from_arrays(DEPTHS, X, s, 0.01 + 0 * s, scene=scene)
+    data = ff.Profiles.from_arrays(DEPTHS, X, s, 0.01 + 0 * s, scene=scene)
     r = ff.fit(data, "incompressible-orthotropic", nuisances=("force_scale", "offset", "baseline"), n_starts=1)
     assert r.converged and r.names[-4:] == [f"baseline[{i}]" for i in range(4)]
-    want = {"kb1": 0.2, "kb3": -0.2, "force_scale": 1.1, "offset": 0.3,
-            "baseline[0]": 0.01, "baseline[1]": -0.02, "baseline[2]": 0.005, "baseline[3]": 0.0}
+    want = {
+        "kb1": 0.2,
+        "kb3": -0.2,
+        "force_scale": 1.1,
+        "offset": 0.3,
+        "baseline[0]": 0.01,
+        "baseline[1]": -0.02,
+        "baseline[2]": 0.005,
+        "baseline[3]": 0.0,
+    }
     for name, v in want.items():
         assert r.values[name] == pytest.approx(v, abs=1e-6), name
-    np.testing.assert_allclose(r.predict(X), s, rtol=0, atol=1e-7)  # the result reproduces the data (parameters to ~1e-8)
+    np.testing.assert_allclose(
+        r.predict(X), s, rtol=0, atol=1e-7
+    )  # the result reproduces the data (parameters to ~1e-8)
     with pytest.raises(ValueError, match="baselines"):
         r.predict(X, [1.5])
 
@@ -101,7 +110,7 @@ def test_the_rotated_family_recovers_the_fabric_orientation():
     truth = ff.Fabric.incompressible(kb1=0.25, kb3=-0.1).rotate(0.3)
     scene = ff.HalfPlane()
     s = np.asarray(ff.sigma_yy(truth, scene, X, DEPTHS))
-    data = dataset.Profiles.from_arrays(DEPTHS, X, s, 0.01 + 0 * s, scene=scene)
+    data = ff.Profiles.from_arrays(DEPTHS, X, s, 0.01 + 0 * s, scene=scene)
     r = ff.fit(data, "rotated", fixed={"r": 2 / 3}, n_starts=3)
     assert r.converged and r.starts_agree and not r.undetermined
     np.testing.assert_allclose(np.asarray(r.fabric.to_array()), np.asarray(truth.to_array()), atol=1e-6)
@@ -111,11 +120,11 @@ def test_the_rotated_family_recovers_the_fabric_orientation():
 
 
 def test_the_general_family_fits_and_names_what_half_plane_data_leave_open():
-    truth = ff.from_unconstrained(np.array([0.0, 0.3, -0.2, 0.1, 0.4, -0.3, 0.2, 0.1]))
+    truth = ff.fabric.from_unconstrained(np.array([0.0, 0.3, -0.2, 0.1, 0.4, -0.3, 0.2, 0.1]))
     truth = truth.scale(1 / float(truth.kb0))
     scene = ff.HalfPlane(angle=0.2)
     s = np.asarray(ff.sigma_yy(truth, scene, X, DEPTHS))
-    data = dataset.Profiles.from_arrays(DEPTHS, X, s, 0.01 + 0 * s, scene=scene)
+    data = ff.Profiles.from_arrays(DEPTHS, X, s, 0.01 + 0 * s, scene=scene)
     with pytest.warns(ff.IdentifiabilityWarning, match="not determined"):
         r = ff.fit(data, "general", n_starts=1, max_steps=400)
     assert r.chi2 < 1e-12 and bool(ff.is_admissible(r.fabric))
@@ -125,7 +134,7 @@ def test_the_general_family_fits_and_names_what_half_plane_data_leave_open():
 @pytest.mark.parametrize("fixed", [{}, {"kb3": -0.1}, {"kb1": 0.5}])
 def test_projection_is_the_nearest_admissible_point(fixed):
     data = noisy(TRUTH, ff.HalfPlane(), [0])[0]
-    model = _fit.build_model(data, "orthotropic", fixed=fixed, nuisances=("force_scale",))
+    model = ff.inverse.build_model(data, "orthotropic", fixed=fixed, nuisances=("force_scale",))
     rng = np.random.default_rng(1)
     # brute force: the nearest of many admissible points in the free (kb1, kb3) coordinates
     g1, g3 = np.meshgrid(np.linspace(-1, 1, 801), np.linspace(-0.25, 0.25, 801))
@@ -161,7 +170,7 @@ def test_profile_interval_matches_the_covariance_inside_and_is_one_sided_at_the_
     # (uncertainties as above) the kb3 profile starts at the boundary and is one-sided there
     square = ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=2 / 3)
     s = np.asarray(ff.sigma_yy(square, ff.HalfPlane(), X, DEPTHS))
-    sq = dataset.Profiles.from_arrays(DEPTHS, X, s, 0.03 * np.abs(s) + 1e-3, scene=ff.HalfPlane())
+    sq = ff.Profiles.from_arrays(DEPTHS, X, s, 0.03 * np.abs(s) + 1e-3, scene=ff.HalfPlane())
     best = ff.fit(sq, "incompressible-orthotropic", n_starts=1)
     assert best.at_boundary
     prof = ff.profile(sq, "kb3", family="incompressible-orthotropic", n_values=9)
@@ -176,17 +185,23 @@ def test_profile_interval_matches_the_covariance_inside_and_is_one_sided_at_the_
 @pytest.mark.parametrize("z_kb3", [0.3, -np.pi / 2])  # interior, and the kb3 boundary face (square lattice)
 def test_the_solvers_forward_jacobian_matches_finite_differences(z_kb3):
     data = noisy(TRUTH, ff.HalfPlane(), [0])[0]
-    model = _fit.build_model(data, "orthotropic", nuisances=("force_scale", "offset"))
+    model = ff.inverse.build_model(data, "orthotropic", nuisances=("force_scale", "offset"))
     grid = tuple(np.asarray(g) for g in data.grid())
-    t, w = _fit._data_arrays(data)
+    t, w = batching.data_arrays(data)
     z = np.array([0.2, z_kb3, -2.0, 1.1, 0.05])  # r = sigmoid(-2) = 0.12: low friction
     import jax
 
-    J = np.asarray(jax.jacfwd(lambda u: _fit._residual(u, model, grid, t, w))(z))
-    g = np.asarray(jax.grad(lambda u: 0.5 * (_fit._residual(u, model, grid, t, w) ** 2).sum())(z))
+    J = np.asarray(jax.jacfwd(lambda u: residual(u, model, grid, t, w))(z))
+    g = np.asarray(jax.grad(lambda u: 0.5 * (residual(u, model, grid, t, w) ** 2).sum())(z))
     h = 1e-6
-    fd = np.stack([(np.asarray(_fit._residual(z + h * e, model, grid, t, w)) - np.asarray(_fit._residual(z - h * e, model, grid, t, w))) / (2 * h)
-                   for e in np.eye(z.size)], axis=1)
+    fd = np.stack(
+        [
+            (np.asarray(residual(z + h * e, model, grid, t, w)) - np.asarray(residual(z - h * e, model, grid, t, w)))
+            / (2 * h)
+            for e in np.eye(z.size)
+        ],
+        axis=1,
+    )
     np.testing.assert_allclose(J, fd, rtol=0, atol=1e-6 * np.abs(fd).max())
-    r = np.asarray(_fit._residual(z, model, grid, t, w))
+    r = np.asarray(residual(z, model, grid, t, w))
     np.testing.assert_allclose(g, fd.T @ r, rtol=0, atol=1e-6 * np.abs(fd.T @ r).max())  # the reverse mode (transpose)

@@ -4,17 +4,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _util import assert_grad_close, fd_grad, random_fabric
 
 import fabricfit as ff
-from fabricfit import _layer
-from _util import assert_grad_close, fd_grad, random_fabric
+from fabricfit.response import layer
 
 FAB = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
 
 
 def fabrics():
     rng = np.random.default_rng(30)
-    return [ff.Fabric.isotropic(), FAB, random_fabric(rng), ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1).rotate(0.2)]
+    return [
+        ff.Fabric.isotropic(),
+        FAB,
+        random_fabric(rng),
+        ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1).rotate(0.2),
+    ]
 
 
 def resultant(f, scene, depth, reach=60.0, n=4001, **kw):
@@ -41,12 +46,12 @@ def test_force_balance_at_every_depth(base):
 def test_transfer_matrix_and_modal_solutions_agree():
     y = jnp.array([0.0, 0.25, 0.8, 1.0])
     for f in fabrics():
-        S = ff.compliance(f)
-        s, q = ff.upper_factor(S)
-        for base in _layer.BASES:
+        S = ff.fabric.compliance(f)
+        s, q = ff.response.upper_factor(S)
+        for base in ff.scenes.BASES:
             for k in (0.2, 0.6, 1.5):
-                a = _layer.transfer_reflected(S, s, q, k, 1.0, y, base, jnp.asarray(-0.3), jnp.asarray(-1.0))
-                b = _layer.modal_reflected(S, s, q, k, 1.0, y, base, jnp.asarray(-0.3), jnp.asarray(-1.0))
+                a = layer.transfer_reflected(S, s, q, k, 1.0, y, base, jnp.asarray(-0.3), jnp.asarray(-1.0))
+                b = layer.modal_reflected(S, s, q, k, 1.0, y, base, jnp.asarray(-0.3), jnp.asarray(-1.0))
                 for u, v in zip(a, b):
                     np.testing.assert_allclose(u, v, atol=1e-13)
 
@@ -115,7 +120,11 @@ def test_extreme_thickness_ratios_stay_finite_and_balanced():
         if h_over_a <= 1:
             np.testing.assert_allclose(np.trapezoid(s, x, axis=1), 1.0, atol=2e-4)
     # a layer much thinner than the load passes the pressure P/a straight down
-    s = np.asarray(ff.sigma_yy(FAB, ff.Layer(thickness=0.01, load_width=1.0), np.array([0.0, 0.3]), np.array([0.005, 0.01]), rtol=1e-10))
+    s = np.asarray(
+        ff.sigma_yy(
+            FAB, ff.Layer(thickness=0.01, load_width=1.0), np.array([0.0, 0.3]), np.array([0.005, 0.01]), rtol=1e-10
+        )
+    )
     np.testing.assert_allclose(s, 1.0, atol=1e-3)
 
 
@@ -138,7 +147,9 @@ def test_windows_match_brute_force_averages():
     t, w = np.polynomial.legendre.leggauss(60)
     shifts = (0.5 * a * t[:, None] + 0.5 * dw * t[None, :]).ravel()
     wts = (0.25 * w[:, None] * w[None, :]).ravel()
-    dense = np.asarray(ff.sigma_yy(FAB, ff.Layer(1.0), (x[None, :] + shifts[:, None]).ravel(), d)).reshape(2, len(shifts), len(x))
+    dense = np.asarray(ff.sigma_yy(FAB, ff.Layer(1.0), (x[None, :] + shifts[:, None]).ravel(), d)).reshape(
+        2, len(shifts), len(x)
+    )
     np.testing.assert_allclose(got, np.einsum("s,dsx->dx", wts, dense), atol=1e-9)
 
 

@@ -1,4 +1,4 @@
-"""The discrete grain network (fabricfit.network): homogenisation, layer experiment, zero modes,
+"""The discrete grain network (fabricfit.validation.network): homogenisation, layer experiment, zero modes,
 continuum agreement and the bundled example data.
 
 Every check compares with a closed form, an invariant or an independent computation: the spring
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import fabricfit as ff
-import fabricfit.network as net
+import fabricfit.validation.network as net
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -49,14 +49,14 @@ def test_homogenisation_equals_closed_form_M(r):
         cell = net.unit_cell(lat)
         fab = net.fabric(cell)
         assert bool(ff.is_admissible(fab)), lat.name  # two-direction lattices sit on the boundary
-        assert bool(ff.is_stable(fab)), lat.name
+        assert bool(ff.fabric.is_stable(fab)), lat.name
         m_net = net.effective_stiffness(cell, relax="rotations")
         m_th = np.asarray(ff.stiffness(fab))
         assert rel(m_net, m_th) <= 1e-10, (lat.name, r, rel(m_net, m_th))
         # the relaxed rotation is the paper's reorientation (eq. "angle")
         e = np.array([0.3, -0.2, 0.5])
         _, theta = net.homogenise(cell, e, relax="rotations")
-        assert theta[0] == pytest.approx(float(ff.reorientation(fab, e)), abs=1e-14)
+        assert theta[0] == pytest.approx(float(ff.fabric.reorientation(fab, e)), abs=1e-14)
 
 
 def test_lattice_fabric_normalisation():
@@ -76,7 +76,11 @@ def test_lattice_fabric_normalisation():
 def test_supercell_full_relaxation_equals_unit_cell():
     """A periodic 4x4 supercell with every translation and rotation relaxed gives the unit-cell M
     (one grain per cell: the theory is exact), with the gear mode pinned where it exists."""
-    for lat in (net.triangular(0.1, 0.3), net.rhombic(math.radians(80.0), r=0.2), net.square(0.0, 0.3, k_par=(1.0, 0.5))):
+    for lat in (
+        net.triangular(0.1, 0.3),
+        net.rhombic(math.radians(80.0), r=0.2),
+        net.square(0.0, 0.3, k_par=(1.0, 0.5)),
+    ):
         m1 = net.effective_stiffness(lat)
         m2 = net.effective_stiffness(net.periodic_cell(lat, 4, 4), relax="all")
         assert rel(m2, m1) <= 1e-10, lat.name
@@ -86,7 +90,11 @@ def test_supercell_full_relaxation_equals_unit_cell():
 def test_negative_control_frozen_rotations(r):
     """Freezing rotations breaks the equality exactly when the torque-balance rotation is non-zero:
     an anisotropic Q (rhombic, two bond stiffnesses), not the uniform square or triangular lattices."""
-    for lat in (net.rhombic(math.radians(75.0), r=r), net.square(0.0, r, k_par=(1.0, 0.4)), net.square(0.3, r, k_par=(1.0, 2.5))):
+    for lat in (
+        net.rhombic(math.radians(75.0), r=r),
+        net.square(0.0, r, k_par=(1.0, 0.4)),
+        net.square(0.3, r, k_par=(1.0, 2.5)),
+    ):
         m_th = np.asarray(ff.stiffness(net.fabric(net.unit_cell(lat))))
         assert rel(net.effective_stiffness(lat, relax="none"), m_th) > 1e-3, lat.name
     for lat in (net.square(0.0, r), net.square(0.37, r), net.triangular(0.2, r)):
@@ -273,7 +281,7 @@ def _script():
 
 def test_example_data_regenerates_bit_for_bit(tmp_path):
     mod = _script()
-    data = ROOT / "fabricfit" / "data"
+    data = ROOT / "fabricfit" / "io" / "data"
     assert len(mod.DATASETS) >= 2
     for name in mod.DATASETS:
         pooled = mod.make(name, tmp_path)
@@ -288,14 +296,16 @@ def test_example_data_regenerates_bit_for_bit(tmp_path):
     spec = mod.DATASETS["triangular_r0.5"]
     p = net.layer(net.triangular(0.0, spec["r"]), spec["width"], spec["thickness"])
     side = json.loads((data / "triangular_r0.5.json").read_text())
-    np.testing.assert_allclose([side["fabric"][k] for k in ff._fabric.FIELDS], np.asarray(net.fabric(p).to_array()), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        [side["fabric"][k] for k in ff.fabric.FIELDS], np.asarray(net.fabric(p).to_array()), rtol=0, atol=1e-15
+    )
     # ... which is the triangular lattice's: isotropic, kb0 = (1 - r) * 3 / (2 A), A = sqrt(3)/2
     assert side["fabric"]["kb0"] == pytest.approx((1 - spec["r"]) * 3 / math.sqrt(3), rel=1e-12)
     assert abs(side["fabric"]["kb3"]) < 1e-14 and abs(side["fabric"]["kb1"]) < 1e-14
 
 
 def test_example_data_format():
-    data = ROOT / "fabricfit" / "data"
+    data = ROOT / "fabricfit" / "io" / "data"
     names = sorted(f.stem for f in data.glob("*.csv"))
     assert len(names) >= 2
     for name in names:
@@ -320,7 +330,7 @@ def test_example_data_format():
 def test_example_data_match_continuum_within_noise():
     """Reading only the bundled files (CSV + sidecar scene and fabric), the continuum model explains an
     ordered dataset to chi^2/N ~ 1: the data, the declared scene and the declared fabric agree."""
-    data = ROOT / "fabricfit" / "data"
+    data = ROOT / "fabricfit" / "io" / "data"
     name = "square45_r0.1"
     side = json.loads((data / f"{name}.json").read_text())
     lines = [ln for ln in (data / f"{name}.csv").read_text().splitlines() if not ln.startswith("#")][1:]
@@ -346,16 +356,21 @@ def _mirror_fabric(fab):
     """x -> -x: alpha -> pi - alpha flips the sin 2a and sin 4a moments."""
     a = np.asarray(fab.to_array()).copy()
     for k in ("k2", "kb2", "kb4"):
-        a[ff._fabric.FIELDS.index(k)] *= -1
-    return ff.Fabric(**dict(zip(ff._fabric.FIELDS, a)))
+        a[ff.fabric.FIELDS.index(k)] *= -1
+    return ff.Fabric(**dict(zip(ff.fabric.FIELDS, a)))
 
 
 def test_cut_layer_construction():
     """Lattices without horizontal rows: grain at the origin loaded, base band = grains within one bond
     length of the bottom (all fixed), bulk fabric = unit-cell fabric (also when the top grains miss
     upward bonds), clear errors for rows, periodicity and a frictionless base."""
-    for lat in (net.square(0.3, 0.3), net.square(-0.3, 0.3), net.triangular(0.2, 0.4), net.triangular(-0.2, 0.4),
-                net.rhombic(math.radians(80.0), angle=1.2, r=0.3)):
+    for lat in (
+        net.square(0.3, 0.3),
+        net.square(-0.3, 0.3),
+        net.triangular(0.2, 0.4),
+        net.triangular(-0.2, 0.4),
+        net.rhombic(math.radians(80.0), angle=1.2, r=0.3),
+    ):
         p = net.layer(lat, 30.0, 10.0)
         assert p.row_spacing is None and np.all(p.row == -1)
         g = p.info["loaded"]
@@ -363,8 +378,9 @@ def test_cut_layer_construction():
         base = p.site[:, 1] > 10.0 - p.info["bond_length"]
         np.testing.assert_array_equal(p.fixed, np.repeat(base[:, None], 3, axis=1))
         assert p.info["thickness"] == pytest.approx(10.0 - p.info["bond_length"])
-        np.testing.assert_allclose(np.asarray(net.fabric(p).to_array()), np.asarray(net.fabric(net.unit_cell(lat)).to_array()),
-                                   atol=1e-14)
+        np.testing.assert_allclose(
+            np.asarray(net.fabric(p).to_array()), np.asarray(net.fabric(net.unit_cell(lat)).to_array()), atol=1e-14
+        )
         res = net.solve(p)
         with pytest.raises(ValueError, match="cut_profile"):
             net.row_profiles(p, res)
@@ -378,7 +394,10 @@ def test_cut_layer_prunes_loose_grains_and_has_no_mechanism():
     """Side corners leave one-contact grains (square) or a chain of two-contact grains (this rhombic
     lattice, found by the zero-mode detection): pruned, every grain then keeps two non-collinear
     contacts and the layer solves (no ZeroModeError)."""
-    for lat, width, n_pruned in ((net.square(1.0, 0.3), 10.3, 2), (net.rhombic(math.radians(70.0), angle=0.9, r=0.3), 17.2, 3)):
+    for lat, width, n_pruned in (
+        (net.square(1.0, 0.3), 10.3, 2),
+        (net.rhombic(math.radians(70.0), angle=0.9, r=0.3), 17.2, 3),
+    ):
         p = net.layer(lat, width, 10.0)
         assert p.info["pruned"] == n_pruned, lat.name
         assert np.all(p.coordination()[~p.fixed[:, 0]] >= 2)

@@ -32,5 +32,7 @@ def test_notebook_is_stored_clean_and_ends_with_a_check(path):
 def test_notebook_runs(path):
     nb = nbformat.read(path, as_version=4)
     t = time.perf_counter()
-    nbclient.NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
+    nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+    ).execute()
     print(f"{path.name}: {time.perf_counter() - t:.1f} s")

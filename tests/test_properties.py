@@ -29,8 +29,8 @@ def over_admissible_domain(test):
     @given(Z, ANGLE)
     @example(NEAR_SINGULAR, 0.0)
     def wrapped(z, angle):
-        f = ff.from_unconstrained(jnp.asarray(z))
-        if bool(ff.is_stable(f)):
+        f = ff.fabric.from_unconstrained(jnp.asarray(z))
+        if bool(ff.fabric.is_stable(f)):
             test(f, angle)
 
     wrapped.__name__ = test.__name__
@@ -72,7 +72,7 @@ def test_gradient_agrees_with_finite_differences_everywhere(f, angle):
     # finite differences only where the step keeps the fabric admissible and stable. The response is
     # analytic with singularities a distance ~ margin away, so a central difference errs by ~ (h/margin)^2:
     # a five-point stencil with h = 1e-2 margin keeps the truncation error ~ 1e-8 even at margin 1e-4.
-    margin = min(float(ff.admissibility_margin(f)), float(ff.stability_margin(f)))
+    margin = min(float(ff.fabric.admissibility_margin(f)), float(ff.fabric.stability_margin(f)))
     if margin < 1e-4:
         return
     steps = min(1e-5, 1e-2 * margin) * np.maximum(np.abs(a0), 1e-2)

@@ -16,11 +16,11 @@ def lattice(alpha0, r):
 def test_ray_slope_is_the_cotangent_of_the_contact_angle(alpha0):
     # contacts at +-alpha0 from the horizontal carry force along themselves: x/y = cot(alpha0)
     for r in (0.5, 0.01):
-        assert float(ff.ray_slope(lattice(alpha0, r))) == pytest.approx(1 / np.tan(alpha0), rel=1e-12)
+        assert float(ff.response.ray_slope(lattice(alpha0, r))) == pytest.approx(1 / np.tan(alpha0), rel=1e-12)
 
 
 def test_ray_limit_puts_half_the_load_on_each_ray():
-    lim = ff.ray_limit(lattice(np.pi / 3, 0.01), np.array([0.5, 2.0]), force=3.0)
+    lim = ff.response.ray_limit(lattice(np.pi / 3, 0.01), np.array([0.5, 2.0]), force=3.0)
     c0 = 1 / np.sqrt(3)
     np.testing.assert_allclose(lim.positions, [[-0.5 * c0, 0.5 * c0], [-2 * c0, 2 * c0]], rtol=1e-12)
     np.testing.assert_allclose(lim.weights.sum(-1), 3.0, rtol=1e-15)
@@ -28,11 +28,11 @@ def test_ray_limit_puts_half_the_load_on_each_ray():
 
 def test_ray_slope_rejects_fabrics_without_rays():
     with pytest.raises(ValueError, match="symmetric about the x and y axes"):
-        ff.ray_slope(lattice(np.pi / 4, 0.1).rotate(0.2))
+        ff.response.ray_slope(lattice(np.pi / 4, 0.1).rotate(0.2))
     with pytest.raises(ValueError, match="two-direction"):
-        ff.ray_slope(ff.Fabric.isotropic())
+        ff.response.ray_slope(ff.Fabric.isotropic())
     with pytest.raises(ValueError, match="two-direction"):
-        ff.ray_slope(ff.Fabric.lattice([0.3, np.pi - 0.3, np.pi / 2], r=0.1))
+        ff.response.ray_slope(ff.Fabric.lattice([0.3, np.pi - 0.3, np.pi / 2], r=0.1))
 
 
 def peak_shape(f, y, scene=None, half_span=3.0, n=6001):
@@ -47,13 +47,13 @@ def peak_shape(f, y, scene=None, half_span=3.0, n=6001):
         lo -= 1
     while hi < n - 1 and above[hi + 1]:
         hi += 1
-    c0 = float(ff.ray_slope(f))
+    c0 = float(ff.response.ray_slope(f))
     load = np.trapezoid(np.where(np.abs(x - c0 * y) <= 0.5 * y, s, 0.0), x)
     return x[i], x[hi] - x[lo], load
 
 
 def test_peaks_sharpen_and_move_onto_the_rays_as_r_falls():
-    c0 = float(ff.ray_slope(lattice(np.pi / 4, 0.1)))
+    c0 = float(ff.response.ray_slope(lattice(np.pi / 4, 0.1)))
     shapes = [peak_shape(lattice(np.pi / 4, r), 1.0, n=30001) for r in (0.1, 0.01, 0.001)]
     offsets = np.array([abs(p - c0) for p, _, _ in shapes])
     widths = np.array([w for _, w, _ in shapes])

@@ -1,8 +1,8 @@
 import jax
 import numpy as np
+from _util import random_density
 
 import fabricfit as ff
-from _util import random_density
 
 
 def slow_stiffness(mu, k_par, k_perp, D, n=1024):
@@ -53,7 +53,7 @@ def test_fabric_tensors_from_moments():
     muq = kt(a) * D(a) ** 2 * mu(a) * 2 * np.pi / n
     mup = (kp(a) - kt(a)) * D(a) ** 2 * mu(a) * 2 * np.pi / n
     nv = np.stack([np.cos(a), np.sin(a)], -1)
-    Q, P = ff.fabric_tensors(f)
+    Q, P = ff.fabric.fabric_tensors(f)
     np.testing.assert_allclose(Q, np.einsum("c,ci,cj->ij", muq, nv, nv), rtol=1e-12)
     np.testing.assert_allclose(P, np.einsum("c,ci,cj,ck,cl->ijkl", mup, nv, nv, nv, nv), rtol=1e-12, atol=1e-14)
 
@@ -61,15 +61,15 @@ def test_fabric_tensors_from_moments():
 def test_stress_strain_maps_and_reorientation():
     f = ff.Fabric.from_density(*random_density(np.random.default_rng(2)), n=512)
     eps = np.array([0.3, -0.2, 0.5])
-    sig = ff.stress_from_strain(f, eps)
-    np.testing.assert_allclose(ff.strain_from_stress(f, sig), eps, rtol=1e-12)
-    np.testing.assert_allclose(ff.compliance(f) @ ff.stiffness(f), np.eye(3), atol=1e-12)
-    Q, _ = ff.fabric_tensors(f)
+    sig = ff.fabric.stress_from_strain(f, eps)
+    np.testing.assert_allclose(ff.fabric.strain_from_stress(f, sig), eps, rtol=1e-12)
+    np.testing.assert_allclose(ff.fabric.compliance(f) @ ff.stiffness(f), np.eye(3), atol=1e-12)
+    Q, _ = ff.fabric.fabric_tensors(f)
     exy = eps[2] / 2
     expected = ((Q[0, 0] - Q[1, 1]) * exy + Q[0, 1] * (eps[1] - eps[0])) / np.trace(Q)
-    np.testing.assert_allclose(ff.reorientation(f, eps), expected, rtol=1e-13)
+    np.testing.assert_allclose(ff.fabric.reorientation(f, eps), expected, rtol=1e-13)
     # no reorientation under any strain for an isotropic Q
-    assert float(ff.reorientation(ff.Fabric.isotropic(), eps)) == 0.0
+    assert float(ff.fabric.reorientation(ff.Fabric.isotropic(), eps)) == 0.0
 
 
 def test_frictionless_limit_is_continuous_and_differentiable():

@@ -1,0 +1,149 @@
+"""Admissibility (some non-negative density has these moments) and stability (M positive definite).
+
+mu_P: its harmonics in the variable 2 alpha, c0 = 2 kb0, c1 = 2 (kb1 + i kb2), c2 = 8 (kb3 + i kb4),
+must form a positive semidefinite Hermitian Toeplitz matrix (Caratheodory-Toeplitz); orthotropic
+case: |kb1| <= kb0 and 2 (kb1/kb0)^2 - 1 <= 4 kb3/kb0 <= 1 (the paper's bound).
+mu_Q: only c0, c1 enter M, so the condition is k1^2 + k2^2 <= k0^2.
+
+The interior is parametrised smoothly by unconstrained reals through the Schur (Verblunsky)
+recursion: rho1 = c1/c0 with |rho1| < 1, then rho2 = c2/c0 = rho1^2 + (1 - |rho1|^2) a1 with |a1| < 1.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .core import Fabric
+from .stiffness import stiffness
+
+
+def toeplitz(fabric: Fabric):
+    """The Hermitian Toeplitz matrix [[c0, c1*, c2*], [c1, c0, c1*], [c2, c1, c0]] of mu_P."""
+    f = fabric
+    c0 = (2 * f.kb0) + 0j
+    c1 = 2 * (f.kb1 + 1j * f.kb2)
+    c2 = 8 * (f.kb3 + 1j * f.kb4)
+    c0, c1, c2 = jnp.broadcast_arrays(c0, c1, c2)
+    cc1, cc2 = jnp.conj(c1), jnp.conj(c2)
+    rows = [jnp.stack([c0, cc1, cc2], -1), jnp.stack([c1, c0, cc1], -1), jnp.stack([c2, c1, c0], -1)]
+    return jnp.stack(rows, -2)
+
+
+def orthotropic_rho2_range(rho1):
+    """(lo, hi) of rho2 = 4 kb3/kb0 for an orthotropic mu_P (kb2 = kb4 = 0) with rho1 = kb1/kb0:
+    2 rho1^2 - 1 <= rho2 <= 1 (the Toeplitz matrix is then positive semidefinite; the lower face
+    holds the two-direction lattices). Elementwise on arrays; numpy or jax inputs."""
+    return 2.0 * rho1 * rho1 - 1.0, 1.0 + 0.0 * rho1
+
+
+def admissibility_margin(fabric: Fabric):
+    """Signed, scale-free distance to the admissible boundary: >= 0 inside, < 0 outside.
+
+    margin = min(lambda_min(T)/2, k0 - |k1 + i k2|) / (|k0| + |kb0|), with T the Toeplitz
+    matrix of mu_P. lambda_min(T)/2 is the spectral-norm distance of T/2 to the PSD cone, in
+    units of the moments. Not differentiable where the minimum switches or eigenvalues coincide.
+    """
+    f = fabric
+    lam = jnp.linalg.eigvalsh(toeplitz(f))[..., 0]
+    q = f.k0 - jnp.hypot(f.k1, f.k2)
+    scale = jnp.abs(f.k0) + jnp.abs(f.kb0)
+    scale = jnp.where(scale > 0, scale, 1.0)
+    return jnp.minimum(0.5 * lam, q) / scale
+
+
+def is_admissible(fabric: Fabric, tol: float = 1e-9):
+    """True where some non-negative contact density has these moments (margin >= -tol)."""
+    m = admissibility_margin(fabric)
+    return jnp.isfinite(m) & (m >= -tol)
+
+
+def stability_margin(fabric: Fabric):
+    """lambda_min(M) / tr(M): positive exactly when M is positive definite (stable)."""
+    m = stiffness(fabric)
+    lam = jnp.linalg.eigvalsh(m)[..., 0]
+    tr = jnp.trace(m, axis1=-2, axis2=-1)
+    return lam / jnp.where(tr > 0, tr, 1.0)
+
+
+STABILITY_TOL = 1e-12
+
+
+def is_stable(fabric: Fabric, tol: float = STABILITY_TOL):
+    """True where M is positive definite beyond rounding: lambda_min(M)/tr(M) > tol."""
+    m = stability_margin(fabric)
+    return jnp.isfinite(m) & (m > tol)
+
+
+# ------------------------------------------------------------------- the bijection
+def _to_disc(x, y):
+    """R^2 -> open unit disc, (x + i y) / sqrt(1 + x^2 + y^2); smooth everywhere, no overflow."""
+    return (x + 1j * y) / jnp.hypot(1.0, jnp.hypot(x, y))
+
+
+def _from_disc(a):
+    """Inverse of :func:`_to_disc`: a / sqrt(1 - |a|^2) split into (re, im)."""
+    v = a / jnp.sqrt((1.0 - jnp.abs(a)) * (1.0 + jnp.abs(a)))
+    return jnp.real(v), jnp.imag(v)
+
+
+def _softplus_inv(v):
+    """Inverse of softplus, stable for small and large v > 0."""
+    return v + jnp.log(-jnp.expm1(-v))
+
+
+def from_unconstrained(z) -> Fabric:
+    """Map unconstrained reals ``z[..., 8]`` onto the interior of the admissible set.
+
+    kb0 = softplus(z0), k0 = kb0 softplus(z1), (k1 + i k2)/k0 = D(z2, z3), rho1 = D(z4, z5),
+    rho2 = rho1^2 + (1 - |rho1|^2) D(z6, z7), kb1 + i kb2 = kb0 rho1, kb3 + i kb4 = kb0 rho2 / 4,
+    with D(x, y) = (x + i y)/sqrt(1 + x^2 + y^2). Smooth with a finite Jacobian everywhere;
+    z = 0 is the isotropic fabric with k0 = kb0 = softplus(0).
+    """
+    z = jnp.asarray(z)
+    if z.shape[-1:] != (8,):
+        raise ValueError(f"from_unconstrained needs a trailing axis of length 8, got shape {z.shape}")
+    kb0 = jax.nn.softplus(z[..., 0])
+    k0 = kb0 * jax.nn.softplus(z[..., 1])
+    b = k0 * _to_disc(z[..., 2], z[..., 3])
+    rho1 = _to_disc(z[..., 4], z[..., 5])
+    rho2 = rho1**2 + (1.0 - jnp.abs(rho1) ** 2) * _to_disc(z[..., 6], z[..., 7])
+    c1 = kb0 * rho1
+    c2 = 0.25 * kb0 * rho2
+    return Fabric(k0, jnp.real(b), jnp.imag(b), kb0, jnp.real(c1), jnp.imag(c1), jnp.real(c2), jnp.imag(c2))
+
+
+def to_unconstrained(fabric: Fabric):
+    """Inverse of :func:`from_unconstrained` for a fabric strictly inside the admissible set."""
+    f = fabric
+    z0 = _softplus_inv(f.kb0)
+    z1 = _softplus_inv(f.k0 / f.kb0)
+    z2, z3 = _from_disc((f.k1 + 1j * f.k2) / f.k0)
+    rho1 = (f.kb1 + 1j * f.kb2) / f.kb0
+    rho2 = 4 * (f.kb3 + 1j * f.kb4) / f.kb0
+    z4, z5 = _from_disc(rho1)
+    z6, z7 = _from_disc((rho2 - rho1**2) / (1.0 - jnp.abs(rho1) ** 2))
+    return jnp.stack(jnp.broadcast_arrays(z0, z1, z2, z3, z4, z5, z6, z7), -1)
+
+
+# ------------------------------------------------------------------- eager checks
+def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> None:
+    """Raise a one-line ValueError if a concrete fabric is non-finite, inadmissible or unstable."""
+    vals = np.asarray(fabric.to_array(), dtype=float)
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
+    margin = np.asarray(admissibility_margin(fabric))
+    if np.any(~(margin >= -tol)):
+        raise ValueError(
+            f"{where}: inadmissible moments (no non-negative contact density has them; "
+            f"admissibility margin {float(np.min(margin)):.3g} < -{tol:g}; need k1^2+k2^2 <= k0^2 and a "
+            "positive semidefinite Toeplitz matrix of mu_P, e.g. 2(kb1/kb0)^2-1 <= 4kb3/kb0 <= 1)"
+        )
+    smargin = np.asarray(stability_margin(fabric))
+    if np.any(~(smargin > STABILITY_TOL)):
+        raise ValueError(
+            f"{where}: unstable fabric (stiffness M is not positive definite, "
+            f"lambda_min/tr = {float(np.min(smargin)):.3g}); columnar or frictionless two-direction packings have no "
+            "elastic response"
+        )

@@ -1,0 +1,91 @@
+"""The stiffness matrix M of the packing and the fabric tensors behind it.
+
+Voigt order everywhere: stress [sxx, syy, sxy], strain [exx, eyy, 2 exy]; sigma = M eps.
+The incremental stress (paper eq. "stress") is sigma_ij = (eps_ik - Omega_ik) Q_kj + P_ijkl eps_kl,
+the grain rotation omega fixed by torque balance (eq. "angle"). Eliminating omega gives the
+closed form (eq. "compliance") implemented by :func:`stiffness`.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from ..guards import safe_div
+from .core import Fabric
+
+
+def stiffness(fabric: Fabric):
+    """The 3x3 stiffness M (paper eq. "compliance"), shape ``batch + (3, 3)``.
+
+    M = [[t0+t1+t3, -t3, t2+t4], [-t3, t0-t1+t3, t2-t4], [t2+t4, t2-t4, -t3+t5]] with
+    t0 = k0+kb0, t1 = k1+kb1, t2 = (k2+kb2)/2, t3 = kb3 - kb0/4 - k2^2/(2 k0),
+    t4 = kb4 + k1 k2/(2 k0), t5 = k0/2 - (k1^2+k2^2)/(2 k0).  (k0 = 0 with k1 = k2 = 0, the
+    frictionless limit r = 0, is handled by continuity.)
+    """
+    f = fabric
+    t0 = f.k0 + f.kb0
+    t1 = f.k1 + f.kb1
+    t2 = 0.5 * (f.k2 + f.kb2)
+    t3 = f.kb3 - 0.25 * f.kb0 - safe_div(f.k2**2, 2 * f.k0)
+    t4 = f.kb4 + safe_div(f.k1 * f.k2, 2 * f.k0)
+    t5 = 0.5 * f.k0 - safe_div(f.k1**2 + f.k2**2, 2 * f.k0)
+    rows = [
+        [t0 + t1 + t3, -t3, t2 + t4],
+        [-t3, t0 - t1 + t3, t2 - t4],
+        [t2 + t4, t2 - t4, -t3 + t5],
+    ]
+    rows = [jnp.stack(jnp.broadcast_arrays(*r), axis=-1) for r in rows]
+    return jnp.stack(rows, axis=-2)
+
+
+def compliance(fabric: Fabric):
+    """S = M^-1, mapping stress [sxx, syy, sxy] to strain [exx, eyy, 2 exy]."""
+    return jnp.linalg.inv(stiffness(fabric))
+
+
+def fabric_tensors(fabric: Fabric):
+    """(Q, P): Q_ij = int mu_Q n_i n_j, P_ijkl = int mu_P n_i n_j n_k n_l, n = (cos a, sin a).
+
+    Q = [[k0+k1, k2], [k2, k0-k1]]; P from cos^4 = (3 + 4 cos2a + cos4a)/8 etc.
+    Shapes ``batch + (2, 2)`` and ``batch + (2, 2, 2, 2)``.
+    """
+    f = fabric
+    q = jnp.stack(jnp.broadcast_arrays(f.k0 + f.k1, f.k2, f.k2, f.k0 - f.k1), -1)
+    q = q.reshape(q.shape[:-1] + (2, 2))
+    pxxxx = (6 * f.kb0 + 8 * f.kb1 + 8 * f.kb3) / 8
+    pyyyy = (6 * f.kb0 - 8 * f.kb1 + 8 * f.kb3) / 8
+    pxxyy = (2 * f.kb0 - 8 * f.kb3) / 8
+    pxxxy = (4 * f.kb2 + 8 * f.kb4) / 8
+    pxyyy = (4 * f.kb2 - 8 * f.kb4) / 8
+    # value of P_ijkl depends only on the number of y indices (fully symmetric tensor)
+    by_ny = [pxxxx, pxxxy, pxxyy, pxyyy, pyyyy]
+    comps = []
+    for i in range(2):
+        for j in range(2):
+            for k in range(2):
+                for l in range(2):
+                    comps.append(by_ny[i + j + k + l])
+    p = jnp.stack(jnp.broadcast_arrays(*comps), -1)
+    return q, p.reshape(p.shape[:-1] + (2, 2, 2, 2))
+
+
+def reorientation(fabric: Fabric, strain):
+    """Grain reorientation omega = [(Qxx-Qyy) exy + Qxy (eyy-exx)] / tr Q (paper eq. "angle").
+
+    ``strain`` is Voigt [exx, eyy, 2 exy] (last axis). omega is the counter-clockwise rotation
+    in the (x, y) frame, relative to the local rotation of the medium.
+    """
+    e = jnp.asarray(strain)
+    exx, eyy, exy = e[..., 0], e[..., 1], 0.5 * e[..., 2]
+    f = fabric
+    return safe_div(2 * f.k1 * exy + f.k2 * (eyy - exx), 2 * f.k0)
+
+
+def stress_from_strain(fabric: Fabric, strain):
+    """sigma = M eps (Voigt, last axis)."""
+    return jnp.einsum("...ij,...j->...i", stiffness(fabric), jnp.asarray(strain))
+
+
+def strain_from_stress(fabric: Fabric, stress):
+    """eps = S sigma (Voigt, last axis)."""
+    return jnp.einsum("...ij,...j->...i", compliance(fabric), jnp.asarray(stress))

@@ -1,0 +1,33 @@
+"""Stage 4, the inverse problem: fabric moments (and nuisances) from measured sigma_yy profiles.
+
+``model`` (what is fitted, the residuals) -> ``solvers`` (objects) -> ``batching`` (vmapped batch
+solves, passes, sharding) -> ``analysis`` (covariance, delta method, identifiability) -> ``result``
+(:class:`FitResult`); ``api`` holds :func:`fit` and :func:`fit_many`, ``profile`` the profile
+likelihood.
+"""
+
+from .analysis import IdentifiabilityWarning
+from .api import fit, fit_many
+from .model import NUISANCES, Model, build_model
+from .profile import LikelihoodProfile, profile
+from .result import FitResult
+from .solvers import LBFGS, SOLVERS, Adam, LevenbergMarquardt, ProjectedAdam, Solver, as_solver
+
+__all__ = [
+    "LBFGS",
+    "NUISANCES",
+    "SOLVERS",
+    "Adam",
+    "FitResult",
+    "IdentifiabilityWarning",
+    "LevenbergMarquardt",
+    "LikelihoodProfile",
+    "Model",
+    "ProjectedAdam",
+    "Solver",
+    "as_solver",
+    "build_model",
+    "fit",
+    "fit_many",
+    "profile",
+]

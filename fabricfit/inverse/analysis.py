@@ -1,0 +1,201 @@
+"""What the data determine: covariance, delta-method moments and M, identifiability, boundary intervals.
+
+At the optimum p* (physical parameters): J = d r / d p, Cov = (J^T J)^-1, times chi^2/dof when the
+data carry no uncertainties; derived quantities (every moment, the entries of M) by the delta
+method, Cov_g = G Cov G^T, G = d g / d p. Identifiability from the singular values of J with
+unit-norm columns: a direction whose singular value is below ``identify_tol`` times the largest is
+reported by name as not determined by the data; one below 1e-8 gets infinite errors.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..fabric import FIELDS, admissibility_margin, stiffness
+
+UNDETERMINED_TOL = 1e-8  # relative singular value below which a direction is not determined at all
+
+
+class IdentifiabilityWarning(UserWarning):
+    """The data do not determine some combination of the free parameters."""
+
+
+@jax.jit
+def derivatives(model, p, grid, target, weights):
+    """Everything the analysis needs at the optimum p of each dataset (vmapped over p, target, weights):
+    the residual Jacobian J = d r / d p, chi^2, the moments and M with their Jacobians, the margin."""
+
+    def one(q, t, w):
+        res = lambda u: (model.predict(u, grid) - t) * w
+        fab = lambda u: model.fabric(u).to_array()
+        Mf = lambda u: stiffness(model.fabric(u)).reshape(-1)
+        r = res(q)
+        return dict(
+            J=jax.jacfwd(res)(q),
+            chi2=jnp.sum(r * r),
+            moments=fab(q),
+            G=jax.jacfwd(fab)(q),
+            M=Mf(q),
+            GM=jax.jacfwd(Mf)(q),
+            margin=admissibility_margin(model.fabric(q)),
+        )
+
+    return jax.vmap(one)(p, target, weights)
+
+
+def undetermined(names, rel, vt, norms, identify_tol, scene):
+    """The directions of parameter space whose relative singular value is below ``identify_tol``, in words,
+    with what would determine them (notebook 03: a half-plane's sigma_yy depends on M only through the
+    directional compliance, whatever the force angle; a no-slip base separates kb3 from r, a frictionless
+    one does not)."""
+    if scene.has_base and scene.base == "no-slip":
+        advice = (
+            "fix one of these parameters, or add depths nearer the base (where the base's reflection separates them)"
+        )
+    elif scene.has_base:
+        advice = (
+            "fix one of these parameters, or add data over a no-slip base (a frictionless base does not separate them)"
+        )
+    else:
+        advice = (
+            "fix one of these parameters, or add finite-depth data over a no-slip base (half-plane profiles do not "
+            "separate them at any force angle)"
+        )
+    out = []
+    for s, v in zip(rel, vt):
+        if s < identify_tol:
+            kind = "not determined" if s < UNDETERMINED_TOL else "poorly determined"
+            comb = v / norms
+            comb = comb / np.max(np.abs(comb))
+            terms = " ".join(f"{c:+.3g}·{names[i]}" for i, c in enumerate(comb) if abs(c) > 0.01)
+            out.append(
+                "these data fix only combinations of "
+                f"{', '.join(names[i] for i, c in enumerate(comb) if abs(c) > 0.01)}: "
+                f"the direction {terms} is {kind} (relative singular value {s:.1e}); {advice}"
+            )
+    return out
+
+
+def analyse(model, d, has_err, P, identify_tol):
+    """Covariance, correlations, delta-method moments and M, identifiability, boundary, for a batch:
+    ``d`` holds :func:`derivatives` with a leading dataset axis, ``P`` (batch, k) the optima. The linear
+    algebra runs once on the stacked arrays (numpy); one dict of FitResult fields per dataset."""
+    J, chi2 = d["J"], np.asarray(d["chi2"], dtype=float)
+    B, n, k = J.shape
+    dof = n - k
+    red = chi2 / dof if dof > 0 else np.full(B, np.nan)
+    norms = np.linalg.norm(J, axis=1)
+    norms = np.where(norms > 0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(J / norms[:, None, :], full_matrices=False)
+    top = sv[:, :1]
+    rel = np.divide(sv, top, out=sv.copy(), where=top > 0)
+    cov = np.linalg.pinv(np.swapaxes(J, 1, 2) @ J, rcond=1e-15, hermitian=True)
+    if not has_err:
+        cov = cov * red[:, None, None]
+    err = np.sqrt(np.clip(np.diagonal(cov, axis1=1, axis2=2), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = np.nan_to_num(cov / (err[:, :, None] * err[:, None, :]))
+    G, GM = d["G"], d["GM"]
+    cov_k = G @ cov @ np.swapaxes(G, 1, 2)
+    moment_err = np.sqrt(np.clip(np.diagonal(cov_k, axis1=1, axis2=2), 0, None))
+    M_err = np.sqrt(np.clip(np.diagonal(GM @ cov @ np.swapaxes(GM, 1, 2), axis1=1, axis2=2), 0, None))
+    # a quantity that changes along a direction the data do not determine at all (relative singular
+    # value < 1e-8) has no finite error: the pseudo-inverse would silently drop that direction
+    moment_err, M_err = moment_err.copy(), M_err.copy()
+    for b in np.flatnonzero(np.any(rel < UNDETERMINED_TOL, axis=1)):
+        for v in vt[b][rel[b] < UNDETERMINED_TOL]:
+            comb = v / norms[b]
+            comb = comb / np.max(np.abs(comb))
+            err[b, np.abs(comb) > 1e-6] = np.inf
+            for out_err, D in ((moment_err, G[b]), (M_err, GM[b])):
+                out_err[b, np.abs(D @ comb) > 1e-6] = np.inf
+    margin = np.asarray(d["margin"], dtype=float)
+    names = model.names
+    columns = {nm: P[:, i] for i, nm in enumerate(names)}
+    lo_hi = [model.family.admissible_range(nm, columns, _fixed_values(model))[:2] for nm in names]
+    lo = np.stack([np.broadcast_to(np.asarray(a, dtype=float), (B,)) for a, _ in lo_hi], axis=1)
+    hi = np.stack([np.broadcast_to(np.asarray(b, dtype=float), (B,)) for _, b in lo_hi], axis=1)
+    finite = np.isfinite(err)
+    below, above = finite & (P - err < lo), finite & (P + err > hi)
+    iv_lo, iv_hi = np.maximum(P - err, lo), np.minimum(P + err, hi)  # an undetermined one: the whole range
+    poor = np.any(rel < identify_tol, axis=1)
+    (
+        P_l,
+        err_l,
+        cov_l,
+        corr_l,
+        mom_l,
+        merr_l,
+        covk_l,
+        M_l,
+        Merr_l,
+        chi2_l,
+        red_l,
+        rel_l,
+        margin_l,
+        lo_l,
+        hi_l,
+        ivlo_l,
+        ivhi_l,
+    ) = (
+        a.tolist()
+        for a in (
+            P,
+            err,
+            cov,
+            corr,
+            d["moments"],
+            moment_err,
+            cov_k,
+            d["M"].reshape(B, 3, 3),
+            M_err.reshape(B, 3, 3),
+            chi2,
+            red,
+            rel,
+            margin,
+            lo,
+            hi,
+            iv_lo,
+            iv_hi,
+        )
+    )
+    out = []
+    for b in range(B):
+        values = dict(zip(names, P_l[b]))
+        one_sided = []
+        for i in np.flatnonzero(below[b] | above[b]):
+            nm, v, e = names[i], P_l[b][i], err_l[b][i]
+            one_sided.append(
+                f"{nm}: the 1-sigma interval {v:.4g} +/- {e:.2g} reaches the admissible boundary "
+                f"({lo_l[b][i] if below[b, i] else hi_l[b][i]:.4g}); the interval is cut there (one-sided); "
+                f"fabricfit.profile(data, {nm!r}, ...) gives its profile-likelihood interval"
+            )
+        out.append(
+            dict(
+                values=values,
+                errors=dict(zip(names, err_l[b])),
+                covariance=cov_l[b],
+                correlation=corr_l[b],
+                moments=dict(zip(FIELDS, mom_l[b])),
+                moment_errors=dict(zip(FIELDS, merr_l[b])),
+                moment_covariance=covk_l[b],
+                stiffness=M_l[b],
+                stiffness_errors=Merr_l[b],
+                chi2=chi2_l[b],
+                dof=int(dof),
+                reduced_chi2=red_l[b],
+                singular_values=rel_l[b],
+                undetermined=undetermined(names, rel[b], vt[b], norms[b], identify_tol, model.scene) if poor[b] else [],
+                at_boundary=margin_l[b] < 1e-6,
+                admissibility_margin=margin_l[b],
+                intervals={nm: [ivlo_l[b][i], ivhi_l[b][i]] for i, nm in enumerate(names)},
+                warnings=one_sided,
+            )
+        )
+    return out
+
+
+def _fixed_values(model):
+    return {k: np.asarray(v, dtype=float) for k, v in model.fixed.items()}

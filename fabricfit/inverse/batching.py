@@ -1,0 +1,299 @@
+"""Many fits at once: vmapped batch solves, LM passes with compaction, sharding across devices.
+
+A batch of datasets that share the model (scene, family, resolution) and the data grid is solved
+by one jitted, vmapped call (:func:`solve_batch`); Levenberg-Marquardt batches run in passes of
+``LM_PASS_STEPS`` steps with the unconverged fits continuing in a compacted batch
+(:func:`solve_in_passes`); each batch is split across every JAX device (:func:`shard_batch`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import time
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..fabric import FIELDS, Fabric, family
+from ..response import spectral_resolution
+from .analysis import analyse, derivatives
+from .model import build_model, chi2, start_vectors
+from .result import FitResult, versions
+from .solvers import as_solver, check_solver
+
+CPU_MAX_BATCH = 512  # fits per device in one vmapped solve on the CPU backend (larger ones stall XLA:CPU)
+
+
+@functools.partial(jax.jit, static_argnames=("solver",))
+def solve_batch(model, z0, grid, target, weights, solver):
+    """Every dataset of a batch: rows of z0 (batch, starts, n), target and weights (batch, points).
+    Returns (z, converged, steps, chi2), each with leading axes (batch, starts)."""
+
+    def one(z, t, w):
+        zs, ok, steps = solver.run(model, z, grid, t, w)
+        return zs, ok, steps, jax.vmap(lambda zz: chi2(model, zz, grid, t, w))(zs)
+
+    return jax.vmap(one)(z0, target, weights)
+
+
+LM_PASS_STEPS = 25  # Levenberg-Marquardt steps per pass of a batch (see solve_in_passes)
+MIN_PAIRS_TO_COMPACT = 64  # smaller batches (and every single fit) run in one pass
+
+
+def solve_in_passes(model, z, grid, targets, weights, solver):
+    """:func:`solve_batch` for LM in passes of LM_PASS_STEPS steps (numpy results, same shapes).
+
+    A vmapped solve runs every fit for as long as its slowest one; fits whose optimum lies on the
+    admissible boundary converge only linearly there (the face coordinate's derivative vanishes),
+    so after each pass the (dataset, start) pairs that have not converged continue from where
+    they stopped, LM restarted, in a compacted batch of just them (one extra compilation), until
+    they converge or ``max_steps`` (rounded up to whole passes) are spent. Each pair's path does
+    not depend on the batch it is in. Batches of fewer than MIN_PAIRS_TO_COMPACT (dataset, start)
+    pairs — every single :func:`fit` — and the first-order solvers (whose schedules would
+    restart) run in one pass of ``max_steps``.
+    """
+    max_steps = solver.max_steps
+    n_pairs = z.shape[0] * z.shape[1]
+    if not solver.restartable or max_steps <= LM_PASS_STEPS or n_pairs < MIN_PAIRS_TO_COMPACT:
+        return tuple(np.array(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, solver)))
+    one_pass = dataclasses.replace(solver, max_steps=LM_PASS_STEPS)
+    zs, ok, steps, chis = (
+        np.array(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, one_pass))
+    )
+    S = ok.shape[1]
+    targets_np, weights_np = np.asarray(targets), np.asarray(weights)
+    chunk = max(8, n_pairs // 8)
+    for _ in range(-(-max_steps // LM_PASS_STEPS) - 1):
+        todo = np.flatnonzero(~ok.reshape(-1))
+        if todo.size == 0:
+            break
+        for start in range(0, todo.size, chunk):
+            idx = todo[start : start + chunk]
+            pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - idx.size)])
+            b, s_ = np.divmod(pad, S)
+            z2, ok2, st2, ch2 = (
+                np.array(a)[:, 0]
+                for a in jax.block_until_ready(
+                    solve_batch(
+                        model,
+                        jnp.asarray(zs[b, s_][:, None]),
+                        grid,
+                        jnp.asarray(targets_np[b]),
+                        jnp.asarray(weights_np[b]),
+                        one_pass,
+                    )
+                )
+            )
+            b, s_, k = b[: idx.size], s_[: idx.size], slice(0, idx.size)
+            zs[b, s_], ok[b, s_], chis[b, s_] = z2[k], ok2[k], ch2[k]
+            steps[b, s_] += st2[k]
+    return zs, ok, steps, chis
+
+
+@jax.jit
+def physical_and_signature(model, zs):
+    """Physical parameters of every (dataset, start) and the signature the starts are compared by: the
+    fabric's moments and the nuisances (parameters may differ by a symmetry of the same fabric, e.g.
+    phi + pi/2 with -kb1 in the rotated family)."""
+    nf = len(model.free)
+
+    def one(z):
+        p = model.physical(z)
+        return p, jnp.concatenate([model.fabric(p).to_array(), p[nf:]])
+
+    return jax.vmap(jax.vmap(one))(zs)
+
+
+def data_arrays(data):
+    target = np.asarray(data.sigma_yy, dtype=float)
+    weights = 1.0 / np.asarray(data.sigma_err, dtype=float) if data.sigma_err is not None else np.ones_like(target)
+    return target, weights
+
+
+def shard_batch(*arrays):
+    """Split the leading (dataset) axis of each array across every JAX device (a 1-D mesh "batch"), so the
+    jitted batch solver runs data-parallel on several CPUs, GPUs or hosts; unchanged on one device."""
+    devices = jax.devices()
+    if len(devices) == 1 or arrays[0].shape[0] % len(devices):
+        return arrays
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    return tuple(
+        jax.device_put(a, NamedSharding(mesh, PartitionSpec("batch", *([None] * (a.ndim - 1))))) for a in arrays
+    )
+
+
+def fit_batch(model, grid, targets, weights, has_err, z0, solver, model_rtol, identify_tol, n_starts, t_setup):
+    """Solve and analyse a batch of datasets that share ``model`` and ``grid``: (model, FitResults); the
+    returned model carries the resolution a layer's optima needed (later batches start from it)."""
+    B = targets.shape[0]
+    t1 = time.perf_counter()
+    z0b = jnp.broadcast_to(z0, (B,) + z0.shape)
+    targets, weights, z0b = shard_batch(targets, weights, z0b)
+
+    def solved(z):
+        zs, ok, steps, chis = solve_in_passes(model, z, grid, targets, weights, solver)
+        chis = np.where(np.isfinite(chis), chis, np.inf)
+        ps, sig = map(np.asarray, physical_and_signature(model, jnp.asarray(zs)))
+        return zs, ok, steps, chis, np.argmin(chis, axis=1), ps, sig
+
+    zs, ok, steps, chis, best, ps, sig = solved(z0b)
+    rows = np.arange(B)
+    if model.scene.has_base:  # an optimum may need a finer resolution than the start did
+        need, tail = model.n_k, model.tail
+        x_np, d_np = np.asarray(grid[1]), np.asarray(grid[0])
+        for moments in sig[rows, best, : len(FIELDS)]:  # the signature starts with the fabric's moments
+            n_b, t_b = spectral_resolution(Fabric.from_array(moments), model.scene, x_np, d_np, model_rtol)
+            if n_b > need:
+                need, tail = n_b, t_b
+        if need > model.n_k:
+            model = dataclasses.replace(model, n_k=need, tail=tail)
+            zs, ok, steps, chis, best, ps, sig = solved(zs)
+    t2 = time.perf_counter()
+    p_best = ps[rows, best]
+    d = jax.tree.map(np.asarray, derivatives(model, jnp.asarray(p_best), grid, targets, weights))
+    results = analyse(model, d, has_err, p_best, identify_tol)
+    t3 = time.perf_counter()
+    # everything shared by the batch, brought to the host once
+    shared = dict(
+        family=model.family.name,
+        names=list(model.names),
+        solver=solver.name,
+        starts=int(n_starts),
+        scene=model.scene.to_dict(),
+        versions=dict(versions()),
+        seconds={
+            "setup": t_setup,
+            "solve (incl. compile)": (t2 - t1) / B,
+            "analysis": (t3 - t2) / B,
+            "total": t_setup + (t3 - t1) / B,
+        },
+        depths=[float(v) for v in np.asarray(grid[0])],
+        resolution={"n_k": int(model.n_k), "tail": float(model.tail)},
+    )
+    sig_best = sig[rows, best]
+    close = np.abs(sig - sig_best[:, None, :]) <= 1e-4 * (1 + np.abs(sig_best[:, None, :]))
+    agree = np.all(np.isfinite(chis), axis=1) & np.all(close, axis=(1, 2))
+    converged, steps = ok[rows, best], steps[rows, best]
+    out = []
+    for b, result in enumerate(results):
+        res = FitResult(
+            status="converged" if converged[b] else "max_steps",
+            converged=bool(converged[b]),
+            steps=int(steps[b]),
+            starts_agree=bool(agree[b]),
+            **copy_shared(shared),
+            **result,
+        )
+        if not agree[b]:
+            res.warnings.append(
+                "the starts did not agree: the best of them is reported; the problem may have several minima"
+            )
+        out.append(res)
+    return model, out
+
+
+def copy_shared(shared):
+    """A fresh copy of the batch-wide fields for one FitResult (two levels of plain dicts and lists)."""
+    return {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in shared.items()}
+
+
+def fit_datasets(
+    datasets,
+    family_name,
+    *,
+    fixed,
+    nuisances,
+    scene,
+    solver,
+    n_starts,
+    rtol,
+    atol,
+    max_steps,
+    learning_rate,
+    model_rtol,
+    identify_tol,
+    batch_size,
+    progress,
+):
+    """Fit every dataset (one shape, one scene) in batches of ``batch_size``: a list of FitResults."""
+    datasets = list(datasets)
+    if not datasets:
+        raise ValueError("fit_many needs at least one dataset")
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    fam = family(family_name)
+    solver = as_solver(solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
+    check_solver(solver, fam, n_starts)
+    t0 = time.perf_counter()
+    first = datasets[0]
+    scene = scene if scene is not None else first.scene
+    for i, d in enumerate(datasets[1:], 1):
+        same = d.n_points == first.n_points and np.array_equal(d.depth, first.depth) and np.array_equal(d.x, first.x)
+        if not same:
+            raise ValueError(
+                f"dataset {i} ({d.name or d.source}) has other depths or positions than dataset 0: fit_many needs one "
+                "shape"
+            )
+        if (d.sigma_err is None) != (first.sigma_err is None):
+            raise ValueError(
+                f"dataset {i} ({d.name or d.source}) differs from dataset 0 in whether it carries sigma_err"
+            )
+        if scene is first.scene and d.scene.to_dict() != first.scene.to_dict():
+            raise ValueError(
+                f"dataset {i} ({d.name or d.source}) has another scene than dataset 0: give scene= to fit them with one"
+            )
+    model = build_model(first, fam, fixed=fixed, nuisances=nuisances, scene=scene, rtol=model_rtol)
+    if len(model.names) >= first.n_points:
+        raise ValueError(f"{first.n_points} data points cannot determine {len(model.names)} free parameters")
+    grid = tuple(jnp.asarray(g) for g in first.grid())
+    targets, weights = map(np.stack, zip(*(data_arrays(d) for d in datasets)))
+    has_err = first.sigma_err is not None
+    z0 = start_vectors(model, n_starts)
+    t_setup = time.perf_counter() - t0
+    n = len(datasets)
+    n_dev = jax.device_count()
+    bs = min(batch_size, n)
+    if jax.default_backend() == "cpu":  # XLA:CPU stalls on larger vmapped LM batches (README: Performance)
+        bs = min(bs, CPU_MAX_BATCH * n_dev)
+    if n > 1 and n_dev > 1:  # whole batches per device: round the batch up to a multiple of the device count
+        bs = -(-bs // n_dev) * n_dev
+    if progress is False:  # fit(): no bar, and no tqdm import (tqdm.auto warns in kernels without ipywidgets)
+        bar = contextlib.nullcontext(types.SimpleNamespace(update=lambda k: None))
+    else:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=n,
+            desc=f"fabricfit fit_many ({fam.name})",
+            unit="fit",
+            disable=None if progress is None else False,
+            leave=False,
+        )
+    out = []
+    with bar as bar:
+        for start in range(0, n, bs):
+            stop = min(start + bs, n)
+            t = np.concatenate([targets[start:stop], np.repeat(targets[stop - 1 : stop], bs - (stop - start), axis=0)])
+            w = np.concatenate([weights[start:stop], np.repeat(weights[stop - 1 : stop], bs - (stop - start), axis=0)])
+            model, res = fit_batch(
+                model,
+                grid,
+                jnp.asarray(t),
+                jnp.asarray(w),
+                has_err,
+                z0,
+                solver,
+                model_rtol,
+                identify_tol,
+                n_starts,
+                t_setup / n,
+            )
+            out += res[: stop - start]
+            bar.update(stop - start)
+    return out

@@ -1,0 +1,197 @@
+"""What is fitted: the model of the data, its parameter vector, and its weighted residuals.
+
+sigma_model(x_i, y_i) = s * sigma_yy(fabric(p), scene, x_i - x0, y_i) + b_{d(i)}, with p the
+family's parameters (:mod:`fabricfit.fabric.families`), s the force scale, x0 the load offset and
+b_d optional per-depth baselines; residuals r_i = (sigma_model - sigma_i) / err_i. The solvers work
+in the family's unconstrained coordinates z, so every iterate is an admissible fabric.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from ..fabric import Fabric, Family, family
+from ..response import spectral_resolution, stress
+from ..scenes import Scene
+
+NUISANCES = ("force_scale", "offset", "baseline")
+MIN_LAYER_N_K = 256  # the fewest wavenumber nodes a layer fit starts from
+
+
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["scene", "fixed"],
+    meta_fields=["family", "free", "nuisances", "n_depths", "n_k", "tail"],
+)
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """What is fitted: the scene, the family, which parameters are free, the nuisances, the resolution.
+
+    A pytree (scene and fixed values are leaves, the rest static), so the jitted solvers compile
+    once per problem shape and are reused for every dataset of that shape.
+    """
+
+    family: Family
+    scene: Any
+    free: tuple[str, ...]
+    fixed: dict
+    nuisances: tuple[str, ...]
+    n_depths: int
+    n_k: int = 0
+    tail: float = 0.0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Free parameter names in vector order: family parameters, then nuisances."""
+        out = list(self.free)
+        if "force_scale" in self.nuisances:
+            out.append("force_scale")
+        if "offset" in self.nuisances:
+            out.append("offset")
+        if "baseline" in self.nuisances:
+            out += [f"baseline[{d}]" for d in range(self.n_depths)]
+        return tuple(out)
+
+    def unpack(self, p):
+        """Physical vector -> (family dict incl. fixed values, scale, offset, baselines)."""
+        vals = dict(self.fixed)
+        i = 0
+        for n in self.free:
+            vals[n] = p[i]
+            i += 1
+        scale, offset = 1.0, 0.0
+        if "force_scale" in self.nuisances:
+            scale = p[i]
+            i += 1
+        if "offset" in self.nuisances:
+            offset = p[i]
+            i += 1
+        base = p[i : i + self.n_depths] if "baseline" in self.nuisances else jnp.zeros(self.n_depths)
+        return vals, scale, offset, base
+
+    def _stack_free(self, d):
+        return jnp.stack([d[n] for n in self.free]) if self.free else jnp.zeros(0)
+
+    def physical(self, z):
+        """Unconstrained vector -> physical vector (family transform; nuisances are unconstrained)."""
+        nf = len(self.free)
+        zf = {n: z[i] for i, n in enumerate(self.free)}
+        # fixed family parameters enter the transform at their own unconstrained values
+        zfix = self.family.from_physical({**self.family.neutral, **self.fixed})
+        full = {n: zf.get(n, zfix[n]) for n in self.family.params}
+        p = self.family.to_physical(full, self.fixed)
+        return jnp.concatenate([self._stack_free(p), z[nf:]])
+
+    def unconstrained(self, p):
+        """Inverse of :meth:`physical` for a vector strictly inside the admissible set."""
+        nf = len(self.free)
+        vals = {**self.family.neutral, **self.fixed, **{n: p[i] for i, n in enumerate(self.free)}}
+        z = self.family.from_physical(vals, self.fixed)
+        return jnp.concatenate([self._stack_free(z), jnp.asarray(p[nf:], dtype=float)])
+
+    def project(self, p):
+        """Euclidean projection of a physical vector onto the admissible set (the family's
+        :meth:`~fabricfit.fabric.Family.project`; nuisances unchanged)."""
+        nf = len(self.free)
+        q = self.family.project({n: p[i] for i, n in enumerate(self.free)}, self.fixed)
+        return jnp.concatenate([self._stack_free(q), p[nf:]])
+
+    def fabric(self, p) -> Fabric:
+        """The fabric of physical vector ``p``."""
+        vals, _, _, _ = self.unpack(p)
+        return self.family.fabric(vals)
+
+    def predict(self, p, grid):
+        """Model sigma_yy at the data points; ``grid`` = (depths_u, x_u, i_depth, i_x)."""
+        depths_u, x_u, i_d, i_x = grid
+        vals, scale, offset, base = self.unpack(p)
+        f = self.family.fabric(vals)
+        s = stress(f, self.scene, x_u - offset, depths_u, n_k=self.n_k, tail=self.tail).yy
+        return scale * s[i_d, i_x] + base[i_d]
+
+    def neutral_vector(self):
+        """The physical vector of the neutral start: the family's neutral values, s = 1, x0 = b = 0."""
+        p = [self.family.neutral[n] for n in self.free]
+        if "force_scale" in self.nuisances:
+            p.append(1.0)
+        if "offset" in self.nuisances:
+            p.append(0.0)
+        if "baseline" in self.nuisances:
+            p += [0.0] * self.n_depths
+        return jnp.asarray(p, dtype=float)
+
+
+def build_model(
+    data, family_name="incompressible-orthotropic", *, fixed=None, nuisances=("force_scale",), scene=None, rtol=1e-8
+) -> Model:
+    """The smallest model for ``data``: only free parameters are optimised; a half-plane runs no layer solver."""
+    fam = family(family_name)
+    fixed = dict(fixed or {})
+    fam.check_fixed(fixed)
+    for n in nuisances:
+        if n not in NUISANCES:
+            raise ValueError(f"unknown nuisance {n!r}: choose from {', '.join(NUISANCES)}")
+    scene = scene if scene is not None else data.scene
+    if not isinstance(scene, Scene):
+        raise ValueError("data have no scene: give scene=HalfPlane(...) or Layer(...)")
+    free = tuple(n for n in fam.params if n not in fixed)
+    model = Model(
+        fam, scene, free, {k: jnp.asarray(float(v)) for k, v in fixed.items()}, tuple(nuisances), len(data.depths)
+    )
+    if scene.has_base:
+        grid = data.grid()
+        n_k, tail = spectral_resolution(model.fabric(model.neutral_vector()), scene, grid[1], grid[0], rtol)
+        model = dataclasses.replace(model, n_k=max(n_k, MIN_LAYER_N_K), tail=tail)
+    return model
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def start_vectors(model, n_starts):
+    """The unconstrained start vectors (n_starts, n): the family's deterministic starts for the free
+    parameters, the neutral nuisances."""
+    out = []
+    nz = model.neutral_vector()
+    nf = len(model.free)
+    zfix = model.family.from_physical({**model.family.neutral, **model.fixed})
+    for z in model.family.starts(n_starts):
+        zf = [z.get(n, zfix[n]) for n in model.free]
+        out.append(jnp.concatenate([jnp.asarray(zf, dtype=float).reshape(nf), model.unconstrained(nz)[nf:]]))
+    return jnp.stack(out)
+
+
+def forward_jacobian(f):
+    """``f(v, *args)`` with a JVP that materialises J = df/dv by forward mode (one column per entry of
+    v; no derivative in ``args``), so the solvers' linearisation and transpose reduce to products
+    with J (the README's Performance section gives the measured compile and run times)."""
+    g = jax.custom_jvp(f)
+
+    @g.defjvp
+    def _jvp(primals, tangents):
+        v, *args = primals
+        J, out = jax.jacfwd(lambda u: (f(u, *args), f(u, *args)), has_aux=True)(v)
+        return out, J @ tangents[0]
+
+    return g
+
+
+@forward_jacobian
+def residual(z, model, grid, target, weights):
+    """Weighted residuals r(z) = (model - data) / err in the unconstrained coordinates z."""
+    return (model.predict(model.physical(z), grid) - target) * weights
+
+
+@forward_jacobian
+def residual_physical(p, model, grid, target, weights):
+    """Weighted residuals in the physical parameters p (the projected solver's coordinates)."""
+    return (model.predict(p, grid) - target) * weights
+
+
+def chi2(model, z, grid, target, weights):
+    """sum r(z)^2."""
+    r = residual(z, model, grid, target, weights)
+    return jnp.sum(r * r)

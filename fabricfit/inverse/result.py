@@ -1,0 +1,151 @@
+"""The result of a fit: values, errors, covariance, diagnostics, a report, and its JSON form."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..fabric import FIELDS, Fabric
+from ..response import stress
+from ..scenes import scene_from_dict
+
+
+@dataclasses.dataclass
+class FitResult:
+    """Values, standard errors, covariance and diagnostics of a fit (JSON round-trip with to_json/from_json)."""
+
+    family: str
+    names: list
+    values: dict
+    errors: dict
+    covariance: list
+    correlation: list
+    moments: dict
+    moment_errors: dict
+    moment_covariance: list
+    stiffness: list
+    stiffness_errors: list
+    chi2: float
+    dof: int
+    reduced_chi2: float
+    status: str
+    converged: bool
+    steps: int
+    starts: int
+    starts_agree: bool
+    singular_values: list
+    undetermined: list
+    at_boundary: bool
+    admissibility_margin: float
+    intervals: dict
+    scene: dict
+    solver: str
+    seconds: dict
+    versions: dict
+    warnings: list = dataclasses.field(default_factory=list)
+    depths: list = dataclasses.field(default_factory=list)
+    resolution: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def fabric(self) -> Fabric:
+        return Fabric(**{k: jnp.asarray(v) for k, v in self.moments.items()})
+
+    def predict(self, x, depths=None):
+        """The fitted model sigma_yy, shape (len(depths), len(x)), at the resolution the fit used:
+        s sigma_yy(fabric, scene, x - x0, depth) + b_depth. ``depths`` defaults to the fitted
+        depths; with per-depth baselines only those depths have a baseline, so no others are allowed."""
+        du = np.asarray(self.depths if depths is None else depths, dtype=float).reshape(-1)
+        base = np.zeros(du.size)
+        if any(n.startswith("baseline[") for n in self.names):
+            fitted = np.asarray(self.depths, dtype=float)
+            idx = [int(np.argmin(np.abs(fitted - d))) for d in du]
+            if not np.allclose(fitted[idx], du, rtol=1e-12, atol=0):
+                raise ValueError("this fit has per-depth baselines: predict only at its fitted depths")
+            base = np.array([self.values[f"baseline[{i}]"] for i in idx])
+        scene = scene_from_dict(self.scene)
+        opts = dict(n_k=int(self.resolution["n_k"]), tail=float(self.resolution["tail"]))
+        x0 = self.values.get("offset", 0.0)
+        s = np.asarray(stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts).yy)
+        return self.values.get("force_scale", 1.0) * s + base[:, None]
+
+    def compare(self, fabric: Fabric) -> dict:
+        """The fit against a known fabric (e.g. the moments measured from a packing's contacts):
+        name -> (known, fitted, standard error) for kb1/kb0, kb3/kb0 and r = k0/(k0 + kb0) (the
+        uniform k_perp/k_par ratio of :meth:`Fabric.with_ratio`; 2/3 for incompressible grains)."""
+        f = fabric.scale(1.0 / float(fabric.kb0))
+        m, e, C = self.moments, self.moment_errors, np.asarray(self.moment_covariance)
+        out = {"kb1": (float(f.kb1), m["kb1"], e["kb1"]), "kb3": (float(f.kb3), m["kb3"], e["kb3"])}
+        # r = k0 / (k0 + kb0) with kb0 = 1: dr/dk0 = 1/(1 + k0)^2 (kb0 is fixed at 1)
+        r_fit = m["k0"] / (m["k0"] + m["kb0"])
+        r_err = self.errors["r"] if "r" in self.errors else float(np.sqrt(max(C[0, 0], 0.0))) / (1 + m["k0"]) ** 2
+        out["r"] = (float(f.k0) / (float(f.k0) + 1.0), r_fit, r_err)
+        return out
+
+    def report(self) -> str:
+        """A text report in the spirit of lmfit's fit_report."""
+        lines = [
+            "[[Fit]]",
+            f"    family             = {self.family}",
+            f"    scene              = {self.scene}",
+            f"    solver             = {self.solver}  (status: {self.status}, {self.steps} steps, {self.starts} "
+            f"starts, agree: {self.starts_agree})",
+            f"    chi-square         = {self.chi2:.6g}",
+            f"    degrees of freedom = {self.dof}",
+            f"    reduced chi-square = {self.reduced_chi2:.6g}",
+            f"    admissibility margin = {self.admissibility_margin:.3g}"
+            + ("  (AT THE BOUNDARY: errors are one-sided)" if self.at_boundary else ""),
+            "[[Variables]]",
+        ]
+        for n in self.names:
+            lo, hi = self.intervals[n]
+            if np.isfinite(self.errors[n]):
+                lines.append(
+                    f"    {n:14s} = {self.values[n]: .8g} +/- {self.errors[n]:.3g}   (1-sigma interval [{lo:.6g}, "
+                    f"{hi:.6g}])"
+                )
+            else:
+                lines.append(
+                    f"    {n:14s} = {self.values[n]: .8g} +/- inf   (not determined, see below: "
+                    f"fabricfit.profile(data, {n!r}, ...) "
+                    "gives the values the data allow)"
+                )
+        lines.append("[[Moments]] (delta method; inf: changes along a direction the data do not determine)")
+        for n in FIELDS:
+            lines.append(f"    {n:14s} = {self.moments[n]: .8g} +/- {self.moment_errors[n]:.3g}")
+        lines.append("[[Correlations]] (|C| > 0.1)")
+        c = np.asarray(self.correlation)
+        for i in range(len(self.names)):
+            for j in range(i + 1, len(self.names)):
+                if abs(c[i, j]) > 0.1:
+                    lines.append(f"    C({self.names[i]}, {self.names[j]}) = {c[i, j]: .4f}")
+        if self.undetermined:
+            lines.append("[[Not determined by these data]]")
+            lines += [f"    {u}" for u in self.undetermined]
+        for w in self.warnings:
+            lines.append(f"[[Warning]] {w}")
+        return "\n".join(lines)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=1)
+
+    @classmethod
+    def from_json(cls, text: str) -> "FitResult":
+        return cls(**json.loads(text))
+
+
+@functools.lru_cache(maxsize=1)
+def versions():
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"jax": jax.__version__, "numpy": np.__version__}
+    for pkg in ("fabricfit", "optax", "optimistix"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:  # pragma: no cover - not installed
+            pass
+    return out

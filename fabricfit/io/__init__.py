@@ -1,0 +1,8 @@
+"""Stage 5, data in and out: the measured profiles (:class:`Profiles`), their file format
+(``csv``: CSV + JSON sidecar, parsed and written atomically), the bundled examples."""
+
+from .examples import example_names, load_example
+from .files import atomic_path
+from .profiles import Profiles
+
+__all__ = ["Profiles", "atomic_path", "example_names", "load_example"]

@@ -1,0 +1,399 @@
+"""Measured sigma_yy depth profiles: the data a fit works on (:class:`Profiles`).
+
+Points are stored flat (long format). The file format (CSV + JSON sidecar) and its rules are in
+:mod:`fabricfit.io.csv`; the array layouts :meth:`Profiles.from_arrays` accepts in
+:mod:`fabricfit.io.layouts`. Every problem raises a one-line ``ValueError`` that names the file and,
+in the CSV, the line and column (e.g. ``data.csv:17: column sigma_yy: NaN``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..fabric import Fabric
+from ..scenes import normalise_scene, scene_from_dict
+from .csv import COLUMNS, csv_lines, parse_csv, parse_json, read_text, write_pair
+from .layouts import flatten
+
+__all__ = ["Profiles"]
+
+MIN_POINTS_PER_DEPTH = 3
+_RESERVED = ("name", "units", "scene", "grain_diameter", "fabric")
+
+
+def _grain_diameter(where, v):
+    """None, or a finite number > 0 (one-line ValueError naming ``where`` otherwise)."""
+    if v is None:
+        return None
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{where}: grain_diameter must be a number or null, got {v!r}")
+    if not np.isfinite(float(v)):
+        raise ValueError(f"{where}: grain_diameter must be finite, got {float(v)!r}")
+    if not float(v) > 0:
+        raise ValueError(f"{where}: grain_diameter must be > 0, got {float(v)!r}")
+    return float(v)
+
+
+def _fmt(v) -> str:
+    return f"{float(v):.10g}"
+
+
+def _check_points(depth, x, s, e, scene, loc, *, scene_src=""):
+    """Validate flat arrays; ``loc(i)`` names point i ("data.csv:17" or "point 16")."""
+    if depth.size == 0:
+        raise ValueError(f"{loc(None)}: no data points")
+    cols = (("depth", depth), ("x", x), ("sigma_yy", s)) + ((("sigma_err", e),) if e is not None else ())
+    for name, a in cols:
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.argmax(bad))
+            what = "NaN" if np.isnan(a[i]) else "inf"
+            raise ValueError(f"{loc(i)}: column {name}: {what}")
+    bad = depth < 0
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"{loc(i)}: column depth: negative depth {_fmt(depth[i])} (depth is measured down from the surface, >= 0)"
+        )
+    if e is not None:
+        bad = ~(e > 0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{loc(i)}: column sigma_err: must be > 0, got {_fmt(e[i])}")
+    if scene.has_base:
+        h = float(scene.thickness)
+        bad = depth > h
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"{loc(i)}: column depth: {_fmt(depth[i])} lies below the layer's base (thickness {_fmt(h)}{scene_src})"
+            )
+    # duplicates: lexsort is stable, so within a run of equal keys the indices increase
+    order = np.lexsort((x, depth))
+    ds, xs = depth[order], x[order]
+    dup = (ds[1:] == ds[:-1]) & (xs[1:] == xs[:-1])
+    if dup.any():
+        k = np.nonzero(dup)[0]
+        j = int(np.argmin(order[k + 1]))
+        first, second = int(order[k[j]]), int(order[k[j] + 1])
+        raise ValueError(
+            f"{loc(second)}: duplicate point depth={_fmt(depth[second])}, x={_fmt(x[second])} (also at "
+            f"{loc(first, short=True)})"
+        )
+    du, first_idx, counts = np.unique(depth, return_index=True, return_counts=True)
+    few = counts < MIN_POINTS_PER_DEPTH
+    if few.any():
+        cand = np.nonzero(few)[0]
+        j = cand[int(np.argmin(first_idx[cand]))]
+        i = int(first_idx[j])
+        raise ValueError(
+            f"{loc(i)}: column depth: depth {_fmt(du[j])} has only {int(counts[j])} "
+            f"point{'s' if counts[j] != 1 else ''}; "
+            f"each depth needs at least {MIN_POINTS_PER_DEPTH}"
+        )
+
+
+def _array_loc(depth=None, x=None):
+    def loc(i, short=False):
+        if i is None:
+            return "Profiles"
+        if short or depth is None:
+            return f"point {i}"
+        return f"point {i} (depth={_fmt(depth[i])}, x={_fmt(x[i])})"
+
+    return loc
+
+
+def _as_flat(name, v):
+    a = np.array(v, dtype=np.float64)  # copy: the dataset owns its arrays
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be a flat (1-D) array, got shape {a.shape}")
+    a.flags.writeable = False
+    return a
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Profiles:
+    """Measured sigma_yy(x) profiles at several depths, with their scene and metadata.
+
+    Points are stored flat (long format), one entry per measured point, in the order given:
+    ``depth``, ``x``, ``sigma_yy`` and ``sigma_err`` (or None) are read-only float64 arrays of
+    one length N. ``scene`` is the :class:`~fabricfit.HalfPlane` or :class:`~fabricfit.Layer`
+    of the experiment; its ``force`` is the nominal force (a fitter may fit a scale).
+    ``fabric`` holds the true or measured moments when known. ``meta`` keeps every other
+    sidecar key; ``source`` is the CSV path or ``"<arrays>"``. The constructor validates
+    everything (see the module docstring). ``==`` compares everything except ``source``,
+    arrays exactly.
+    """
+
+    depth: np.ndarray
+    x: np.ndarray
+    sigma_yy: np.ndarray
+    sigma_err: np.ndarray | None
+    scene: Any
+    grain_diameter: float | None = None
+    units: dict = dataclasses.field(default_factory=dict)
+    name: str = "arrays"
+    fabric: Fabric | None = None
+    meta: dict = dataclasses.field(default_factory=dict)
+    source: str = "<arrays>"
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)
+        depth, x, s = (_as_flat(k, getattr(self, k)) for k in ("depth", "x", "sigma_yy"))
+        e = None if self.sigma_err is None else _as_flat("sigma_err", self.sigma_err)
+        n = depth.size
+        for k, a in (("x", x), ("sigma_yy", s), ("sigma_err", e)):
+            if a is not None and a.size != n:
+                raise ValueError(f"depth has {n} points but {k} has {a.size}")
+        for k, v in (("depth", depth), ("x", x), ("sigma_yy", s), ("sigma_err", e)):
+            set_(k, v)
+        set_("scene", normalise_scene(self.scene))
+        if self.grain_diameter is not None:
+            set_("grain_diameter", _grain_diameter("Profiles", self.grain_diameter))
+        if not isinstance(self.units, Mapping):
+            raise ValueError(f"units must be a dict, got {type(self.units).__name__}")
+        set_("units", dict(self.units))
+        if not isinstance(self.name, str):
+            raise ValueError(f"name must be a str, got {type(self.name).__name__}")
+        if self.fabric is not None:
+            fd = self.fabric if isinstance(self.fabric, Mapping) else self.fabric.to_dict()
+            set_("fabric", Fabric.from_dict(fd, "fabric"))
+        if not isinstance(self.meta, Mapping):
+            raise ValueError(f"meta must be a dict, got {type(self.meta).__name__}")
+        clash = [k for k in self.meta if k in _RESERVED]
+        if clash:
+            raise ValueError(f"meta may not contain the reserved key {clash[0]!r} (it is a Profiles field)")
+        set_("meta", dict(self.meta))
+        set_("source", str(self.source))
+        _check_points(depth, x, s, e, self.scene, _array_loc(depth, x))
+
+    # -------------------------------------------------------------------- views
+    @property
+    def n_points(self) -> int:
+        """Number of measured points N."""
+        return int(self.depth.size)
+
+    @property
+    def depths(self) -> np.ndarray:
+        """The distinct depths, sorted."""
+        return np.unique(self.depth)
+
+    def grid(self):
+        """``(depths_u, x_u, i_depth, i_x)``: a tensor grid covering every point.
+
+        ``depths_u`` and ``x_u`` are the sorted distinct depths and x positions (over all
+        points). A model evaluated on the grid, ``m[j, k] = model(x_u[k], depths_u[j])`` of shape
+        ``(len(depths_u), len(x_u))``, gives the model at every data point as ``m[i_depth, i_x]``.
+        """
+        du, i_d = np.unique(self.depth, return_inverse=True)
+        xu, i_x = np.unique(self.x, return_inverse=True)
+        return du, xu, i_d.reshape(-1), i_x.reshape(-1)
+
+    def _depth_mask(self, depth):
+        d = float(depth)
+        m = self.depth == d
+        if not m.any():
+            du = self.depths
+            close = np.isclose(du, d, rtol=1e-9, atol=1e-12)
+            if close.sum() != 1:
+                raise ValueError(f"no profile at depth {_fmt(d)}: the depths are {', '.join(_fmt(v) for v in du)}")
+            m = self.depth == du[close][0]
+        return m
+
+    def at(self, depth):
+        """``(x, sigma_yy, sigma_err)`` of the profile at one depth, sorted by x (``sigma_err`` may be None).
+
+        ``depth`` must equal one of :attr:`depths` (to a relative 1e-9).
+        """
+        m = self._depth_mask(depth)
+        idx = np.nonzero(m)[0]
+        idx = idx[np.argsort(self.x[idx], kind="stable")]
+        return self.x[idx], self.sigma_yy[idx], None if self.sigma_err is None else self.sigma_err[idx]
+
+    def weights(self) -> np.ndarray:
+        """Least-squares weights 1/sigma_err per point (ones when there are no uncertainties)."""
+        if self.sigma_err is None:
+            return np.ones(self.n_points)
+        return 1.0 / self.sigma_err
+
+    def replace(self, **changes) -> "Profiles":
+        """A validated copy with some fields replaced."""
+        return dataclasses.replace(self, **changes)
+
+    # -------------------------------------------------------------------- equality, repr
+    def __eq__(self, other):
+        if not isinstance(other, Profiles):
+            return NotImplemented
+        arrays = all(np.array_equal(getattr(self, k), getattr(other, k)) for k in ("depth", "x", "sigma_yy"))
+        if (self.sigma_err is None) != (other.sigma_err is None):
+            return False
+        if self.sigma_err is not None and not np.array_equal(self.sigma_err, other.sigma_err):
+            return False
+        fab = lambda p: None if p.fabric is None else p.fabric.to_dict()  # noqa: E731
+        return (
+            arrays
+            and self.scene.to_dict() == other.scene.to_dict()
+            and self.grain_diameter == other.grain_diameter
+            and self.units == other.units
+            and self.name == other.name
+            and fab(self) == fab(other)
+            and self.meta == other.meta
+        )
+
+    __hash__ = None
+
+    def __repr__(self):
+        du = self.depths
+        return (
+            f"Profiles({self.name!r}: {self.n_points} points at {du.size} depths "
+            f"[{', '.join(_fmt(v) for v in du)}], {'with' if self.sigma_err is not None else 'no'} sigma_err, "
+            f"scene={self.scene!r}, fabric={'given' if self.fabric is not None else None}, source={self.source!r})"
+        )
+
+    # -------------------------------------------------------------------- constructors
+    @classmethod
+    def from_arrays(
+        cls,
+        depth,
+        x,
+        sigma_yy,
+        sigma_err=None,
+        *,
+        scene,
+        grain_diameter=None,
+        units=None,
+        name="arrays",
+        fabric=None,
+        meta=None,
+    ) -> "Profiles":
+        """Profiles from Python/numpy arrays, in one of three layouts.
+
+        (a) flat: ``depth``, ``x``, ``sigma_yy`` [, ``sigma_err``] 1-D of one length N
+            (``depth`` may also be a scalar: one profile);
+        (b) a grid: ``depth`` of length D, ``x`` of length N (the same at every depth),
+            ``sigma_yy`` [and ``sigma_err``] of shape (D, N);
+        (c) blocks: ``x``, ``sigma_yy`` [, ``sigma_err``] lists of D per-depth 1-D arrays and
+            ``depth`` a length-D sequence (each entry a scalar, or an array per point).
+        ``sigma_err`` may also be a scalar (the same uncertainty at every point). Points are
+        stored depth block by depth block, in the order given. ``fabric`` is a
+        :class:`~fabricfit.Fabric` or a dict of its eight moments; ``meta`` must not use the
+        field names name, units, scene, grain_diameter, fabric.
+        """
+        d, xx, s, e = flatten(depth, x, sigma_yy, sigma_err)
+        return cls(
+            d,
+            xx,
+            s,
+            e,
+            scene,
+            grain_diameter=grain_diameter,
+            units={} if units is None else units,
+            name=name,
+            fabric=fabric,
+            meta={} if meta is None else meta,
+            source="<arrays>",
+        )
+
+    @classmethod
+    def from_csv(cls, path, *, scene=None, sidecar=None) -> "Profiles":
+        """Read a long-format CSV file and its JSON sidecar (format: see the module docstring).
+
+        ``sidecar`` is a path (default: ``path`` with the extension ``.json``, if that file
+        exists) or an already loaded dict. A ``scene`` argument replaces the sidecar's scene.
+        """
+        path = pathlib.Path(path)
+        text = read_text(path, path.name)
+        side, side_name = None, None
+        if isinstance(sidecar, Mapping):
+            side, side_name = dict(sidecar), "sidecar"
+        else:
+            sp = path.with_suffix(".json") if sidecar is None else pathlib.Path(sidecar)
+            if sidecar is not None and not sp.is_file():
+                raise ValueError(f"{path.name}: sidecar {sp} does not exist")
+            if sp.is_file():
+                side_name = sp.name
+                side = parse_json(read_text(sp, sp.name), side_name)
+        return profiles_from_text(
+            text,
+            path.name,
+            side,
+            side_name,
+            scene,
+            source=str(path),
+            default_name=path.stem,
+            expected_sidecar=path.with_suffix(".json").name,
+        )
+
+    # -------------------------------------------------------------------- output
+    def sidecar(self) -> dict:
+        """The JSON sidecar of this dataset as a dict (what :meth:`to_csv` writes)."""
+        out = {
+            "name": self.name,
+            "units": self.units,
+            "scene": self.scene.to_dict(),
+            "grain_diameter": self.grain_diameter,
+            "fabric": None if self.fabric is None else self.fabric.to_dict(),
+        }
+        out.update(self.meta)
+        return out
+
+    def to_csv(self, path):
+        """Write ``path`` (CSV) and its sidecar (``path`` with ``.json``) atomically: both or neither.
+
+        Floats are written with the shortest repr that round-trips, so ``from_csv`` gives back a
+        dataset equal to this one. Returns ``(csv_path, json_path)``.
+        """
+        path = pathlib.Path(path)
+        jpath = path.with_suffix(".json")
+        if path.resolve() == jpath.resolve():
+            raise ValueError(f"{path.name}: the data file may not have the extension .json (that is the sidecar's)")
+        side = self.sidecar()
+        cols = COLUMNS if self.sigma_err is not None else COLUMNS[:3]
+        arrays = [self.depth, self.x, self.sigma_yy] + ([self.sigma_err] if self.sigma_err is not None else [])
+        one_line = lambda t: " ".join(str(t).split())
+        header = (
+            f"# fabricfit profiles {one_line(self.name)}: {self.n_points} points at {self.depths.size} depths; "
+            f"scene, units and metadata in the sidecar {jpath.name}"
+        )
+        return write_pair(path, csv_lines(header, cols, arrays), side)
+
+
+def profiles_from_text(text, label, side, side_name, scene, *, source, default_name, expected_sidecar):
+    depth, x, s, e, lnos = parse_csv(text, label)
+    side = {} if side is None else side
+    sl = side_name or "sidecar"
+    if scene is not None:
+        scene = normalise_scene(scene)
+        scene_src = ", from scene="
+    elif "scene" in side and side["scene"] is not None:
+        scene = scene_from_dict(side["scene"], f"{sl}: scene")
+        scene_src = f" from {sl}"
+    elif side_name is None:
+        raise ValueError(f"{label}: no scene: give scene= or a sidecar {expected_sidecar}")
+    else:
+        raise ValueError(f'{sl}: no scene: add a "scene" object or give scene=')
+    name = side.get("name", default_name)
+    if not isinstance(name, str):
+        raise ValueError(f"{sl}: name must be a string, got {name!r}")
+    units = side.get("units", {})
+    units = {} if units is None else units
+    if not isinstance(units, dict):
+        raise ValueError(f"{sl}: units must be an object, got {units!r}")
+    gd = _grain_diameter(sl, side.get("grain_diameter"))
+    fab = side.get("fabric")
+    fab = None if fab is None else Fabric.from_dict(fab, f"{sl}: fabric")
+    meta = {k: v for k, v in side.items() if k not in _RESERVED}
+
+    def loc(i, short=False):
+        return label if i is None else (f"line {lnos[i]}" if short else f"{label}:{lnos[i]}")
+
+    _check_points(depth, x, s, e, scene, loc, scene_src=scene_src)
+    return Profiles(
+        depth, x, s, e, scene, grain_diameter=gd, units=units, name=name, fabric=fab, meta=meta, source=source
+    )

@@ -1,0 +1,119 @@
+"""Point force on the free surface of an anisotropic half-plane: two independent routes.
+
+**Radial route** (no roots). The response is a simple radial distribution,
+    r sigma_rr = (A cos t + B sin t) / s(t),   sigma_tt = sigma_rt = 0,
+t measured from the downward vertical, s(t) = v.S.v with v = (nx^2, ny^2, nx ny) and
+n = (sin t, cos t) the directional compliance along the ray. A and B follow from force balance
+on a half circle, P (sin psi, cos psi) = int_{-pi/2}^{pi/2} r sigma_rr n dt, whose integrands are
+pi-periodic: the periodic trapezoid rule with ``n_theta`` nodes converges exponentially. In
+Cartesian form sigma_yy = (A y + B x) y^2 / H(x, y), H = r^4 s(t) a homogeneous quartic.
+
+**Spectral route** (Lekhnitskii roots). Fourier in x: two decaying modes per wavenumber,
+    hat sigma_yy(k, y) = P cos psi (EC - lam m ES) - P sin psi lam ES,  lam = i k y,
+with (EC, ES) from :func:`fabricfit.response.roots.exp_pair` (exact at the isotropic double root).
+Scale-free in u = k y: sigma_yy = (1/(pi y)) Re int_0^U hat g(u) e^{i u x / y} du, integrated by
+Gauss-Legendre with ``n_k`` nodes up to U = ``tail`` / min Im p_j.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..fabric import Fabric, compliance, reorientation
+from .modes import halfplane_amplitudes
+from .quadrature import DEFAULT_N_K, DEFAULT_N_THETA, DEFAULT_TAIL, gauss_legendre01, window_factor
+from .roots import slowest_decay, upper_factor
+
+
+def ray_vector(theta):
+    """Voigt dyad v = (nx^2, ny^2, nx ny) of the unit ray n = (sin t, cos t)."""
+    nx, ny = jnp.sin(theta), jnp.cos(theta)
+    return jnp.stack([nx * nx, ny * ny, nx * ny], -1)
+
+
+def directional_compliance(S, theta):
+    """s(t) = v.S.v: the axial compliance along the ray at angle t from the downward vertical."""
+    v = ray_vector(theta)
+    return jnp.einsum("...i,ij,...j->...", v, S, v)
+
+
+def radial_coefficients(S, force, angle, n_theta: int = DEFAULT_N_THETA):
+    """(A, B) of r sigma_rr = (A cos t + B sin t)/s(t) from force balance (trapezoid, n_theta nodes)."""
+    t = -0.5 * jnp.pi + jnp.pi * (jnp.arange(n_theta, dtype=S.dtype) + 0.5) / n_theta
+    inv_s = 1.0 / directional_compliance(S, t)
+    w = jnp.pi / n_theta
+    c, sn = jnp.cos(t), jnp.sin(t)
+    icc = w * jnp.sum(c * c * inv_s)
+    ics = w * jnp.sum(c * sn * inv_s)
+    iss = w * jnp.sum(sn * sn * inv_s)
+    fx, fy = force * jnp.sin(angle), force * jnp.cos(angle)
+    det = icc * iss - ics * ics
+    # [icc ics; ics iss] [A; B] = [fy; fx]
+    a = (iss * fy - ics * fx) / det
+    b = (icc * fx - ics * fy) / det
+    return a, b
+
+
+def _quartic_form(S, x, y):
+    """H(x, y) = S11 x^4 + 2 S13 x^3 y + (2 S12 + S33) x^2 y^2 + 2 S23 x y^3 + S22 y^4 = r^4 s(t)."""
+    return (
+        S[0, 0] * x**4
+        + 2 * S[0, 2] * x**3 * y
+        + (2 * S[0, 1] + S[2, 2]) * x**2 * y**2
+        + 2 * S[1, 2] * x * y**3
+        + S[1, 1] * y**4
+    )
+
+
+def stress_radial(fabric: Fabric, force, angle, x, depth, n_theta: int = DEFAULT_N_THETA):
+    """(sxx, syy, sxy), compression positive, on the grid depth x x: sigma = (A y + B x) n n r^2/H."""
+    S = compliance(fabric)
+    a, b = radial_coefficients(S, force, angle, n_theta)
+    y, xx = depth[:, None], x[None, :]
+    h = _quartic_form(S, xx, y)
+    at_load = h == 0  # x = y = 0: the delta itself
+    amp = (a * y + b * xx) / jnp.where(at_load, 1.0, h)
+    out = (amp * xx * xx, amp * y * y, amp * xx * y)
+    return tuple(jnp.where(at_load, jnp.inf, v) for v in out)
+
+
+def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_THETA):
+    """r sigma_rr(t) and r omega(t) of the half-plane (sigma_tt = sigma_rt = 0)."""
+    S = compliance(fabric)
+    a, b = radial_coefficients(S, force, angle, n_theta)
+    srr = (a * jnp.cos(theta) + b * jnp.sin(theta)) / directional_compliance(S, theta)
+    # physical strain of the tension-positive stress -srr n n
+    strain = jnp.einsum("ij,...j->...i", S, -srr[..., None] * ray_vector(theta))
+    return srr, reorientation(fabric, strain)
+
+
+def stress_spectral(
+    fabric: Fabric, force, angle, x, depth, widths=(), n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL
+):
+    """(sxx, syy, sxy), compression positive, by the Fourier route, scale-free in u = k y.
+
+    sigma(x, y) = (1/(pi y)) Re int_0^U hat sigma(u) Khat(u/y) e^{i u x/y} du. At depth 0 the
+    field is returned as 0 off the load and inf on it (point load only).
+    """
+    S = compliance(fabric)
+    s, q = upper_factor(S)
+    beta, _, _ = slowest_decay(S)
+    umax = tail / beta
+    xg, wg = gauss_legendre01(int(n_k))
+    u = umax * jnp.asarray(xg, dtype=umax.dtype)
+    wu = umax * jnp.asarray(wg, dtype=umax.dtype)
+    tx0, ty0 = -force * jnp.sin(angle), -force * jnp.cos(angle)
+    amps = jax.vmap(
+        lambda uu: jnp.stack(halfplane_amplitudes(S, s, q, uu, jnp.ones(1, dtype=u.dtype), tx0, ty0))[:, 0]
+    )(u)
+    y = depth[:, None]
+    ys = jnp.where(y > 0, y, 1.0)
+    kern = window_factor(u[None, :] / ys, widths) * wu  # (nd, nk)
+    phase = jnp.exp(1j * (x[None, :] / ys)[..., None] * u)  # (nd, nx, nk)
+    out = []
+    for c in range(3):
+        val = -jnp.real(jnp.einsum("dxk,dk->dx", phase, kern * amps[:, c])) / (jnp.pi * ys)
+        surface = jnp.where(x[None, :] == 0, jnp.inf, 0.0) if c == 1 else jnp.zeros_like(val)
+        out.append(jnp.where(y > 0, val, surface))
+    return tuple(out)

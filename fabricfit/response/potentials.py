@@ -1,0 +1,149 @@
+"""Point-force stress fields from Lekhnitskii complex potentials, and their exact window averages.
+
+With F_j'(z_j) = A_j ln z_j, z_j = x + p_j y, and the double-root-safe coefficients
+A_{1,2} = B0 +- B1/(p1 - p2), every tension-positive stress component is
+    sigma_c = 2 Re[(alpha_c x + beta_c y) / Z],  Z = z1 z2 = x^2 + s x y + q y^2,
+with (alpha_c, beta_c) linear in (B0, B1) (see :func:`components`). Averages over a window in x
+(a uniform load footprint, a sensor of finite width) use the exact antiderivatives
+    F  = (alpha/2) sum_j ln z_j - (beta - alpha s/2) L,   L = (ln z1 - ln z2)/(p1 - p2),
+    G  = (alpha/2) sum_j h(z_j) - (beta - alpha s/2) h[p1, p2],   h(z) = z ln z - z,
+(dF/dx = (alpha x + beta y)/Z, dG/dx = F), each symmetric function of the roots evaluated by a
+series in zeta^2 = (y w / z_m)^2 near the double root (w^2 = s^2/4 - q, z_m = x + s y/2), so the
+values and gradients are exact at isotropy. Branches: Im z_j >= 0 for y >= 0, so the principal
+logarithms are continuous in x and ln z1 - ln z2 = ln(z1/z2).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import jax.numpy as jnp
+import numpy as np
+
+_SMALL = 0.1  # |zeta^2| below which the series are used (terms fall by 10x each)
+_TERMS = 17
+
+
+def halfplane_coefficients(s, fx, fy):
+    """(B0, B1) of the half-plane with a free surface y = 0 and force (fx, fy) at the origin.
+
+    Traction-free surface: Re(A1 + A2) = Re(p1 A1 + p2 A2) = 0; force balance on a half circle:
+    Im(A1 + A2) = -fy/(2 pi), Im(p1 A1 + p2 A2) = fx/(2 pi).
+    """
+    b0 = -1j * fy / (4 * jnp.pi)
+    b1 = 1j * fx / (2 * jnp.pi) - s * b0
+    return b0, b1
+
+
+def components(s, q, b0, b1):
+    """{(alpha, beta)} of sigma_xx, sigma_yy, sigma_xy (tension-positive) = 2 Re[(alpha x + beta y)/Z]."""
+    return {
+        "xx": (b0 * (s * s - 2 * q) + b1 * s, (b0 * s + b1) * q),
+        "yy": (2 * b0, b0 * s - b1),
+        "xy": (-(b0 * s + b1), -2 * q * b0),
+    }
+
+
+def stress_tension(s, q, b0, b1, x, y):
+    """(sxx, syy, sxy) tension-positive at (x, y)."""
+    z = x * x + s * x * y + q * y * y
+    c = components(s, q, b0, b1)
+    return tuple(2 * jnp.real((a * x + b * y) / z) for a, b in (c["xx"], c["yy"], c["xy"]))
+
+
+def _series(zeta2, coef):
+    """sum_{k>=1} coef(k) zeta2^k by Horner."""
+    acc = jnp.zeros_like(zeta2)
+    for k in range(_TERMS, 0, -1):
+        acc = (acc + coef(k)) * zeta2
+    return acc
+
+
+def _root_functions(s, q, x, y):
+    """(sum ln z_j, L, sum h(z_j), h[p1, p2]) at (x, y), exact at and near p1 = p2."""
+    m = 0.5 * s
+    w2 = 0.25 * s * s - q
+    zm = x + m * y
+    zm_safe = jnp.where(zm == 0, 1.0, zm)
+    zeta2 = y * y * w2 / (zm_safe * zm_safe)
+    small = jnp.abs(zeta2) < _SMALL
+    # series branch
+    z2s = jnp.where(small, zeta2, 0.0)
+    lnzm = jnp.log(zm_safe)
+    hm = jnp.where(zm == 0, 0.0, zm * lnzm - zm)
+    sum_ln_s = 2 * lnzm + jnp.log1p(-z2s)
+    l_s = (y / zm_safe) * (1.0 + _series(z2s, lambda k: 1.0 / (2 * k + 1)))
+    sum_h_s = 2 * hm + 2 * zm * _series(z2s, lambda k: 1.0 / ((2 * k) * (2 * k - 1)))
+    dh_s = y * lnzm - y * _series(z2s, lambda k: 1.0 / ((2 * k) * (2 * k + 1)))
+    # direct branch (double-where keeps sqrt away from w2 = 0)
+    w = jnp.sqrt(jnp.where(small, 1.0, w2))
+    z1 = zm + y * w
+    z2 = zm - y * w
+    z1s, z2s_ = jnp.where(z1 == 0, 1.0, z1), jnp.where(z2 == 0, 1.0, z2)
+    ln1, ln2 = jnp.log(z1s), jnp.log(z2s_)
+    h1 = jnp.where(z1 == 0, 0.0, z1 * ln1 - z1)
+    h2 = jnp.where(z2 == 0, 0.0, z2 * ln2 - z2)
+    sum_ln_d = ln1 + ln2
+    l_d = (ln1 - ln2) / (2 * w)
+    sum_h_d = h1 + h2
+    dh_d = (h1 - h2) / (2 * w)
+    pick = lambda a, b: jnp.where(small, a, b)
+    return pick(sum_ln_s, sum_ln_d), pick(l_s, l_d), pick(sum_h_s, sum_h_d), pick(dh_s, dh_d)
+
+
+def antiderivatives(s, alpha, beta, x, y, q):
+    """(F, G): first and second x-antiderivatives of (alpha x + beta y)/Z (complex; take 2 Re)."""
+    sum_ln, l, sum_h, dh = _root_functions(s, q, x, y)
+    c = beta - 0.5 * alpha * s
+    return 0.5 * alpha * sum_ln - c * l, 0.5 * alpha * sum_h - c * dh
+
+
+# ---------------------------------------------------------------- window averages
+def _level_values(s, q, comps, level, X, y):
+    """Complex values (before 2 Re) of each component's level-0 field, F or G at (X, y)."""
+    if level == 0:
+        z = X * X + s * X * y + q * y * y
+        return {c: (a * X + b * y) / z for c, (a, b) in comps.items()}
+    sum_ln, l, sum_h, dh = _root_functions(s, q, X, y)
+    out = {}
+    for c, (a, b) in comps.items():
+        cc = b - 0.5 * a * s
+        out[c] = 0.5 * a * sum_ln - cc * l if level == 1 else 0.5 * a * sum_h - cc * dh
+    return out
+
+
+def _window_terms(width, large, nodes, weights):
+    """(coefs, shifts, dlevel) of the average over [x - width/2, x + width/2]."""
+    if large:
+        return jnp.stack([1.0 / width, -1.0 / width]), jnp.stack([0.5 * width, -0.5 * width]), 1
+    return 0.5 * jnp.asarray(weights), 0.5 * width * jnp.asarray(nodes), 0
+
+
+def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
+    """Tension-positive (xx, yy, xy) averaged over successive uniform windows in x.
+
+    ``widths`` is a tuple of window widths (load footprint, sensor). A window narrower than
+    y min(Im p)/4 is averaged by ``n_gl``-point Gauss-Legendre (error ~ (width/(y Im p))^(2 n_gl));
+    a wider one exactly, by differences of antiderivatives. Both branches are evaluated and the
+    right one selected per depth (no NaN leaks into gradients).
+    """
+    nodes, weights = (v.astype(x.dtype) for v in np.polynomial.legendre.leggauss(n_gl))  # keep float32 float32
+    comps = components(s, q, b0, b1)
+    X, Y = x[None, None, :], y[None, :, None]
+    total = {c: 0.0 for c in comps}
+    for flags in itertools.product((False, True), repeat=len(widths)):
+        coefs, shifts, level = jnp.ones(1, dtype=x.dtype), jnp.zeros(1, dtype=x.dtype), 0
+        choose = jnp.ones_like(y, dtype=bool)
+        for width, large in zip(widths, flags):
+            is_large = width >= 0.25 * y * beta
+            choose = choose & (is_large if large else ~is_large)
+            wsafe = jnp.where(jnp.any(is_large), width, 1.0) if large else width
+            c1, t1, l1 = _window_terms(wsafe, large, nodes, weights)
+            coefs = (coefs[:, None] * c1[None, :]).ravel()
+            shifts = (shifts[:, None] + t1[None, :]).ravel()
+            level += l1
+        vals = _level_values(s, q, comps, level, X + shifts[:, None, None], Y)
+        for c in comps:
+            v = 2 * jnp.real(jnp.einsum("t,tyx->yx", coefs.astype(vals[c].dtype), vals[c]))
+            total[c] = total[c] + jnp.where(choose[:, None], v, 0.0)
+    return total["xx"], total["yy"], total["xy"]

@@ -1,0 +1,164 @@
+"""Quadrature rules and their error models: how many nodes a requested accuracy needs.
+
+* Gauss-Legendre on [0, 1] (composite for many nodes) for the spectral integrals over u = k y;
+* the Fourier factor of uniform windows (load footprint, sensor);
+* error models: :func:`spectral_nodes_needed` (Gauss-Legendre over an oscillating, decaying
+  integrand), :func:`radial_nodes_needed` (the radial route's periodic trapezoid rule), and
+  :func:`spectral_resolution`, which turns a requested ``rtol`` into ``(n_k, tail)``.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..fabric import Fabric, compliance
+from ..guards import is_concrete
+from .roots import slowest_decay
+
+DEFAULT_N_THETA = 256
+DEFAULT_N_K = 512
+DEFAULT_TAIL = 36.0
+MAX_TAIL = 40.0  # e^-40 = 4e-18: beyond float64's reach
+
+
+class ResolutionWarning(UserWarning):
+    """A spectral solve was asked for a resolution its error model says is too coarse."""
+
+
+GL_PANEL = 1024  # nodes per panel above which the rule is composite
+
+
+@functools.lru_cache(maxsize=32)
+def gauss_legendre01(n: int):
+    """Gauss-Legendre nodes and weights on [0, 1] (n of them, or a few more when composite); composite
+    (equal panels of <= GL_PANEL nodes) for large n.
+
+    Nodes from scipy.special.roots_legendre (accurate weights; numpy's leggauss loses ~1e-6
+    relative at n = 4096 and costs O(n^3)). Panels of >= 512 nodes integrate oscillations with
+    the same node density as one global rule, so the error model does not change, and the cost
+    of making the rule stays O(n).
+    """
+    from scipy.special import roots_legendre
+
+    panels = -(-int(n) // GL_PANEL)
+    m = -(-int(n) // panels)
+    t, w = roots_legendre(m)
+    t, w = 0.5 * (t + 1.0), 0.5 * w
+    x = ((np.arange(panels)[:, None] + t[None, :]) / panels).ravel()
+    return x, np.tile(w / panels, panels)
+
+
+def window_factor(k, widths):
+    """Fourier factor of successive uniform windows: prod sinc(k w / 2)."""
+    out = jnp.ones_like(k)
+    for w in widths:
+        out = out * jnp.sinc(k * w / (2 * jnp.pi))
+    return out
+
+
+def radial_nodes_needed(fabric: Fabric, rtol: float = 1e-12) -> int:
+    """Trapezoid nodes the radial route needs for ``rtol``: its pi-periodic integrands 1/s(t) are analytic
+    in the strip |Im t| < d, d = min_j Im arctan p_j (s vanishes where tan t = p_j, the roots of
+    H(p, 1) = 0), so the rule's error falls as e^{-2 n d}: n >= (ln(1/rtol) + 2) / (2 d). Low friction
+    (r -> 0) brings the roots to the real axis (rays) and d -> 0. Concrete inputs (numpy roots)."""
+    S = np.asarray(compliance(fabric), dtype=float)
+    p = np.roots([S[0, 0], 2 * S[0, 2], 2 * S[0, 1] + S[2, 2], 2 * S[1, 2], S[1, 1]])
+    d = float(np.min(np.abs(np.imag(np.arctan(p.astype(complex))))))
+    return int(np.ceil((np.log(1.0 / rtol) + 2.0) / (2.0 * max(d, 1e-300)))) if d > 0 else 2**31 - 1
+
+
+def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEFAULT_TAIL) -> int:
+    """Gauss-Legendre nodes a spectral quadrature needs for |x| (plus window half-widths) <= x_over_scale * scale.
+
+    The integrand oscillates as e^{i u (x/scale + Re p)} over [0, U], U = tail / min Im p (scale = y
+    for the half-plane route, h for the field reflected by a layer's base). The model,
+    n_k >= 0.35 U (x_over_scale + max |Re p|) + 32 for ~1e-12 of the profile maximum, is calibrated
+    by ``benchmarks/halfplane_accuracy.py`` (its numbers are in the README).
+    """
+    beta, re_max, _ = slowest_decay(compliance(fabric))
+    umax = tail / float(beta)
+    return int(np.ceil(0.35 * umax * (x_over_scale + float(re_max)))) + 32
+
+
+def spectral_scale_ratio(scene, x, depth):
+    """max(|x| + window half-widths) / scale, with scale = min depth (half-plane) or h (layer)."""
+    half = sum(float(np.max(np.asarray(w))) for w in scene.widths) / 2
+    reach = float(np.max(np.abs(np.asarray(x, dtype=float)))) + half
+    if scene.has_base:
+        return reach / float(np.min(np.asarray(scene.thickness)))
+    d = np.atleast_1d(np.asarray(depth, dtype=float))
+    d = d[d > 0]
+    return reach / float(d.min()) if d.size else 0.0
+
+
+def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[int, float]:
+    """(n_k, tail) that the error model says reach ``rtol`` (relative to the profile maximum).
+
+    tail >= ln(1/rtol) + 2 decay lengths of the slowest mode (the truncated tail is below
+    e^-tail); n_k from :func:`spectral_nodes_needed`, rounded up to a power
+    of two (similar calls share one compilation); then the tail is lengthened to the longest the
+    error model lets those n_k nodes integrate (the cost is set by n_k, not by the tail; the
+    README's Performance section gives the measured gain), 3 % short of the model's edge and capped
+    at 40. Concrete inputs only; pass the result to :func:`fabricfit.stress` as ``n_k=..., tail=...``
+    to jit, vmap or grad.
+    """
+    if not is_concrete(fabric, scene, x, depth):
+        raise ValueError("spectral_resolution chooses resolutions from concrete inputs: call it outside jit/vmap/grad")
+    if not (0 < rtol < 1):
+        raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
+    ratio = spectral_scale_ratio(scene, x, depth)
+    tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
+    fabrics = [Fabric.from_array(a) for a in np.asarray(fabric.to_array()).reshape(-1, 8)]
+    need = max(spectral_nodes_needed(f, ratio, tail) for f in fabrics)
+    n_k = int(2 ** np.ceil(np.log2(need)))
+    # the longest tail these n_k nodes still integrate: spectral_nodes_needed = ceil(c tail) + 32
+    c = max((spectral_nodes_needed(f, ratio, 1e9) - 32) / 1e9 for f in fabrics)
+    longest = 0.97 * (n_k - 32) / c if c > 0 else MAX_TAIL  # 3 % short of the edge: float32 roots differ slightly
+    return n_k, float(min(max(tail, longest), MAX_TAIL))
+
+
+def uses_spectral(scene, method: str) -> bool:
+    """Whether the route for ``scene`` and ``method`` integrates over wavenumbers (n_k and tail matter):
+    a scene with a base (its reflected field) or the spectral half-plane route."""
+    return scene.has_base or method == "spectral"
+
+
+def resolve_spectral(fabric, scene, x, depth, n_k, tail, rtol):
+    """Pick (n_k, tail) from ``rtol`` or check the given ones against the error model (eager only)."""
+    if not is_concrete(fabric, scene, x, depth) or np.ndim(fabric.k0) != 0:
+        if rtol is not None:
+            raise ValueError(
+                "rtol mode chooses resolutions from concrete inputs: call it outside jit/vmap, or pass n_k and tail"
+            )
+        return n_k, tail
+    if rtol is not None:
+        return spectral_resolution(fabric, scene, x, depth, rtol)
+    ratio = spectral_scale_ratio(scene, x, depth)
+    need = spectral_nodes_needed(fabric, ratio, tail)
+    if n_k < need:
+        warnings.warn(
+            f"spectral quadrature under-resolved for |x|/scale up to {ratio:.3g}: n_k={n_k} < {need} needed "
+            f"(pass n_k={need} or more, rtol=..., or method='closed' for a half-plane)",
+            ResolutionWarning,
+            stacklevel=4,
+        )
+    return n_k, tail
+
+
+def check_radial(fabric, n_theta):
+    """Warn (eager calls only) when the radial route's n_theta is below what 1e-12 needs (low friction)."""
+    if not is_concrete(fabric) or np.ndim(fabric.k0) != 0:
+        return
+    need = radial_nodes_needed(fabric, 1e-12)
+    if n_theta < need:
+        warnings.warn(
+            f"radial route under-resolved (rays: the fabric is near the low-friction limit): n_theta={n_theta} < "
+            f"{need} "
+            f"needed for 1e-12 (pass n_theta={need}, or use method='closed')",
+            ResolutionWarning,
+            stacklevel=3,
+        )

@@ -1,0 +1,85 @@
+"""fabricfit.scenes: the one owner of scene validation, widths, force vector and dictionary form."""
+
+import jax
+import numpy as np
+import pytest
+
+import fabricfit as ff
+from fabricfit.scenes import BASES, check_scene, normalise_scene, scene_from_dict
+
+SCENES = [
+    ff.HalfPlane(),
+    ff.HalfPlane(force=2.0, angle=-0.4, load_width=0.5, sensor_width=0.1),
+    ff.Layer(thickness=3.0, base="frictionless", force=0.5, angle=0.3, sensor_width=1.0),
+    ff.Layer(),
+]
+
+
+@pytest.mark.parametrize("scene", SCENES, ids=lambda s: s.kind)
+def test_dictionary_round_trip_and_pytree_round_trip(scene):
+    d = scene.to_dict()
+    assert d["type"] == scene.kind and all(v is None or isinstance(v, (float, str)) for k, v in d.items())
+    back = scene_from_dict(d)
+    assert back == normalise_scene(scene) and back.to_dict() == d
+    leaves, tree = jax.tree_util.tree_flatten(scene)
+    assert jax.tree_util.tree_unflatten(tree, leaves) == scene
+
+
+def test_force_vector_widths_and_depth_limit():
+    s = ff.HalfPlane(force=2.0, angle=np.pi / 6, sensor_width=0.2)
+    fx, fy = s.force_vector()
+    np.testing.assert_allclose([fx, fy], [1.0, np.sqrt(3.0)], rtol=1e-15)
+    assert s.widths == (0.2,) and ff.HalfPlane(load_width=0.1, sensor_width=0.2).widths == (0.1, 0.2)
+    assert np.isinf(s.depth_limit) and ff.Layer(thickness=2.5).depth_limit == 2.5
+    assert ff.Layer().has_base and not ff.HalfPlane().has_base and BASES == ("no-slip", "frictionless")
+
+
+@pytest.mark.parametrize("width", [0.0, -1.0])
+@pytest.mark.parametrize("name", ["load_width", "sensor_width"])
+def test_one_width_rule_everywhere(name, width):
+    """A width of 0 or below is refused alike by an eager response, a sidecar and Profiles (None is a point)."""
+    scene = ff.HalfPlane(**{name: width})
+    with pytest.raises(ValueError, match=rf"scene\.{name} must be > 0 \(use None for a point\)"):
+        ff.sigma_yy(ff.Fabric.isotropic(), scene, np.zeros(3), np.ones(1))
+    with pytest.raises(ValueError, match=rf"^sidecar: scene: {name} must be > 0"):
+        scene_from_dict({"type": "halfplane", name: width}, "sidecar: scene")
+    with pytest.raises(ValueError, match=rf"{name} must be > 0"):
+        ff.Profiles.from_arrays(1.0, np.arange(3.0), np.ones(3), scene=scene)
+
+
+@pytest.mark.parametrize(
+    "d, match",
+    [
+        ({"type": "plane"}, "unknown type 'plane'"),
+        ({"type": "halfplane", "thickness": 2.0}, "a halfplane has no thickness"),
+        ({"type": "halfplane", "forse": 1.0}, "unknown key 'forse'"),
+        ({"type": "layer", "base": "no-slip"}, "a layer needs 'thickness'"),
+        ({"type": "layer", "thickness": 1.0}, "a layer needs 'base'"),
+        ({"type": "layer", "thickness": 1.0, "base": "glue"}, "unknown base 'glue'"),
+        ({"type": "layer", "thickness": 0.0, "base": "no-slip"}, "thickness must be > 0"),
+        ({"type": "halfplane", "angle": 1.6}, r"angle must lie in \(-pi/2, pi/2\)"),
+        ({"type": "halfplane", "force": "1"}, "force must be a number"),
+        ({"type": "halfplane", "force": float("nan")}, "force must be finite"),
+        ([1, 2], "must be an object"),
+    ],
+)
+def test_scene_from_dict_errors(d, match):
+    with pytest.raises(ValueError, match=match):
+        scene_from_dict(d, "where")
+
+
+def test_check_scene():
+    with pytest.raises(TypeError, match="HalfPlane or fabricfit.Layer"):
+        check_scene("layer")
+    with pytest.raises(ValueError, match=r"scene\.thickness must be > 0"):
+        check_scene(ff.Layer(thickness=-1.0))
+    with pytest.raises(ValueError, match=r"scene\.force must be finite"):
+        check_scene(ff.HalfPlane(force=np.inf))
+    assert check_scene(ff.Layer(thickness=2.0)) == ff.Layer(thickness=2.0)
+    with pytest.raises(ValueError, match="unknown base"):
+        ff.Layer(base="sticky")
+
+
+def test_batched_scene_has_no_dictionary():
+    with pytest.raises(ValueError, match="force must be a scalar"):
+        ff.HalfPlane(force=np.ones(2)).to_dict()
