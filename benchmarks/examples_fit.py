@@ -1,5 +1,5 @@
 """The bundled virtual experiments fitted with the orthotropic family against the moments measured
-from their contacts (the agreement tests/test_examples_fit.py asserts for the ordered lattices),
+from their contacts (the agreement tests/inverse/test_examples_fit.py asserts for the ordered lattices),
 and the calibration of the fitter's 1- and 2-sigma intervals over 1000 noisy half-plane datasets.
 
 Run: python benchmarks/examples_fit.py

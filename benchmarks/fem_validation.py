@@ -40,7 +40,7 @@ FABRICS = {
 }
 BASES = ("no-slip", "frictionless")
 RTOL_REF = 1e-8
-CI_LEVEL = 2  # the mesh of tests/test_fem.py
+CI_LEVEL = 2  # the mesh of tests/validation/test_fem.py
 
 _ref_cache = {}
 

@@ -20,6 +20,9 @@ Keys (ratios > 1 mean fabricfit wins; times are medians of repeated calls after 
   fit_tolerance                   per fit rtol: max |p - p*| / sigma over the datasets (p* at rtol 1e-14),
                                   fits per second, mean and max LM steps
   growth_exponent_points/_depths  log-log slope of the forward time against points / depths
+  main_job_seconds_cold/_warm, compile_seconds_fit_layer, new_shape_seconds_layer/_halfplane,
+  new_bucket_seconds_layer, new_fabric_seconds_layer_rtol   time to first answer, fresh processes
+                                  (benchmarks/first_answer.py; not in --smoke)
   pareto, pareto_tail (full run)  error and time of the spectral layer over n_k, float64 and float32,
                                   and over the tail at the n_k rtol=1e-6 picks; drawn to docs/pareto.png
 """
@@ -367,6 +370,10 @@ def main(argv=None):
         ("layer vs FEM", lambda: layer(out, sizes["fem_limit"], sizes["levels"])),
         ("cost growth", lambda: growth(out, sizes["growth"])),
     ]
+    if mode != "smoke":  # fresh processes, minutes (benchmarks/first_answer.py)
+        import first_answer
+
+        sections.append(("time to first answer", lambda: first_answer.run(out)))
     if mode == "full":
         sections.append(("pareto", lambda: pareto(out, args.pareto)))
     for name, run_section in sections:

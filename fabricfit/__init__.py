@@ -21,6 +21,10 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from .cache import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()  # on by default ($FABRICFIT_CACHE, "off" to disable): a second session starts warm
+
 from . import fabric, inverse, io, response, scenes, validation  # noqa: E402,F401  (the stages, as namespaces)
 from .fabric import FAMILIES, Fabric, is_admissible, stiffness  # noqa: E402
 from .inverse import FitResult, IdentifiabilityWarning, LikelihoodProfile, fit, fit_many, profile  # noqa: E402

@@ -223,31 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _enable_compilation_cache() -> None:
-    """Keep XLA compilations on disk so a repeated fit starts in seconds, not minutes.
-
-    Location: $FABRICFIT_CACHE, default ~/.cache/fabricfit/jax; FABRICFIT_CACHE=off disables it.
-    """
-    import os
-
-    import jax
-
-    path = os.environ.get("FABRICFIT_CACHE", os.path.join(os.path.expanduser("~"), ".cache", "fabricfit", "jax"))
-    if path.lower() == "off":
-        return
-    try:
-        os.makedirs(path, exist_ok=True)
-    except OSError:
-        return  # a read-only home: run without the cache
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-
-
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command == "fit":
-        _enable_compilation_cache()
     if args.command is None:
         parser.print_help()
         return 0

@@ -128,19 +128,24 @@ def to_unconstrained(fabric: Fabric):
 
 
 # ------------------------------------------------------------------- eager checks
+@jax.jit
+def _margins(fabric):
+    """(admissibility margin, stability margin) in one compiled call."""
+    return admissibility_margin(fabric), stability_margin(fabric)
+
+
 def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> None:
     """Raise a one-line ValueError if a concrete fabric is non-finite, inadmissible or unstable."""
     vals = np.asarray(fabric.to_array(), dtype=float)
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
-    margin = np.asarray(admissibility_margin(fabric))
+    margin, smargin = (np.asarray(v) for v in _margins(fabric))
     if np.any(~(margin >= -tol)):
         raise ValueError(
             f"{where}: inadmissible moments (no non-negative contact density has them; "
             f"admissibility margin {float(np.min(margin)):.3g} < -{tol:g}; need k1^2+k2^2 <= k0^2 and a "
             "positive semidefinite Toeplitz matrix of mu_P, e.g. 2(kb1/kb0)^2-1 <= 4kb3/kb0 <= 1)"
         )
-    smargin = np.asarray(stability_margin(fabric))
     if np.any(~(smargin > STABILITY_TOL)):
         raise ValueError(
             f"{where}: unstable fabric (stiffness M is not positive definite, "

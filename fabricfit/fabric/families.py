@@ -59,6 +59,11 @@ class Family:
     can_fix = True  # single parameters may be held fixed
     can_project = True  # a cheap Euclidean projection onto the admissible set exists
 
+    @property
+    def axis_symmetric(self) -> bool:
+        """Whether every fabric of the family is symmetric about the x and y axes (k2 = kb2 = kb4 = 0)."""
+        return False
+
     def fabric(self, p: dict) -> Fabric:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -113,6 +118,10 @@ class Family:
 @dataclasses.dataclass(frozen=True)
 class OrthotropicFamily(Family):
     """kb1, kb3 (kb2 = kb4 = 0, kb0 = 1), optionally the stiffness ratio r and a rotation phi."""
+
+    @property
+    def axis_symmetric(self) -> bool:
+        return "phi" not in self.params
 
     def fabric(self, p: dict) -> Fabric:
         if "r" in p:

@@ -59,13 +59,13 @@ def solve_in_passes(model, z, grid, targets, weights, solver):
     max_steps = solver.max_steps
     n_pairs = z.shape[0] * z.shape[1]
     if not solver.restartable or max_steps <= LM_PASS_STEPS or n_pairs < MIN_PAIRS_TO_COMPACT:
-        return tuple(np.array(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, solver)))
+        return tuple(to_host(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, solver)))
     one_pass = dataclasses.replace(solver, max_steps=LM_PASS_STEPS)
     zs, ok, steps, chis = (
-        np.array(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, one_pass))
+        to_host(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, one_pass))
     )
     S = ok.shape[1]
-    targets_np, weights_np = np.asarray(targets), np.asarray(weights)
+    targets_np, weights_np = to_host(targets), to_host(weights)
     chunk = max(8, n_pairs // 8)
     for _ in range(-(-max_steps // LM_PASS_STEPS) - 1):
         todo = np.flatnonzero(~ok.reshape(-1))
@@ -76,7 +76,7 @@ def solve_in_passes(model, z, grid, targets, weights, solver):
             pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - idx.size)])
             b, s_ = np.divmod(pad, S)
             z2, ok2, st2, ch2 = (
-                np.array(a)[:, 0]
+                to_host(a)[:, 0]
                 for a in jax.block_until_ready(
                     solve_batch(
                         model,
@@ -116,16 +116,32 @@ def data_arrays(data):
 
 def shard_batch(*arrays):
     """Split the leading (dataset) axis of each array across every JAX device (a 1-D mesh "batch"), so the
-    jitted batch solver runs data-parallel on several CPUs, GPUs or hosts; unchanged on one device."""
+    jitted batch solver runs data-parallel on several CPUs, GPUs or hosts; unchanged on one device.
+
+    In a ``jax.distributed`` cluster every process holds the whole batch (the same host arrays) and
+    places the slices of its own devices (:func:`jax.make_array_from_callback`)."""
     devices = jax.devices()
     if len(devices) == 1 or arrays[0].shape[0] % len(devices):
         return arrays
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     mesh = Mesh(np.asarray(devices), ("batch",))
-    return tuple(
-        jax.device_put(a, NamedSharding(mesh, PartitionSpec("batch", *([None] * (a.ndim - 1))))) for a in arrays
-    )
+    out = []
+    for a in arrays:
+        host = np.asarray(a)
+        sharding = NamedSharding(mesh, PartitionSpec("batch", *([None] * (host.ndim - 1))))
+        out.append(jax.make_array_from_callback(host.shape, sharding, lambda index, h=host: h[index]))
+    return tuple(out)
+
+
+def to_host(a) -> np.ndarray:
+    """A (possibly sharded) array as one writable numpy array on this host; across the processes of a
+    ``jax.distributed`` cluster the shards are gathered first, so every process sees every result."""
+    if isinstance(a, jax.Array) and not a.is_fully_addressable:
+        from jax.experimental import multihost_utils
+
+        return np.array(multihost_utils.process_allgather(a, tiled=True))
+    return np.array(a)
 
 
 def fit_batch(model, grid, targets, weights, has_err, z0, solver, model_rtol, identify_tol, n_starts, t_setup):
@@ -156,7 +172,8 @@ def fit_batch(model, grid, targets, weights, has_err, z0, solver, model_rtol, id
             zs, ok, steps, chis, best, ps, sig = solved(zs)
     t2 = time.perf_counter()
     p_best = ps[rows, best]
-    d = jax.tree.map(np.asarray, derivatives(model, jnp.asarray(p_best), grid, targets, weights))
+    (p_sharded,) = shard_batch(p_best)
+    d = jax.tree.map(to_host, derivatives(model, p_sharded, grid, targets, weights))
     results = analyse(model, d, has_err, p_best, identify_tol)
     t3 = time.perf_counter()
     # everything shared by the batch, brought to the host once

@@ -14,8 +14,10 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..fabric import Fabric, Family, family
+from ..guards import is_concrete
 from ..response import spectral_resolution, stress
 from ..scenes import Scene
 
@@ -26,7 +28,7 @@ MIN_LAYER_N_K = 256  # the fewest wavenumber nodes a layer fit starts from
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=["scene", "fixed"],
-    meta_fields=["family", "free", "nuisances", "n_depths", "n_k", "tail"],
+    meta_fields=["family", "free", "nuisances", "n_depths", "n_k", "tail", "method"],
 )
 @dataclasses.dataclass(frozen=True)
 class Model:
@@ -44,6 +46,7 @@ class Model:
     n_depths: int
     n_k: int = 0
     tail: float = 0.0
+    method: str = "closed"  # the half-plane route (see fast_route)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -111,7 +114,7 @@ class Model:
         depths_u, x_u, i_d, i_x = grid
         vals, scale, offset, base = self.unpack(p)
         f = self.family.fabric(vals)
-        s = stress(f, self.scene, x_u - offset, depths_u, n_k=self.n_k, tail=self.tail).yy
+        s = stress(f, self.scene, x_u - offset, depths_u, method=self.method, n_k=self.n_k, tail=self.tail).yy
         return scale * s[i_d, i_x] + base[i_d]
 
     def neutral_vector(self):
@@ -140,14 +143,23 @@ def build_model(
     if not isinstance(scene, Scene):
         raise ValueError("data have no scene: give scene=HalfPlane(...) or Layer(...)")
     free = tuple(n for n in fam.params if n not in fixed)
-    model = Model(
-        fam, scene, free, {k: jnp.asarray(float(v)) for k, v in fixed.items()}, tuple(nuisances), len(data.depths)
-    )
+    fixed = {k: jnp.asarray(float(v)) for k, v in fixed.items()}
+    model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), method=fast_route(fam, scene))
     if scene.has_base:
         grid = data.grid()
         n_k, tail = spectral_resolution(model.fabric(model.neutral_vector()), scene, grid[1], grid[0], rtol)
         model = dataclasses.replace(model, n_k=max(n_k, MIN_LAYER_N_K), tail=tail)
     return model
+
+
+def fast_route(fam: Family, scene) -> str:
+    """The cheapest exact route for every fabric of ``fam`` in ``scene``: the real orthotropic closed
+    form (:func:`fabricfit.response.halfplane.stress_orthotropic`) for a family symmetric about the
+    axes on a half-plane under a vertical point load with point sensors, else the general route."""
+    vertical = is_concrete(scene.angle) and bool(np.all(np.asarray(scene.angle) == 0))
+    if fam.axis_symmetric and not scene.has_base and not scene.widths and vertical:
+        return "orthotropic"
+    return "closed"
 
 
 @functools.partial(jax.jit, static_argnums=1)

@@ -63,7 +63,8 @@ def _check_fabric_eager(fabric):
         check_fabric(fabric, ADMISSIBLE_TOL)
 
 
-METHODS = ("closed", "radial", "spectral")
+METHODS = ("closed", "radial", "spectral", "orthotropic")
+ORTHOTROPIC_TOL = 1e-12  # |k2|, |kb2|, |kb4| (relative to k0 + kb0) an eager orthotropic call accepts
 DEFAULT_N_WINDOW = 8
 
 
@@ -75,13 +76,15 @@ class Stress(NamedTuple):
     xy: jax.Array
 
 
-@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "tail", "n_window"))
+@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "n_window"))
 def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window):
     widths = scene.widths
     if scene.has_base:
         out = layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window)
     elif method == "radial":
         out = halfplane.stress_radial(fabric, scene.force, scene.angle, x, depth, n_theta)
+    elif method == "orthotropic":
+        out = halfplane.stress_orthotropic(fabric, scene.force, x, depth)
     elif method == "spectral":
         out = halfplane.stress_spectral(fabric, scene.force, scene.angle, x, depth, widths, n_k, tail)
     else:
@@ -96,6 +99,20 @@ def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window):
         out = (out[0], jnp.where(at_load, jnp.inf, out[1]), out[2])
     ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & inside[:, None]
     return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
+
+
+def _check_orthotropic(fabric, scene):
+    """Eager calls of the orthotropic route: the fabric symmetric about both axes, the load vertical."""
+    if is_concrete(scene.angle) and np.any(np.asarray(scene.angle) != 0):
+        raise ValueError("method='orthotropic' needs a vertical load (angle 0); use method='closed'")
+    if is_concrete(fabric):
+        scale = np.abs(np.asarray(fabric.k0)) + np.abs(np.asarray(fabric.kb0))
+        off = max(float(np.max(np.abs(np.asarray(getattr(fabric, k))) / scale)) for k in ("k2", "kb2", "kb4"))
+        if off > ORTHOTROPIC_TOL:
+            raise ValueError(
+                f"method='orthotropic' needs k2 = kb2 = kb4 = 0 (an orthotropic fabric in the x, y axes), got "
+                f"{off:.3g} of the scale; use method='closed'"
+            )
 
 
 def stress(
@@ -121,8 +138,10 @@ def stress(
       depth: depths y >= 0 (and <= thickness in a layer), scalar or 1-D.
       method: half-plane route: ``"closed"`` (complex potentials with exact window averages,
         the default), ``"radial"`` (the root-free simple radial distribution; point load and
-        sensor only) or ``"spectral"`` (Fourier modes). A layer always adds the spectrally
-        integrated field reflected by its base to the closed-form half-plane.
+        sensor only), ``"spectral"`` (Fourier modes) or ``"orthotropic"`` (the real closed form of an
+        orthotropic fabric, kb2 = kb4 = k2 = 0, under a vertical point load with point sensors: no
+        roots, no complex arithmetic; the fitter's fast path for the orthotropic families). A layer
+        always adds the spectrally integrated field reflected by its base to the closed-form half-plane.
       n_theta: trapezoid nodes of the radial route's force-balance integrals; an eager call warns
         (``ResolutionWarning``) below what 1e-12 needs (:func:`fabricfit.response.quadrature.radial_nodes_needed`).
       n_k, tail: Gauss-Legendre nodes and truncation (in decay lengths of the slowest mode) of
@@ -138,8 +157,12 @@ def stress(
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     check_scene(scene)
-    if method == "radial" and (scene.has_base or scene.widths):
-        raise ValueError("method='radial' is the point-load half-plane route; use method='closed' for widths or layers")
+    if method in ("radial", "orthotropic") and (scene.has_base or scene.widths):
+        raise ValueError(
+            f"method={method!r} is a point-load half-plane route; use method='closed' for widths or layers"
+        )
+    if method == "orthotropic":
+        _check_orthotropic(fabric, scene)
     _check_fabric_eager(fabric)
     _check_array("x", x)
     _check_array("depth", depth, nonnegative=True)
@@ -156,20 +179,39 @@ def stress(
     else:  # n_k and tail do not enter the closed and radial routes: any value may be passed
         n_k, tail = DEFAULT_N_K, DEFAULT_TAIL
     dt = _dtype(fabric)
-    xa, da = jnp.asarray(x, dtype=dt), jnp.asarray(depth, dtype=dt)
     scene = scene.with_dtype(dt)
-    out = _stress(
-        fabric,
-        scene,
-        jnp.atleast_1d(xa),
-        jnp.atleast_1d(da),
-        method,
-        int(n_theta),
-        int(n_k),
-        float(tail),
-        int(n_window),
+    tail = tail if not is_concrete(tail) else np.asarray(tail, dtype=dt)  # a traced value: no compile key
+    if not is_concrete(fabric, scene, x, depth, tail):  # inside the caller's jit/vmap/grad: the caller's shapes
+        xa, da = jnp.asarray(x, dtype=dt), jnp.asarray(depth, dtype=dt)
+        out = _stress(
+            fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), int(n_k), tail, int(n_window)
+        )
+        return Stress(*(v.reshape(da.shape + xa.shape) for v in out))
+    # eager: pad points and depths to bucket sizes (repeating the last value), so a new grid of a
+    # similar size reuses a compiled program; the padding is cut off again on the host
+    xn, dn = np.asarray(x, dtype=dt), np.asarray(depth, dtype=dt)
+    x1, d1 = np.atleast_1d(xn), np.atleast_1d(dn)
+    xp, dp = pad_to_bucket(x1), pad_to_bucket(d1)
+    out = _stress(fabric, scene, xp, dp, method, int(n_theta), int(n_k), tail, int(n_window))
+    cut = lambda v: jax.device_put(
+        np.ascontiguousarray(np.asarray(v)[: d1.size, : x1.size]).reshape(dn.shape + xn.shape)
     )
-    return Stress(*(v.reshape(da.shape + xa.shape) for v in out))
+    return Stress(*(cut(v) for v in out))
+
+
+def bucket_size(n: int) -> int:
+    """The smallest of 1, 2, 3, 4, 6, 8, 12, 16, 24, ... (2^k and 3 * 2^k) that holds ``n``: at most
+    a third of a padded axis is padding, and a handful of sizes cover every grid."""
+    if n <= 2:
+        return max(n, 1)
+    p = 1 << (int(n - 1).bit_length() - 1)  # the largest power of two below n
+    return 3 * p // 2 if n <= 3 * p // 2 else 2 * p
+
+
+def pad_to_bucket(a: np.ndarray) -> np.ndarray:
+    """``a`` (1-D, non-empty) padded to :func:`bucket_size` by repeating its last entry."""
+    n = bucket_size(a.size)
+    return a if n == a.size or a.size == 0 else np.concatenate([a, np.full(n - a.size, a[-1], dtype=a.dtype)])
 
 
 def sigma_yy(fabric: Fabric, scene, x, depth, **options):

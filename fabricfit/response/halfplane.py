@@ -78,6 +78,27 @@ def stress_radial(fabric: Fabric, force, angle, x, depth, n_theta: int = DEFAULT
     return tuple(jnp.where(at_load, jnp.inf, v) for v in out)
 
 
+def stress_orthotropic(fabric: Fabric, force, x, depth):
+    """(sxx, syy, sxy), compression positive, for an orthotropic fabric (S13 = S23 = 0) under a
+    vertical point force: the radial route with its force-balance integral in closed form,
+
+        sigma_yy = (P/pi) Pr sqrt(S + 2 Pr) y^3 / (x^4 + S x^2 y^2 + Pr^2 y^4),
+
+    S = (2 S12 + S33)/S11, Pr = sqrt(S22/S11) (int du/(u^4 + S u^2 + Pr^2) = pi/(Pr sqrt(S + 2 Pr))),
+    and sigma_xx, sigma_xy the same amplitude times x^2/y^2 and x/y. Real arithmetic, no roots; the
+    caller guarantees the symmetry (a fit's orthotropic family) and the vertical load."""
+    S = compliance(fabric)
+    b = (2 * S[0, 1] + S[2, 2]) / S[0, 0]
+    pr = jnp.sqrt(S[1, 1] / S[0, 0])
+    amp = force / jnp.pi * pr * jnp.sqrt(b + 2 * pr)
+    y, xx = depth[:, None], x[None, :]
+    h = xx**4 + b * xx**2 * y**2 + pr**2 * y**4
+    at_load = h == 0  # x = y = 0: the delta itself
+    a = amp * y / jnp.where(at_load, 1.0, h)
+    out = (a * xx * xx, a * y * y, a * xx * y)
+    return tuple(jnp.where(at_load, jnp.inf, v) for v in out)
+
+
 def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_THETA):
     """r sigma_rr(t) and r omega(t) of the half-plane (sigma_tt = sigma_rt = 0)."""
     S = compliance(fabric)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import warnings
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -65,10 +66,22 @@ def radial_nodes_needed(fabric: Fabric, rtol: float = 1e-12) -> int:
     in the strip |Im t| < d, d = min_j Im arctan p_j (s vanishes where tan t = p_j, the roots of
     H(p, 1) = 0), so the rule's error falls as e^{-2 n d}: n >= (ln(1/rtol) + 2) / (2 d). Low friction
     (r -> 0) brings the roots to the real axis (rays) and d -> 0. Concrete inputs (numpy roots)."""
-    S = np.asarray(compliance(fabric), dtype=float)
+    S = np.asarray(_compliance(fabric.to_array()), dtype=float)
     p = np.roots([S[0, 0], 2 * S[0, 2], 2 * S[0, 1] + S[2, 2], 2 * S[1, 2], S[1, 1]])
     d = float(np.min(np.abs(np.imag(np.arctan(p.astype(complex))))))
     return int(np.ceil((np.log(1.0 / rtol) + 2.0) / (2.0 * max(d, 1e-300)))) if d > 0 else 2**31 - 1
+
+
+@jax.jit
+def _compliance(moments):
+    return compliance(Fabric.from_array(moments))
+
+
+@jax.jit
+def _root_summary(moments):
+    """(min Im p, max |Re p|, max |p|) of one fabric's upper roots, in one compiled call (the error
+    models run on concrete fabrics before every eager spectral solve)."""
+    return jnp.stack(slowest_decay(compliance(Fabric.from_array(moments))))
 
 
 def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEFAULT_TAIL) -> int:
@@ -79,9 +92,9 @@ def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEF
     n_k >= 0.35 U (x_over_scale + max |Re p|) + 32 for ~1e-12 of the profile maximum, is calibrated
     by ``benchmarks/halfplane_accuracy.py`` (its numbers are in the README).
     """
-    beta, re_max, _ = slowest_decay(compliance(fabric))
-    umax = tail / float(beta)
-    return int(np.ceil(0.35 * umax * (x_over_scale + float(re_max)))) + 32
+    beta, re_max, _ = (float(v) for v in _root_summary(fabric.to_array()))
+    umax = tail / beta
+    return int(np.ceil(0.35 * umax * (x_over_scale + re_max))) + 32
 
 
 def spectral_scale_ratio(scene, x, depth):

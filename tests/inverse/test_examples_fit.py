@@ -11,7 +11,7 @@ import fabricfit as ff
 
 #: Stated agreement with the contacts (absolute, on kb1/kb0, kb3/kb0 and r = k_perp/k_par), measured
 #: with `python benchmarks/examples_fit.py`. The network's continuum limit is exactly the fabric
-#: theory (tests/test_network.py); at these depths (5-30 grains, one-grain sensors) discreteness
+#: theory (tests/validation/test_network.py); at these depths (5-30 grains, one-grain sensors) discreteness
 #: remains. The 45-degree square lattice agrees to < 1e-3; the triangular lattice, whose isotropic
 #: fabric leaves r weakly determined, shows a 6-sigma kb1 bias of 0.057 (and kb3 0.023, r 0.05):
 #: a systematic model error of the continuum at 10-30 grains that its error bars do not include.

@@ -174,10 +174,10 @@ def test_bad_input():
     x = np.linspace(-1, 1, 5)
     cases = [
         (lambda: ff.sigma_yy(FAB, ff.Layer(1.0), x, np.array([0.5, 1.5])), "depth must lie in"),
-        (lambda: ff.sigma_yy(FAB, ff.Layer(0.0), x, 0.0), "thickness must be positive"),
-        (lambda: ff.sigma_yy(FAB, ff.Layer(-1.0), x, 0.0), "thickness must be positive"),
-        (lambda: ff.sigma_yy(FAB, ff.Layer(1.0, load_width=-0.1), x, 0.5), "load_width must be positive"),
-        (lambda: ff.sigma_yy(FAB, ff.HalfPlane(sensor_width=0.0), x, 0.5), "sensor_width must be positive"),
+        (lambda: ff.sigma_yy(FAB, ff.Layer(0.0), x, 0.0), "thickness must be > 0"),
+        (lambda: ff.sigma_yy(FAB, ff.Layer(-1.0), x, 0.0), "thickness must be > 0"),
+        (lambda: ff.sigma_yy(FAB, ff.Layer(1.0, load_width=-0.1), x, 0.5), "load_width must be > 0"),
+        (lambda: ff.sigma_yy(FAB, ff.HalfPlane(sensor_width=0.0), x, 0.5), "sensor_width must be > 0"),
         (lambda: ff.Layer(1.0, base="rough"), "unknown base"),
         (lambda: ff.sigma_yy(FAB, ff.Layer(1.0), x, 0.5, method="radial"), "radial"),
         (lambda: ff.sigma_yy(FAB, ff.Layer(1.0), x, 0.5, rtol=2.0), "rtol"),

@@ -283,3 +283,67 @@ def test_radial_route_error_model_towards_the_rays(r):
     assert np.max(np.abs(coarse - ref)) > 1e-11 * np.max(np.abs(ref))
     with pytest.warns(ff.ResolutionWarning, match="radial route under-resolved"):
         ff.halfplane_polar(f, np.linspace(-1, 1, 5), n_theta=need // 4)
+
+
+ORTHOTROPIC = {
+    "isotropic": ff.Fabric.isotropic(),
+    "Fig. 1": ff.Fabric.incompressible(kb1=0.2, kb3=-0.2),
+    "square lattice r = 0.1 (admissible boundary)": ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1),
+    "1e-8 from isotropic": ff.Fabric.with_ratio(0.4, kb1=1e-8, kb3=-1e-8),
+    "r = 0.3, vertical contacts": ff.Fabric.with_ratio(0.3, kb1=-0.5, kb3=0.1),
+}
+
+
+@pytest.mark.parametrize("name", list(ORTHOTROPIC))
+def test_orthotropic_closed_form_equals_the_general_route_values_and_gradients(name):
+    """The real closed form (P/pi) Pr sqrt(S + 2 Pr) y^3 / (x^4 + S x^2 y^2 + Pr^2 y^4) against the complex
+    potentials, every component, to 1e-12; gradients with respect to the moments and the force too."""
+    f = ORTHOTROPIC[name]
+    x, d = np.linspace(-3, 3, 41), np.array([0.0, 0.3, 1.0, 2.5])
+    scene = ff.HalfPlane(force=1.3)
+    a = ff.stress(f, scene, x, d)
+    b = ff.stress(f, scene, x, d, method="orthotropic")
+    fin = np.isfinite(np.asarray(a.yy))
+    assert np.array_equal(fin, np.isfinite(np.asarray(b.yy)))  # the same delta at the load point
+    for u, v in zip(a, b):
+        u, v = np.asarray(u), np.asarray(v)
+        assert np.max(np.abs(np.where(fin, u - v, 0.0))) <= 1e-12 * np.max(np.abs(u)[fin])
+
+    def total(method):
+        def fun(m, force):
+            s = ff.stress(ff.Fabric.from_array(m), ff.HalfPlane(force=force), x, d[1:], method=method).yy
+            return jnp.sum(s * jnp.cos(x))
+
+        return jax.grad(fun, argnums=(0, 1))(f.to_array(), 1.3)
+
+    (ga, pa), (gb, pb) = total("closed"), total("orthotropic")
+    # the closed form is exact for axis-symmetric fabrics only: compare along the moments it keeps
+    keep = np.array([True, True, False, True, True, False, True, False])  # k0 k1 kb0 kb1 kb3
+    np.testing.assert_allclose(np.asarray(gb)[keep], np.asarray(ga)[keep], rtol=1e-10, atol=1e-12 * np.abs(ga).max())
+    np.testing.assert_allclose(pb, pa, rtol=1e-12)
+
+
+def test_orthotropic_route_refuses_what_it_cannot_do():
+    f = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
+    x, d = np.linspace(-1, 1, 5), np.array([1.0])
+    with pytest.raises(ValueError, match="needs a vertical load"):
+        ff.sigma_yy(f, ff.HalfPlane(angle=0.1), x, d, method="orthotropic")
+    with pytest.raises(ValueError, match="needs k2 = kb2 = kb4 = 0"):
+        ff.sigma_yy(f.rotate(0.2), ff.HalfPlane(), x, d, method="orthotropic")
+    with pytest.raises(ValueError, match="point-load half-plane route"):
+        ff.sigma_yy(f, ff.HalfPlane(sensor_width=0.1), x, d, method="orthotropic")
+
+
+def test_orthotropic_fits_take_the_fast_route():
+    from fabricfit.inverse import build_model
+
+    x, d = np.linspace(-4, 4, 21), np.array([1.0, 2.0])
+    s = np.asarray(ff.sigma_yy(ff.Fabric.incompressible(kb1=0.2, kb3=-0.2), ff.HalfPlane(), x, d))
+    data = ff.Profiles.from_arrays(d, x, s, 0.01, scene=ff.HalfPlane())
+    assert build_model(data, "orthotropic").method == "orthotropic"
+    assert build_model(data, "incompressible-orthotropic").method == "orthotropic"
+    assert build_model(data, "rotated").method == "closed" and build_model(data, "general").method == "closed"
+    assert build_model(data.replace(scene=ff.HalfPlane(angle=0.2)), "orthotropic").method == "closed"
+    assert build_model(data.replace(scene=ff.HalfPlane(sensor_width=0.1)), "orthotropic").method == "closed"
+    r = ff.fit(data, "incompressible-orthotropic", n_starts=1)
+    np.testing.assert_allclose([r.values["kb1"], r.values["kb3"]], [0.2, -0.2], atol=1e-8)

@@ -18,7 +18,7 @@ import pytest
 import fabricfit as ff
 import fabricfit.validation.network as net
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 R_VALUES = (0.05, 0.3, 2.0 / 3.0, 0.9)
 
