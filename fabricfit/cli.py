@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
+import signal
 import sys
+import threading
 
 from .inverse import SOLVERS
 
@@ -95,17 +98,47 @@ def _scene_from_args(args):
     return Layer(thickness=args.thickness, base=args.base or "no-slip", **common)
 
 
-def _fit(args) -> int:
-    import os
+def _interruptible(work):
+    """``work()`` in a worker thread while the main thread waits, so Ctrl-C stops the command at once,
+    even inside a long XLA compilation (Python runs signal handlers in the main thread only, between
+    bytecodes). Nothing has been written then (outputs are written after the work, atomically):
+    the process ends with status 130 and one line. Exceptions of ``work`` are re-raised here."""
+    out = {}
 
+    def run():
+        try:
+            out["value"] = work()
+        except BaseException as exc:  # handed to the main thread
+            out["error"] = exc
+
+    thread = threading.Thread(target=run, name="fabricfit-work", daemon=True)
+    previous = signal.getsignal(signal.SIGINT)
+    in_main = threading.current_thread() is threading.main_thread()
+
+    def stop(signum, frame):
+        print("fabricfit: interrupted (Ctrl-C): nothing written", file=sys.stderr, flush=True)
+        os._exit(130)  # the worker may be inside XLA: no clean unwinding is possible, and none is needed
+
+    if in_main:
+        signal.signal(signal.SIGINT, stop)
+    try:
+        thread.start()
+        while thread.is_alive():
+            thread.join(0.1)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGINT, previous)
+    if "error" in out:
+        raise out["error"]
+    return out["value"]
+
+
+def _fit(args) -> int:
     from .inverse import fit
-    from .io import Profiles, atomic_path, load_example
+    from .io import Profiles, atomic_path, check_destinations, load_example
 
     outputs = [p for p in (args.out, args.plot) if p]
-    for path in outputs:
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise ValueError(f"output folder does not exist: {folder}")
+    check_destinations(*outputs)  # before the fit: nothing is computed for an output that cannot be written
     if args.plot and not args.plot.lower().endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
     scene = _scene_from_args(args)
@@ -116,15 +149,21 @@ def _fit(args) -> int:
         data = Profiles.from_csv(args.data, scene=scene)
     scene = data.scene
     nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
-    result = fit(
-        data,
-        args.family,
-        fixed=_fixed_from_args(args),
-        nuisances=nuisances,
-        scene=scene,
-        solver=args.solver,
-        n_starts=args.starts,
-    )
+    fixed = _fixed_from_args(args)
+
+    def work():
+        result = fit(
+            data, args.family, fixed=fixed, nuisances=nuisances, scene=scene, solver=args.solver, n_starts=args.starts
+        )
+        fig = None
+        if args.plot:
+            _headless()
+            from .plot import fit_figure
+
+            fig = fit_figure(data, result)  # the model at the fit's own resolution (FitResult.predict)
+        return result, fig
+
+    result, fig = _interruptible(work)
     print(f"data: {data.source} ({data.n_points} points at {len(data.depths)} depths)")
     print(result.report())
     if data.fabric is not None:
@@ -134,12 +173,6 @@ def _fit(args) -> int:
                 f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, "
                 f"{(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)"
             )
-    fig = None
-    if args.plot:
-        _headless()
-        from .plot import fit_figure
-
-        fig = fit_figure(data, result)  # the model at the fit's own resolution (FitResult.predict)
     # write both outputs or neither
     with contextlib.ExitStack() as stack:
         tmps = {path: stack.enter_context(atomic_path(path)) for path in outputs}
@@ -234,6 +267,9 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         print(f"fabricfit {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C outside the long work (e.g. while writing: the atomic writes cleaned up)
+        print(f"fabricfit {args.command}: interrupted (Ctrl-C): nothing written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -8,6 +8,7 @@ Coordinates: x horizontal, y vertical **pointing down** into the packing (depth)
 P acts at the origin, at ``angle`` radians from the downward vertical (positive towards +x):
 f = P (sin angle, cos angle). Stresses are reported compression-positive.
 
+The force is positive (P > 0) and pushes into the packing (|angle| < pi/2): one rule for both.
 Optional widths (``None`` = a point; a number > 0 = a window of that width; the same rule for
 eager calls, sidecars and the command line): ``load_width`` a: the force is spread uniformly over
 |x| <= a/2 (e.g. one grain); ``sensor_width`` d: the reported stress is the average of the field over
@@ -38,6 +39,8 @@ def leaf_problem(name: str, a) -> str:
         return "must be finite"
     if name in ("thickness", *WIDTHS) and np.any(a <= 0):
         return "must be > 0" + (" (use None for a point)" if name in WIDTHS else "")
+    if name == "force" and np.any(a <= 0):
+        return "must be > 0 (the force pushes into the packing; its direction is the angle)"
     if name == "angle" and np.any(np.abs(a) >= np.pi / 2):
         return "must lie in (-pi/2, pi/2) radians from the downward vertical, so the force pushes into the packing"
     return ""

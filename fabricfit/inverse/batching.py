@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import os
 import time
 import types
 
@@ -106,6 +107,15 @@ def physical_and_signature(model, zs):
         return p, jnp.concatenate([model.fabric(p).to_array(), p[nf:]])
 
     return jax.vmap(jax.vmap(one))(zs)
+
+
+def check_dataset(data, i: int = 0) -> None:
+    """One-line errors for what a fit cannot use: not a dataset (TypeError), or data without signal."""
+    if not all(hasattr(data, k) for k in ("grid", "sigma_yy", "depth", "x", "scene")):
+        hint = " (read a file with fabricfit.Profiles.from_csv(path))" if isinstance(data, (str, os.PathLike)) else ""
+        raise TypeError(f"dataset {i} must be a fabricfit.Profiles{hint}, got {type(data).__name__}")
+    if not np.any(np.asarray(data.sigma_yy) != 0):
+        raise ValueError(f"dataset {i} ({data.name or data.source}): every sigma_yy is 0: the data carry no signal")
 
 
 def data_arrays(data):
@@ -248,6 +258,8 @@ def fit_datasets(
     solver = as_solver(solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
     check_solver(solver, fam, n_starts)
     t0 = time.perf_counter()
+    for i, d in enumerate(datasets):
+        check_dataset(d, i)
     first = datasets[0]
     scene = scene if scene is not None else first.scene
     for i, d in enumerate(datasets[1:], 1):

@@ -131,11 +131,40 @@ class FitResult:
         return "\n".join(lines)
 
     def to_json(self) -> str:
-        return json.dumps(dataclasses.asdict(self), indent=1)
+        """Standard JSON (no ``Infinity``/``NaN`` tokens): a non-finite number is written as the string
+        ``"inf"``, ``"-inf"`` or ``"nan"`` (an infinite error: a direction the data do not determine);
+        :meth:`from_json` reads them back as floats."""
+        return json.dumps(_finite_json(dataclasses.asdict(self)), indent=1, allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str) -> "FitResult":
-        return cls(**json.loads(text))
+        return cls(**_from_finite_json(json.loads(text)))
+
+
+_NONFINITE = {"inf": float("inf"), "-inf": float("-inf"), "nan": float("nan")}
+
+
+def _finite_json(v):
+    """``v`` with every non-finite float replaced by its string (see :meth:`FitResult.to_json`)."""
+    if isinstance(v, float) and not np.isfinite(v):
+        return "nan" if np.isnan(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, dict):
+        return {k: _finite_json(u) for k, u in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite_json(u) for u in v]
+    return v
+
+
+def _from_finite_json(v, key=None):
+    """Inverse of :func:`_finite_json` (the strings "inf", "-inf", "nan" back to floats; other strings,
+    the family name or the warnings, stay strings)."""
+    if isinstance(v, str) and v in _NONFINITE and key not in ("family", "solver", "status"):
+        return _NONFINITE[v]
+    if isinstance(v, dict):
+        return {k: _from_finite_json(u, k if key is None else key) for k, u in v.items()}
+    if isinstance(v, list):
+        return [_from_finite_json(u, key) for u in v]
+    return v
 
 
 @functools.lru_cache(maxsize=1)

@@ -2,7 +2,7 @@
 (``csv``: CSV + JSON sidecar, parsed and written atomically), the bundled examples."""
 
 from .examples import example_names, load_example
-from .files import atomic_path
+from .files import atomic_path, check_destinations
 from .profiles import Profiles
 
-__all__ = ["Profiles", "atomic_path", "example_names", "load_example"]
+__all__ = ["Profiles", "atomic_path", "check_destinations", "example_names", "load_example"]

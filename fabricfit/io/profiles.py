@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from ..fabric import Fabric
+from ..fabric import Fabric, check_fabric
 from ..scenes import normalise_scene, scene_from_dict
 from .csv import COLUMNS, csv_lines, parse_csv, parse_json, read_text, write_pair
 from .layouts import flatten
+from .points import array_loc, check_points, fmt
 
 __all__ = ["Profiles"]
 
-MIN_POINTS_PER_DEPTH = 3
 _RESERVED = ("name", "units", "scene", "grain_diameter", "fabric")
 
 
@@ -37,76 +37,6 @@ def _grain_diameter(where, v):
     if not float(v) > 0:
         raise ValueError(f"{where}: grain_diameter must be > 0, got {float(v)!r}")
     return float(v)
-
-
-def _fmt(v) -> str:
-    return f"{float(v):.10g}"
-
-
-def _check_points(depth, x, s, e, scene, loc, *, scene_src=""):
-    """Validate flat arrays; ``loc(i)`` names point i ("data.csv:17" or "point 16")."""
-    if depth.size == 0:
-        raise ValueError(f"{loc(None)}: no data points")
-    cols = (("depth", depth), ("x", x), ("sigma_yy", s)) + ((("sigma_err", e),) if e is not None else ())
-    for name, a in cols:
-        bad = ~np.isfinite(a)
-        if bad.any():
-            i = int(np.argmax(bad))
-            what = "NaN" if np.isnan(a[i]) else "inf"
-            raise ValueError(f"{loc(i)}: column {name}: {what}")
-    bad = depth < 0
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ValueError(
-            f"{loc(i)}: column depth: negative depth {_fmt(depth[i])} (depth is measured down from the surface, >= 0)"
-        )
-    if e is not None:
-        bad = ~(e > 0)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(f"{loc(i)}: column sigma_err: must be > 0, got {_fmt(e[i])}")
-    if scene.has_base:
-        h = float(scene.thickness)
-        bad = depth > h
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(
-                f"{loc(i)}: column depth: {_fmt(depth[i])} lies below the layer's base (thickness {_fmt(h)}{scene_src})"
-            )
-    # duplicates: lexsort is stable, so within a run of equal keys the indices increase
-    order = np.lexsort((x, depth))
-    ds, xs = depth[order], x[order]
-    dup = (ds[1:] == ds[:-1]) & (xs[1:] == xs[:-1])
-    if dup.any():
-        k = np.nonzero(dup)[0]
-        j = int(np.argmin(order[k + 1]))
-        first, second = int(order[k[j]]), int(order[k[j] + 1])
-        raise ValueError(
-            f"{loc(second)}: duplicate point depth={_fmt(depth[second])}, x={_fmt(x[second])} (also at "
-            f"{loc(first, short=True)})"
-        )
-    du, first_idx, counts = np.unique(depth, return_index=True, return_counts=True)
-    few = counts < MIN_POINTS_PER_DEPTH
-    if few.any():
-        cand = np.nonzero(few)[0]
-        j = cand[int(np.argmin(first_idx[cand]))]
-        i = int(first_idx[j])
-        raise ValueError(
-            f"{loc(i)}: column depth: depth {_fmt(du[j])} has only {int(counts[j])} "
-            f"point{'s' if counts[j] != 1 else ''}; "
-            f"each depth needs at least {MIN_POINTS_PER_DEPTH}"
-        )
-
-
-def _array_loc(depth=None, x=None):
-    def loc(i, short=False):
-        if i is None:
-            return "Profiles"
-        if short or depth is None:
-            return f"point {i}"
-        return f"point {i} (depth={_fmt(depth[i])}, x={_fmt(x[i])})"
-
-    return loc
 
 
 def _as_flat(name, v):
@@ -164,6 +94,7 @@ class Profiles:
         if self.fabric is not None:
             fd = self.fabric if isinstance(self.fabric, Mapping) else self.fabric.to_dict()
             set_("fabric", Fabric.from_dict(fd, "fabric"))
+            check_fabric(self.fabric, where="fabric")  # reference moments must be a real, stable packing
         if not isinstance(self.meta, Mapping):
             raise ValueError(f"meta must be a dict, got {type(self.meta).__name__}")
         clash = [k for k in self.meta if k in _RESERVED]
@@ -171,7 +102,7 @@ class Profiles:
             raise ValueError(f"meta may not contain the reserved key {clash[0]!r} (it is a Profiles field)")
         set_("meta", dict(self.meta))
         set_("source", str(self.source))
-        _check_points(depth, x, s, e, self.scene, _array_loc(depth, x))
+        check_points(depth, x, s, e, self.scene, array_loc(depth, x))
 
     # -------------------------------------------------------------------- views
     @property
@@ -202,7 +133,7 @@ class Profiles:
             du = self.depths
             close = np.isclose(du, d, rtol=1e-9, atol=1e-12)
             if close.sum() != 1:
-                raise ValueError(f"no profile at depth {_fmt(d)}: the depths are {', '.join(_fmt(v) for v in du)}")
+                raise ValueError(f"no profile at depth {fmt(d)}: the depths are {', '.join(fmt(v) for v in du)}")
             m = self.depth == du[close][0]
         return m
 
@@ -252,7 +183,7 @@ class Profiles:
         du = self.depths
         return (
             f"Profiles({self.name!r}: {self.n_points} points at {du.size} depths "
-            f"[{', '.join(_fmt(v) for v in du)}], {'with' if self.sigma_err is not None else 'no'} sigma_err, "
+            f"[{', '.join(fmt(v) for v in du)}], {'with' if self.sigma_err is not None else 'no'} sigma_err, "
             f"scene={self.scene!r}, fabric={'given' if self.fabric is not None else None}, source={self.source!r})"
         )
 
@@ -388,12 +319,14 @@ def profiles_from_text(text, label, side, side_name, scene, *, source, default_n
     gd = _grain_diameter(sl, side.get("grain_diameter"))
     fab = side.get("fabric")
     fab = None if fab is None else Fabric.from_dict(fab, f"{sl}: fabric")
+    if fab is not None:
+        check_fabric(fab, where=f"{sl}: fabric")
     meta = {k: v for k, v in side.items() if k not in _RESERVED}
 
     def loc(i, short=False):
         return label if i is None else (f"line {lnos[i]}" if short else f"{label}:{lnos[i]}")
 
-    _check_points(depth, x, s, e, scene, loc, scene_src=scene_src)
+    check_points(depth, x, s, e, scene, loc, scene_src=scene_src)
     return Profiles(
         depth, x, s, e, scene, grain_diameter=gd, units=units, name=name, fabric=fab, meta=meta, source=source
     )

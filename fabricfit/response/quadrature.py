@@ -24,6 +24,7 @@ DEFAULT_N_THETA = 256
 DEFAULT_N_K = 512
 DEFAULT_TAIL = 36.0
 MAX_TAIL = 40.0  # e^-40 = 4e-18: beyond float64's reach
+MAX_RTOL_N_K = 2**17  # the most nodes rtol= picks by itself (memory and time grow linearly in n_k)
 
 
 class ResolutionWarning(UserWarning):
@@ -128,6 +129,12 @@ def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[i
     fabrics = [Fabric.from_array(a) for a in np.asarray(fabric.to_array()).reshape(-1, 8)]
     need = max(spectral_nodes_needed(f, ratio, tail) for f in fabrics)
     n_k = int(2 ** np.ceil(np.log2(need)))
+    if n_k > MAX_RTOL_N_K:
+        scale = "layer thicknesses" if scene.has_base else "times the shallowest depth"
+        raise ValueError(
+            f"positions reach {ratio:.3g} {scale}: rtol={rtol:g} would need n_k = {n_k} wavenumber nodes "
+            f"(more than {MAX_RTOL_N_K}); keep x where the data are, or pass n_k= and tail= yourself"
+        )
     # the longest tail these n_k nodes still integrate: spectral_nodes_needed = ceil(c tail) + 32
     c = max((spectral_nodes_needed(f, ratio, 1e9) - 32) / 1e9 for f in fabrics)
     longest = 0.97 * (n_k - 32) / c if c > 0 else MAX_TAIL  # 3 % short of the edge: float32 roots differ slightly
