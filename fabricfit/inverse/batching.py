@@ -283,6 +283,10 @@ def fit_datasets(
     grid = tuple(jnp.asarray(g) for g in first.grid())
     targets, weights = map(np.stack, zip(*(data_arrays(d) for d in datasets)))
     has_err = first.sigma_err is not None
+    scales = data_scales(targets, model, first.depths)
+    targets = targets / scales[:, None]
+    if has_err:  # residuals (model - data)/err are unchanged; without errors they shrink by 1/c
+        weights = weights * scales[:, None]
     z0 = start_vectors(model, n_starts)
     t_setup = time.perf_counter() - t0
     n = len(datasets)
@@ -325,4 +329,44 @@ def fit_datasets(
             )
             out += res[: stop - start]
             bar.update(stop - start)
+    for r, c in zip(out, scales):
+        if c != 1.0:
+            unscale(r, float(c), has_err)
     return out
+
+
+SCALE_FREE_RANGE = 2.0**10  # data within this factor of the expected magnitude are fitted as they are
+
+
+def data_scales(targets, model, depths) -> np.ndarray:
+    """Per dataset, the power of two c the data are divided by before the fit, so that a fit of
+    sigma_yy and sigma_err multiplied by 10^k (k up to +-300) is the fit at scale 1: c = 1 when the
+    largest |sigma_yy| lies within a factor SCALE_FREE_RANGE of P/(pi y_min) (the point-load magnitude
+    at the shallowest depth), else the power of two nearest to the ratio (exact: no rounding). Only
+    with a fitted force scale; without it the data's scale is the force's, and is kept."""
+    if "force_scale" not in model.nuisances:
+        return np.ones(targets.shape[0])
+    positive = np.asarray(depths, dtype=float)[np.asarray(depths) > 0]
+    y_min = float(positive.min()) if positive.size else 1.0
+    ref = float(np.asarray(model.scene.force)) / (np.pi * y_min)
+    peak = np.max(np.abs(targets), axis=1)
+    ratio = np.where(peak > 0, peak / ref, 1.0)
+    far = (ratio > SCALE_FREE_RANGE) | (ratio < 1.0 / SCALE_FREE_RANGE)
+    return np.where(far, np.exp2(np.round(np.log2(ratio))), 1.0)
+
+
+def unscale(r: FitResult, c: float, has_err: bool) -> None:
+    """Bring a fit of data divided by ``c`` back to the data's units: the force scale and baselines
+    (values, errors, intervals, covariance rows and columns) times c, chi^2 times c^2 without errors."""
+    idx = [i for i, n in enumerate(r.names) if n == "force_scale" or n.startswith("baseline[")]
+    for i in idx:
+        n = r.names[i]
+        r.values[n] *= c
+        r.errors[n] *= c
+        r.intervals[n] = [v * c for v in r.intervals[n]]
+    f = np.ones(len(r.names))
+    f[idx] = c
+    r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
+    if not has_err:
+        r.chi2 *= c * c
+        r.reduced_chi2 *= c * c

@@ -259,3 +259,28 @@ def test_solver_objects_equal_their_names_and_carry_their_settings():
     assert by_object.solver == "lm" and by_object.values == by_name.values and by_object.errors == by_name.errors
     loose = ff.fit(data, "incompressible-orthotropic", solver=LevenbergMarquardt(max_steps=1), n_starts=1)
     assert loose.steps <= 1 and not loose.converged
+
+
+def test_fits_are_scale_free_from_ten_to_minus_200_to_plus_200():
+    """sigma_yy and sigma_err times 10^k: the same fabric, the same relative errors, the force scale
+    times 10^k; without sigma_err chi^2 scales by 10^2k (issue 15, rows 6-8)."""
+    base = synthetic(TRUTH, ff.HalfPlane(), noise=1.0, seed=11, force_scale=1.1)
+    ref = ff.fit(base, "incompressible-orthotropic", n_starts=1)
+    for k in (-200, -30, 30, 200):
+        c = 10.0**k
+        r = ff.fit(
+            base.replace(sigma_yy=base.sigma_yy * c, sigma_err=base.sigma_err * c),
+            "incompressible-orthotropic",
+            n_starts=1,
+        )
+        assert r.converged and np.isfinite(r.chi2)
+        for n in ("kb1", "kb3"):
+            assert abs(r.values[n] - ref.values[n]) < 1e-7 and abs(r.errors[n] / ref.errors[n] - 1) < 1e-6, (k, n)
+        assert abs(r.values["force_scale"] / (c * ref.values["force_scale"]) - 1) < 1e-7
+        assert abs(r.errors["force_scale"] / (c * ref.errors["force_scale"]) - 1) < 1e-6
+        assert abs(r.chi2 / ref.chi2 - 1) < 1e-6
+    bare = base.replace(sigma_err=None)
+    ref = ff.fit(bare, "incompressible-orthotropic", n_starts=1)
+    r = ff.fit(bare.replace(sigma_yy=bare.sigma_yy * 1e100), "incompressible-orthotropic", n_starts=1)
+    assert abs(r.values["kb1"] - ref.values["kb1"]) < 1e-7 and abs(r.errors["kb1"] / ref.errors["kb1"] - 1) < 1e-6
+    assert abs(r.chi2 / (1e200 * ref.chi2) - 1) < 1e-6
