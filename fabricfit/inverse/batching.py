@@ -366,7 +366,8 @@ def unscale(r: FitResult, c: float, has_err: bool) -> None:
         r.intervals[n] = [v * c for v in r.intervals[n]]
     f = np.ones(len(r.names))
     f[idx] = c
-    r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
+    with np.errstate(over="ignore"):  # a variance beyond float64 (error > 1e154) is stored as inf
+        r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
     if not has_err:
         r.chi2 *= c * c
         r.reduced_chi2 *= c * c

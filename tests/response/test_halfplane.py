@@ -307,7 +307,7 @@ def test_orthotropic_closed_form_equals_the_general_route_values_and_gradients(n
     assert np.array_equal(fin, np.isfinite(np.asarray(b.yy)))  # the same delta at the load point
     for u, v in zip(a, b):
         u, v = np.asarray(u), np.asarray(v)
-        assert np.max(np.abs(np.where(fin, u - v, 0.0))) <= 1e-12 * np.max(np.abs(u)[fin])
+        assert np.max(np.abs(u[fin] - v[fin])) <= 1e-12 * np.max(np.abs(u[fin]))
 
     def total(method):
         def fun(m, force):
