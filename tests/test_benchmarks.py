@@ -51,3 +51,11 @@ def test_benchmark_smoke_run_writes_every_key(tmp_path):
     assert set(data["fits_per_second_by_batch_size"]) == {"16", "64"}
     (row,) = data["fit_tolerance"]
     assert row["rtol"] == 1e-6 and row["max_error_over_sigma"] < 1e-2 and row["mean_steps"] >= 1
+
+
+def test_readme_tables_are_those_of_the_benchmark_json():
+    """The README's time-to-first-answer table is rendered from benchmarks/first_answer.json
+    (python benchmarks/readme_tables.py): no number copied by hand."""
+    import readme_tables
+
+    assert readme_tables.main(["--check"]) == 0
