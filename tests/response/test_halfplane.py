@@ -289,6 +289,7 @@ ORTHOTROPIC = {
     "isotropic": ff.Fabric.isotropic(),
     "Fig. 1": ff.Fabric.incompressible(kb1=0.2, kb3=-0.2),
     "square lattice r = 0.1 (admissible boundary)": ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.1),
+    "square lattice r = 0.001 (towards the rays)": ff.Fabric.lattice([np.pi / 4, 3 * np.pi / 4], r=0.001),
     "1e-8 from isotropic": ff.Fabric.with_ratio(0.4, kb1=1e-8, kb3=-1e-8),
     "r = 0.3, vertical contacts": ff.Fabric.with_ratio(0.3, kb1=-0.5, kb3=0.1),
 }
