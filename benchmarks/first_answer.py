@@ -6,6 +6,7 @@ Keys (seconds, wall clock, each in a fresh Python process unless said otherwise)
   main_job_seconds_cold        `fabricfit fit --out … --plot …` with an empty compilation cache
   main_job_seconds_warm        the same command again, the cache now filled
   compile_seconds_fit_layer    first ff.fit of the bundled layer example minus a repeated fit (in-process)
+  fit_first_solve_seconds_layer, fit_first_analysis_seconds_layer   that first fit's FitResult.seconds
   new_shape_seconds_layer      eager layer sigma_yy, warmed on 200 points, then 230 points (same bucket)
   new_bucket_seconds_layer     the same, then 400 points (a new bucket: a compilation)
   new_shape_seconds_halfplane  eager half-plane sigma_yy, warmed on 200 points, then 230
@@ -46,9 +47,10 @@ FIT = r"""
 import json, time
 import fabricfit as ff
 data = ff.load_example("square45_r0.1")
-t = time.perf_counter(); ff.fit(data, "orthotropic"); first = time.perf_counter() - t
+t = time.perf_counter(); r = ff.fit(data, "orthotropic"); first = time.perf_counter() - t
 t = time.perf_counter(); ff.fit(data, "orthotropic"); again = time.perf_counter() - t
-print(json.dumps({"first": first, "again": again}))
+print(json.dumps({"first": first, "again": again, "solve": r.seconds["solve (incl. compile)"],
+                  "analysis": r.seconds["analysis"]}))
 """
 
 
@@ -89,6 +91,8 @@ def fit_compile(out):
     r = _python(FIT, env=_env("off"))
     out["compile_seconds_fit_layer"] = r["first"] - r["again"]
     out["fit_seconds_layer_compiled"] = r["again"]
+    out["fit_first_solve_seconds_layer"] = r["solve"]  # FitResult.seconds of the first fit: compile + run
+    out["fit_first_analysis_seconds_layer"] = r["analysis"]
 
 
 def run(out, smoke=False):

@@ -21,12 +21,16 @@ ROWS = [
     ("new_fabric_seconds_layer_rtol", "same grid, new fabric, `rtol=1e-8`", 0.2),
     ("compile_seconds_fit_layer", "first `fit` of the bundled layer minus a repeated one", 5.0),
     ("fit_seconds_layer_compiled", "the repeated, compiled fit", None),
+    ("fit_first_solve_seconds_layer", "that first fit's solve, compile included (`FitResult.seconds`)", None),
+    ("fit_first_analysis_seconds_layer", "that first fit's analysis, compile included", None),
     ("main_job_seconds_cold", "the main job, empty cache", 15.0),
     ("main_job_seconds_warm", "the main job, cache filled", 4.0),
 ]
 
 
-def _s(v: float) -> str:
+def _s(v) -> str:
+    if v is None:
+        return "not measured"
     return f"{v:.3g} s" if v < 10 else f"{v:.0f} s"
 
 
@@ -40,7 +44,9 @@ def first_answer_table(data: dict) -> str:
     ]
     for key, what, goal in ROWS:
         status = "—" if goal is None else f"≤ {goal:g} s: {'met' if after[key] <= goal else 'not met'}"
-        lines.append(f"| `{key}` | {what} | {_s(before[key])} | {_s(after[key])} | {status} |")
+        lines.append(f"| `{key}` | {what} | {_s(before.get(key))} | {_s(after[key])} | {status} |")
+    if "note" in data:
+        lines += ["", data["note"] + "."]
     return "\n".join(lines)
 
 

@@ -37,6 +37,19 @@ def check_positive(name, v):
         raise ValueError(f"{name} must be positive and finite, got {a.ravel()[:3].tolist()}")
 
 
+def finite_number(where, key, v, *, optional=False):
+    """``v`` as a Python float: one-line ValueError "<where>: <key> must be a number (or null) / finite"
+    for anything else (a bool is not a number); None passes when ``optional``."""
+    if v is None and optional:
+        return None
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{where}: {key} must be a number{' or null' if optional else ''}, got {v!r}")
+    v = float(v)
+    if not np.isfinite(v):
+        raise ValueError(f"{where}: {key} must be finite, got {v!r}")
+    return v
+
+
 def safe_div(num, den):
     """num/den with 0/0 -> 0 and a finite gradient there (double-where)."""
     zero = den == 0

@@ -19,7 +19,6 @@ sinc(k d/2).
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from typing import ClassVar
 
@@ -27,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .guards import is_concrete
+from .guards import finite_number, is_concrete
 
 BASES = ("no-slip", "frictionless")
 WIDTHS = ("load_width", "sensor_width")
@@ -50,7 +49,8 @@ class Scene:
     """What :class:`HalfPlane` and :class:`Layer` share (a mix-in of the two dataclasses)."""
 
     kind: ClassVar[str]
-    leaves: ClassVar[tuple[str, ...]]  # the numeric fields, in dictionary order
+    leaves: ClassVar[tuple[str, ...]]  # the numeric fields
+    keys: ClassVar[tuple[str, ...]]  # the dictionary's keys after "type", in order
     has_base: ClassVar[bool]
 
     def force_vector(self):
@@ -66,17 +66,14 @@ class Scene:
         """{"type": ..., field: value} with Python floats (None for a point width); JSON-ready.
         One-line ValueError for a leaf that is not a scalar (a batch of scenes has no dictionary)."""
         out = {"type": self.kind}
-        for name in ("thickness", "base", "force", "angle", *WIDTHS):
-            if name == "base" and self.has_base:
-                out[name] = self.base
-            elif hasattr(self, name) and name != "base":
-                v = getattr(self, name)
-                if v is not None:
-                    a = np.asarray(v)
-                    if a.shape != ():
-                        raise ValueError(f"scene: {name} must be a scalar, got shape {a.shape}")
-                    v = float(a)
-                out[name] = v
+        for name in self.keys:
+            v = getattr(self, name)
+            if v is not None and name != "base":
+                a = np.asarray(v)
+                if a.shape != ():
+                    raise ValueError(f"scene: {name} must be a scalar, got shape {a.shape}")
+                v = float(a)
+            out[name] = v
         return out
 
     def validate(self, where: str = "scene"):
@@ -108,6 +105,7 @@ class HalfPlane(Scene):
 
     kind: ClassVar[str] = "halfplane"
     leaves: ClassVar[tuple[str, ...]] = ("force", "angle", *WIDTHS)
+    keys: ClassVar[tuple[str, ...]] = leaves
     has_base: ClassVar[bool] = False
 
     force: jax.Array = 1.0
@@ -133,6 +131,7 @@ class Layer(Scene):
 
     kind: ClassVar[str] = "layer"
     leaves: ClassVar[tuple[str, ...]] = ("thickness", "force", "angle", *WIDTHS)
+    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS)
     has_base: ClassVar[bool] = True
 
     thickness: jax.Array = 1.0
@@ -162,17 +161,6 @@ def check_scene(scene, where: str = "scene"):
     return scene.validate(where)
 
 
-def _number(where, key, v, *, optional=False):
-    if v is None and optional:
-        return None
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{where}: {key} must be a number{' or null' if optional else ''}, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ValueError(f"{where}: {key} must be finite, got {v!r}")
-    return v
-
-
 def scene_from_dict(d, where: str = "scene"):
     """A HalfPlane or Layer from its dictionary (a sidecar's scene object, :meth:`Scene.to_dict`),
     checked strictly: unknown or misspelled keys, wrong types and the rules of :meth:`Scene.validate`
@@ -183,7 +171,7 @@ def scene_from_dict(d, where: str = "scene"):
     if kind not in SCENES:
         raise ValueError(f"{where}: unknown type {kind!r}: choose 'layer' or 'halfplane'")
     cls = SCENES[kind]
-    allowed = ("type", *(("base",) if cls.has_base else ()), *cls.leaves)
+    allowed = ("type", *cls.keys)
     for k in d:
         if k in allowed:
             continue
@@ -191,14 +179,17 @@ def scene_from_dict(d, where: str = "scene"):
             if d[k] is None:
                 continue
             raise ValueError(f"{where}: a halfplane has no {k} (got {d[k]!r}); use type 'layer'")
-        raise ValueError(f"{where}: unknown key {k!r} (allowed: {', '.join(sorted(allowed, key=_KEY_ORDER.index))})")
-    kw = dict(force=_number(where, "force", d.get("force", 1.0)), angle=_number(where, "angle", d.get("angle", 0.0)))
+        raise ValueError(f"{where}: unknown key {k!r} (allowed: {', '.join(allowed)})")
+    kw = dict(
+        force=finite_number(where, "force", d.get("force", 1.0)),
+        angle=finite_number(where, "angle", d.get("angle", 0.0)),
+    )
     for k in WIDTHS:
-        kw[k] = _number(where, k, d.get(k), optional=True)
+        kw[k] = finite_number(where, k, d.get(k), optional=True)
     if cls.has_base:
         if "thickness" not in d:
             raise ValueError(f"{where}: a layer needs 'thickness'")
-        kw["thickness"] = _number(where, "thickness", d["thickness"])
+        kw["thickness"] = finite_number(where, "thickness", d["thickness"])
         if "base" not in d:
             raise ValueError(f"{where}: a layer needs 'base' ({' or '.join(BASES)})")
         if d["base"] not in BASES:
@@ -209,9 +200,6 @@ def scene_from_dict(d, where: str = "scene"):
         if problem:
             raise ValueError(f"{where}: {k} {problem}, got {v!r}")
     return cls(**kw)
-
-
-_KEY_ORDER = ("type", "thickness", "base", "force", "angle", *WIDTHS)
 
 
 def normalise_scene(scene, where: str = "scene"):

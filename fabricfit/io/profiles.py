@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..fabric import Fabric, check_fabric
+from ..guards import finite_number
 from ..scenes import normalise_scene, scene_from_dict
 from .csv import COLUMNS, csv_lines, parse_csv, parse_json, read_text, write_pair
 from .layouts import flatten
@@ -28,15 +29,10 @@ _RESERVED = ("name", "units", "scene", "grain_diameter", "fabric")
 
 def _grain_diameter(where, v):
     """None, or a finite number > 0 (one-line ValueError naming ``where`` otherwise)."""
-    if v is None:
-        return None
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{where}: grain_diameter must be a number or null, got {v!r}")
-    if not np.isfinite(float(v)):
-        raise ValueError(f"{where}: grain_diameter must be finite, got {float(v)!r}")
-    if not float(v) > 0:
-        raise ValueError(f"{where}: grain_diameter must be > 0, got {float(v)!r}")
-    return float(v)
+    v = finite_number(where, "grain_diameter", v, optional=True)
+    if v is not None and not v > 0:
+        raise ValueError(f"{where}: grain_diameter must be > 0, got {v!r}")
+    return v
 
 
 def _as_flat(name, v):

@@ -53,6 +53,26 @@ def _levers(length):
     return 0.5 * length, 0.5 * length
 
 
+def _bonded(lattice, pos, site, bi, bj, sh, kp, kt, **fields):
+    """The Packing of grains at ``pos`` (lattice sites ``site``) bonded i -> j across the shifts ``sh``,
+    lever arms half the bond length, per-cell area of ``lattice``; ``fields`` are the rest."""
+    d = pos[bj] + sh - pos[bi]
+    li, lj = _levers(np.hypot(d[:, 0], d[:, 1]))
+    return Packing(
+        positions=pos,
+        site=site,
+        i=bi,
+        j=bj,
+        shift=sh,
+        k_par=kp,
+        k_perp=kt,
+        lever_i=li,
+        lever_j=lj,
+        cell_area=lattice.cell_area,
+        **fields,
+    )
+
+
 def unit_cell(lattice: Lattice) -> Packing:
     """One grain per periodic cell (the Bravais cell): every bond joins the grain to an image of itself."""
     shifts = np.array([lattice.vector(m, n) for (m, n, _, _) in lattice.bonds], dtype=float)
@@ -102,22 +122,17 @@ def periodic_cell(lattice: Lattice, n1: int, n2: int, disorder: Disorder = Disor
         rng, site, bi, bj, kp, kt, site.shape[0], disorder, np.ones(site.shape[0], bool)
     )
     bi, bj, sh, kp, kt = bi[keep], bj[keep], sh[keep], kp[keep], kt[keep]
-    d = pos[bj] + sh - pos[bi]
-    length = np.hypot(d[:, 0], d[:, 1])
-    li, lj = _levers(length)
-    return Packing(
-        positions=pos,
-        site=site,
-        i=bi,
-        j=bj,
-        shift=sh,
-        k_par=kp,
-        k_perp=kt,
-        lever_i=li,
-        lever_j=lj,
+    return _bonded(
+        lattice,
+        pos,
+        site,
+        bi,
+        bj,
+        sh,
+        kp,
+        kt,
         row=np.full(site.shape[0], -1),
         fixed=np.zeros((site.shape[0], 3), bool),
-        cell_area=lattice.cell_area,
         period=(tuple(n1 * a1), tuple(n2 * a2)),
         info=dict(
             kind="periodic_cell", lattice=lattice.name, n1=n1, n2=n2, seed=seed, disorder=dataclasses.asdict(disorder)
@@ -256,22 +271,17 @@ def _row_layer(lattice, width, thickness, base, periodic, disorder, seed):
         fixed[base_row, 1] = True
         below = np.flatnonzero(base_row)[np.argmin(np.abs(xy[base_row, 0]))]
         fixed[below, 0] = True
-    d = pos[bj] + sh - pos[bi]
-    length = np.hypot(d[:, 0], d[:, 1])
-    li, lj = _levers(length)
-    return Packing(
-        positions=pos,
-        site=xy,
-        i=bi,
-        j=bj,
-        shift=sh,
-        k_par=kp,
-        k_perp=kt,
-        lever_i=li,
-        lever_j=lj,
+    return _bonded(
+        lattice,
+        pos,
+        xy,
+        bi,
+        bj,
+        sh,
+        kp,
+        kt,
         row=rows,
         fixed=fixed,
-        cell_area=lattice.cell_area,
         row_spacing=sy,
         row_step=sx,
         period=(width if periodic else None),
@@ -437,23 +447,18 @@ def _cut_layer(lattice, width, thickness, base, periodic, disorder, seed):
     fixed = np.zeros((xy.shape[0], 3), bool)
     fixed[is_base] = True
     sh = np.zeros((bi.size, 2))
-    d = pos[bj] + sh - pos[bi]
-    length = np.hypot(d[:, 0], d[:, 1])
-    li, lj = _levers(length)
     h_cont = thickness - blen - y0  # continuum base: the top of the base band (fabricfit.validation.network docstring)
-    return Packing(
-        positions=pos,
-        site=xy,
-        i=bi,
-        j=bj,
-        shift=sh,
-        k_par=kp,
-        k_perp=kt,
-        lever_i=li,
-        lever_j=lj,
+    return _bonded(
+        lattice,
+        pos,
+        xy,
+        bi,
+        bj,
+        sh,
+        kp,
+        kt,
         row=np.full(xy.shape[0], -1),
         fixed=fixed,
-        cell_area=lattice.cell_area,
         row_spacing=None,
         row_step=None,
         period=None,
