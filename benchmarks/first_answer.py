@@ -7,10 +7,14 @@ Keys (seconds, wall clock, each in a fresh Python process unless said otherwise)
   main_job_seconds_warm        the same command again, the cache now filled
   compile_seconds_fit_layer    first ff.fit of the bundled layer example minus a repeated fit (in-process)
   fit_first_solve_seconds_layer, fit_first_analysis_seconds_layer   that first fit's FitResult.seconds
+  fit_steps_layer, fit_chi2_layer   its LM iterations and chi^2; each fit key again with the suffix
+                               _optimistix for solver="optimistix-lm" (side by side, same run)
   new_shape_seconds_layer      eager layer sigma_yy, warmed on 200 points, then 230 points (same bucket)
   new_bucket_seconds_layer     the same, then 400 points (a new bucket: a compilation)
   new_shape_seconds_halfplane  eager half-plane sigma_yy, warmed on 200 points, then 230
   new_fabric_seconds_layer_rtol  eager layer sigma_yy with rtol=1e-8, warmed on one fabric, then a new fabric
+  hlo_lines_layer_forward/_jacobian, compile_seconds_layer_forward/_jacobian   the layer model's compiled
+                               size on the bundled grid (n_k = 256), and its Jacobian in the eight moments
 """
 
 from __future__ import annotations
@@ -44,13 +48,31 @@ print(json.dumps({"seconds": time.perf_counter() - t}))
 """
 
 FIT = r"""
-import json, time
+import json, sys, time, warnings
 import fabricfit as ff
+warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
 data = ff.load_example("square45_r0.1")
-t = time.perf_counter(); r = ff.fit(data, "orthotropic"); first = time.perf_counter() - t
-t = time.perf_counter(); ff.fit(data, "orthotropic"); again = time.perf_counter() - t
+solver = sys.argv[1]
+t = time.perf_counter(); r = ff.fit(data, "orthotropic", solver=solver); first = time.perf_counter() - t
+t = time.perf_counter(); ff.fit(data, "orthotropic", solver=solver); again = time.perf_counter() - t
 print(json.dumps({"first": first, "again": again, "solve": r.seconds["solve (incl. compile)"],
-                  "analysis": r.seconds["analysis"]}))
+                  "analysis": r.seconds["analysis"], "steps": r.steps, "chi2": r.chi2}))
+"""
+
+
+SIZE = r"""
+import json, time, jax, jax.numpy as jnp, numpy as np
+import fabricfit as ff
+from fabricfit.response.layer import layer_stress
+data = ff.load_example("square45_r0.1")
+x, depth = jnp.asarray(np.unique(data.x)), jnp.asarray(data.depths)
+v0 = ff.Fabric.incompressible(kb1=0.1, kb3=-0.1).to_array()
+f = lambda v: jnp.stack(layer_stress(ff.Fabric.from_array(v), data.scene, x, depth, 256, 40.0, 8))
+out = {}
+for key, g in (("forward", f), ("jacobian", jax.jacfwd(f))):
+    t = time.perf_counter(); c = jax.jit(g).lower(v0).compile()
+    out[key] = (len(c.as_text().splitlines()), time.perf_counter() - t)
+print(json.dumps(out))
 """
 
 
@@ -88,16 +110,30 @@ def main_job(out):
 
 
 def fit_compile(out):
-    r = _python(FIT, env=_env("off"))
-    out["compile_seconds_fit_layer"] = r["first"] - r["again"]
-    out["fit_seconds_layer_compiled"] = r["again"]
-    out["fit_first_solve_seconds_layer"] = r["solve"]  # FitResult.seconds of the first fit: compile + run
-    out["fit_first_analysis_seconds_layer"] = r["analysis"]
+    """The bundled layer fit with the default LM and, side by side, optimistix's LM (same data, starts)."""
+    for solver, suffix in (("lm", ""), ("optimistix-lm", "_optimistix")):
+        r = _python(FIT, solver, env=_env("off"))
+        out["compile_seconds_fit_layer" + suffix] = r["first"] - r["again"]
+        out["fit_seconds_layer_compiled" + suffix] = r["again"]
+        out["fit_first_solve_seconds_layer" + suffix] = r["solve"]  # FitResult.seconds: compile + run
+        out["fit_first_analysis_seconds_layer" + suffix] = r["analysis"]
+        out["fit_steps_layer" + suffix] = r["steps"]
+        out["fit_chi2_layer" + suffix] = r["chi2"]
+
+
+def program_size(out):
+    """The layer model's compiled size on the bundled grid (n_k = 256): optimised-HLO lines and compile
+    seconds of sigma (three components) and of its forward-mode Jacobian in the eight moments."""
+    r = _python(SIZE, env=_env("off"))
+    for key, (lines, seconds) in r.items():
+        out[f"hlo_lines_layer_{key}"] = lines
+        out[f"compile_seconds_layer_{key}"] = seconds
 
 
 def run(out, smoke=False):
     new_shapes(out)
     if not smoke:
+        program_size(out)
         fit_compile(out)
         main_job(out)
     return out
@@ -110,7 +146,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     out = run({}, smoke=args.smoke)
     for k, v in out.items():
-        print(f"{k:32s} {v:.3g}")
+        print(f"{k:36s} {v:.3g}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1)

@@ -19,18 +19,28 @@ ROWS = [
     ("new_bucket_seconds_layer", "200 then 400 points: a new bucket", None),
     ("new_shape_seconds_halfplane", "eager half-plane σ_yy, 200 then 230 points", 0.1),
     ("new_fabric_seconds_layer_rtol", "same grid, new fabric, `rtol=1e-8`", 0.2),
+    ("hlo_lines_layer_forward", "the layer model's optimised HLO, lines (bundled grid, n_k = 256)", None),
+    ("hlo_lines_layer_jacobian", "… of its Jacobian in the eight moments", None),
+    ("compile_seconds_layer_forward", "… compile of the layer model", None),
+    ("compile_seconds_layer_jacobian", "… compile of its Jacobian", None),
     ("compile_seconds_fit_layer", "first `fit` of the bundled layer minus a repeated one", 5.0),
     ("fit_seconds_layer_compiled", "the repeated, compiled fit", None),
     ("fit_first_solve_seconds_layer", "that first fit's solve, compile included (`FitResult.seconds`)", None),
     ("fit_first_analysis_seconds_layer", "that first fit's analysis, compile included", None),
+    ("fit_steps_layer", "that fit's LM iterations (the best of 4 vmapped starts)", None),
+    ("compile_seconds_fit_layer_optimistix", 'side by side: `solver="optimistix-lm"`, compile', None),
+    ("fit_seconds_layer_compiled_optimistix", "… its repeated, compiled fit", None),
+    ("fit_steps_layer_optimistix", "… its LM steps", None),
     ("main_job_seconds_cold", "the main job, empty cache", 15.0),
     ("main_job_seconds_warm", "the main job, cache filled", 4.0),
 ]
 
 
-def _s(v) -> str:
+def _s(v, key="") -> str:
     if v is None:
         return "not measured"
+    if "steps" in key or "lines" in key:
+        return f"{v:,d}"
     return f"{v:.3g} s" if v < 10 else f"{v:.0f} s"
 
 
@@ -44,7 +54,7 @@ def first_answer_table(data: dict) -> str:
     ]
     for key, what, goal in ROWS:
         status = "—" if goal is None else f"≤ {goal:g} s: {'met' if after[key] <= goal else 'not met'}"
-        lines.append(f"| `{key}` | {what} | {_s(before.get(key))} | {_s(after[key])} | {status} |")
+        lines.append(f"| `{key}` | {what} | {_s(before.get(key), key)} | {_s(after[key], key)} | {status} |")
     if "note" in data:
         lines += ["", data["note"] + "."]
     return "\n".join(lines)

@@ -11,7 +11,7 @@ from .api import fit, fit_many
 from .model import NUISANCES, Model, build_model
 from .profile import LikelihoodProfile, profile
 from .result import FitResult
-from .solvers import LBFGS, SOLVERS, Adam, LevenbergMarquardt, ProjectedAdam, Solver, as_solver
+from .solvers import LBFGS, SOLVERS, Adam, LevenbergMarquardt, OptimistixLM, ProjectedAdam, Solver, as_solver
 
 __all__ = [
     "LBFGS",
@@ -23,6 +23,7 @@ __all__ = [
     "LevenbergMarquardt",
     "LikelihoodProfile",
     "Model",
+    "OptimistixLM",
     "ProjectedAdam",
     "Solver",
     "as_solver",

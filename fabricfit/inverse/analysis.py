@@ -10,7 +10,6 @@ reported by name as not determined by the data; one below 1e-8 gets infinite err
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import FIELDS, admissibility_margin, stiffness
@@ -22,27 +21,18 @@ class IdentifiabilityWarning(UserWarning):
     """The data do not determine some combination of the free parameters."""
 
 
-@jax.jit
-def derivatives(model, p, grid, target, weights):
-    """Everything the analysis needs at the optimum p of each dataset (vmapped over p, target, weights):
-    the residual Jacobian J = d r / d p, chi^2, the moments and M with their Jacobians, the margin."""
-
-    def one(q, t, w):
-        res = lambda u: (model.predict(u, grid) - t) * w
-        fab = lambda u: model.fabric(u).to_array()
-        Mf = lambda u: stiffness(model.fabric(u)).reshape(-1)
-        r = res(q)
-        return dict(
-            J=jax.jacfwd(res)(q),
-            chi2=jnp.sum(r * r),
-            moments=fab(q),
-            G=jax.jacfwd(fab)(q),
-            M=Mf(q),
-            GM=jax.jacfwd(Mf)(q),
-            margin=admissibility_margin(model.fabric(q)),
-        )
-
-    return jax.vmap(one)(p, target, weights)
+def fabric_derivatives(model, p):
+    """What the analysis needs of the fabric at physical vector p (no model evaluation): the moments and
+    M with their Jacobians G = d moments / dp and GM = d M / dp, and the admissibility margin."""
+    fab = lambda u: model.fabric(u).to_array()  # noqa: E731
+    Mf = lambda u: stiffness(model.fabric(u)).reshape(-1)  # noqa: E731
+    return dict(
+        moments=fab(p),
+        G=jax.jacfwd(fab)(p),
+        M=Mf(p),
+        GM=jax.jacfwd(Mf)(p),
+        margin=admissibility_margin(model.fabric(p)),
+    )
 
 
 def undetermined(names, rel, vt, norms, identify_tol, scene):
@@ -80,7 +70,8 @@ def undetermined(names, rel, vt, norms, identify_tol, scene):
 
 def analyse(model, d, has_err, P, identify_tol):
     """Covariance, correlations, delta-method moments and M, identifiability, boundary, for a batch:
-    ``d`` holds :func:`derivatives` with a leading dataset axis, ``P`` (batch, k) the optima. The linear
+    ``d`` holds the residual Jacobian ``J`` and ``chi2`` at the optima ``P`` (batch, k) with the
+    :func:`fabric_derivatives` there, each with a leading dataset axis. The linear
     algebra runs once on the stacked arrays (numpy); one dict of FitResult fields per dataset."""
     J, chi2 = d["J"], np.asarray(d["chi2"], dtype=float)
     B, n, k = J.shape

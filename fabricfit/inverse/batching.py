@@ -19,34 +19,62 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..fabric import FIELDS, Fabric, family
+from ..fabric import Fabric, family
 from ..response import spectral_resolution
-from .analysis import analyse, derivatives
-from .model import build_model, chi2, start_vectors
+from .analysis import analyse, fabric_derivatives
+from .model import build_model, start_vectors
 from .result import FitResult, versions
 from .solvers import as_solver, check_solver
 
 CPU_MAX_BATCH = 512  # fits per device in one vmapped solve on the CPU backend (larger ones stall XLA:CPU)
 
 
-@functools.partial(jax.jit, static_argnames=("solver",))
-def solve_batch(model, z0, grid, target, weights, solver):
-    """Every dataset of a batch: rows of z0 (batch, starts, n), target and weights (batch, points).
-    Returns (z, converged, steps, chi2), each with leading axes (batch, starts)."""
+@functools.partial(jax.jit, static_argnames=("solver", "n_starts"))
+def solve_batch(model, z0, grid, target, weights, solver, n_starts=0):
+    """Every dataset of a batch from every start: rows of z0 (batch, starts, n) — or, with ``z0=None``,
+    the model's ``n_starts`` deterministic starts (:func:`~fabricfit.inverse.model.start_vectors`) for
+    every dataset — target and weights (batch, points).
+
+    One compiled program holds the whole fit: the starts, the solve (the model appears once, in the
+    solver's iteration), then at each start's optimum the physical parameters, the signature the starts
+    are compared by (the fabric's moments and the nuisances: parameters may differ by a symmetry of the
+    same fabric, e.g. phi + pi/2 with -kb1 in the rotated family) and what the analysis needs
+    (:func:`~fabricfit.inverse.analysis.fabric_derivatives`). Returns a dict of arrays with leading
+    axes (batch, starts): z, p, converged, steps, chi2, J (dr/dp), signature, moments, G, M, GM, margin.
+    """
+    nf = len(model.free)
+
+    def at(sol):
+        p = model.physical(sol.z)
+        d = fabric_derivatives(model, p)
+        return dict(
+            z=sol.z, p=p, converged=sol.converged, steps=sol.steps, chi2=sol.chi2, J=sol.jacobian,
+            signature=jnp.concatenate([d["moments"], p[nf:]]), **d,
+        )  # fmt: skip
 
     def one(z, t, w):
-        zs, ok, steps = solver.run(model, z, grid, t, w)
-        return zs, ok, steps, jax.vmap(lambda zz: chi2(model, zz, grid, t, w))(zs)
+        return jax.vmap(at)(solver.run(model, z, grid, t, w))
 
+    if z0 is None:
+        starts = start_vectors(model, n_starts)
+        z0 = jnp.broadcast_to(starts, (target.shape[0],) + starts.shape)
     return jax.vmap(one)(z0, target, weights)
+
+
+def solved_on_host(model, z, grid, targets, weights, solver, n_starts=0) -> dict:
+    """:func:`solve_batch` with its results brought to the host at once (one transfer)."""
+    n_starts = n_starts if z is None else 0  # a compile key only when the starts are made inside
+    out = jax.block_until_ready(solve_batch(model, z, grid, targets, weights, solver, n_starts=n_starts))
+    return {k: to_host(v) for k, v in out.items()}
 
 
 LM_PASS_STEPS = 25  # Levenberg-Marquardt steps per pass of a batch (see solve_in_passes)
 MIN_PAIRS_TO_COMPACT = 64  # smaller batches (and every single fit) run in one pass
 
 
-def solve_in_passes(model, z, grid, targets, weights, solver):
-    """:func:`solve_batch` for LM in passes of LM_PASS_STEPS steps (numpy results, same shapes).
+def solve_in_passes(model, z, grid, targets, weights, solver, n_starts=0):
+    """:func:`solve_batch` (from z, or from the model's ``n_starts`` starts when z is None) for LM in passes
+    of LM_PASS_STEPS steps (numpy results, same shapes).
 
     A vmapped solve runs every fit for as long as its slowest one; fits whose optimum lies on the
     admissible boundary converge only linearly there (the face coordinate's derivative vanishes),
@@ -58,55 +86,36 @@ def solve_in_passes(model, z, grid, targets, weights, solver):
     restart) run in one pass of ``max_steps``.
     """
     max_steps = solver.max_steps
-    n_pairs = z.shape[0] * z.shape[1]
+    n_pairs = targets.shape[0] * (n_starts if z is None else z.shape[1])
     if not solver.restartable or max_steps <= LM_PASS_STEPS or n_pairs < MIN_PAIRS_TO_COMPACT:
-        return tuple(to_host(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, solver)))
+        return solved_on_host(model, z, grid, targets, weights, solver, n_starts)
     one_pass = dataclasses.replace(solver, max_steps=LM_PASS_STEPS)
-    zs, ok, steps, chis = (
-        to_host(a) for a in jax.block_until_ready(solve_batch(model, z, grid, targets, weights, one_pass))
-    )
-    S = ok.shape[1]
+    out = solved_on_host(model, z, grid, targets, weights, one_pass, n_starts)
+    S = out["converged"].shape[1]
     targets_np, weights_np = to_host(targets), to_host(weights)
     chunk = max(8, n_pairs // 8)
     for _ in range(-(-max_steps // LM_PASS_STEPS) - 1):
-        todo = np.flatnonzero(~ok.reshape(-1))
+        todo = np.flatnonzero(~out["converged"].reshape(-1))
         if todo.size == 0:
             break
         for start in range(0, todo.size, chunk):
             idx = todo[start : start + chunk]
             pad = np.concatenate([idx, np.repeat(idx[-1:], chunk - idx.size)])
             b, s_ = np.divmod(pad, S)
-            z2, ok2, st2, ch2 = (
-                to_host(a)[:, 0]
-                for a in jax.block_until_ready(
-                    solve_batch(
-                        model,
-                        jnp.asarray(zs[b, s_][:, None]),
-                        grid,
-                        jnp.asarray(targets_np[b]),
-                        jnp.asarray(weights_np[b]),
-                        one_pass,
-                    )
-                )
+            more = solved_on_host(
+                model,
+                jax.device_put(out["z"][b, s_][:, None]),
+                grid,
+                jax.device_put(targets_np[b]),
+                jax.device_put(weights_np[b]),
+                one_pass,
             )
             b, s_, k = b[: idx.size], s_[: idx.size], slice(0, idx.size)
-            zs[b, s_], ok[b, s_], chis[b, s_] = z2[k], ok2[k], ch2[k]
-            steps[b, s_] += st2[k]
-    return zs, ok, steps, chis
-
-
-@jax.jit
-def physical_and_signature(model, zs):
-    """Physical parameters of every (dataset, start) and the signature the starts are compared by: the
-    fabric's moments and the nuisances (parameters may differ by a symmetry of the same fabric, e.g.
-    phi + pi/2 with -kb1 in the rotated family)."""
-    nf = len(model.free)
-
-    def one(z):
-        p = model.physical(z)
-        return p, jnp.concatenate([model.fabric(p).to_array(), p[nf:]])
-
-    return jax.vmap(jax.vmap(one))(zs)
+            steps = out["steps"][b, s_] + more["steps"][k, 0]
+            for key, v in more.items():
+                out[key][b, s_] = v[k, 0]
+            out["steps"][b, s_] = steps
+    return out
 
 
 def check_dataset(data, i: int = 0) -> None:
@@ -154,37 +163,34 @@ def to_host(a) -> np.ndarray:
     return np.array(a)
 
 
-def fit_batch(model, grid, targets, weights, has_err, z0, solver, model_rtol, identify_tol, n_starts, t_setup):
+def fit_batch(model, grid, targets, weights, has_err, solver, model_rtol, identify_tol, n_starts, t_setup):
     """Solve and analyse a batch of datasets that share ``model`` and ``grid``: (model, FitResults); the
     returned model carries the resolution a layer's optima needed (later batches start from it)."""
     B = targets.shape[0]
     t1 = time.perf_counter()
-    z0b = jnp.broadcast_to(z0, (B,) + z0.shape)
-    targets, weights, z0b = shard_batch(targets, weights, z0b)
+    targets, weights = shard_batch(targets, weights)
 
     def solved(z):
-        zs, ok, steps, chis = solve_in_passes(model, z, grid, targets, weights, solver)
-        chis = np.where(np.isfinite(chis), chis, np.inf)
-        ps, sig = map(np.asarray, physical_and_signature(model, jnp.asarray(zs)))
-        return zs, ok, steps, chis, np.argmin(chis, axis=1), ps, sig
+        out = solve_in_passes(model, z, grid, targets, weights, solver, n_starts)
+        out["chi2"] = np.where(np.isfinite(out["chi2"]), out["chi2"], np.inf)
+        return out, np.argmin(out["chi2"], axis=1)
 
-    zs, ok, steps, chis, best, ps, sig = solved(z0b)
+    out, best = solved(None)
     rows = np.arange(B)
     if model.scene.has_base:  # an optimum may need a finer resolution than the start did
         need, tail = model.n_k, model.tail
         x_np, d_np = np.asarray(grid[1]), np.asarray(grid[0])
-        for moments in sig[rows, best, : len(FIELDS)]:  # the signature starts with the fabric's moments
+        for moments in out["moments"][rows, best]:
             n_b, t_b = spectral_resolution(Fabric.from_array(moments), model.scene, x_np, d_np, model_rtol)
             if n_b > need:
                 need, tail = n_b, t_b
         if need > model.n_k:
             model = dataclasses.replace(model, n_k=need, tail=tail)
-            zs, ok, steps, chis, best, ps, sig = solved(zs)
+            out, best = solved(jax.device_put(out["z"]))
     t2 = time.perf_counter()
-    p_best = ps[rows, best]
-    (p_sharded,) = shard_batch(p_best)
-    d = jax.tree.map(to_host, derivatives(model, p_sharded, grid, targets, weights))
-    results = analyse(model, d, has_err, p_best, identify_tol)
+    at_best = {k: v[rows, best] for k, v in out.items()}
+    p_best = at_best["p"]
+    results = analyse(model, at_best, has_err, p_best, identify_tol)
     t3 = time.perf_counter()
     # everything shared by the batch, brought to the host once
     shared = dict(
@@ -196,18 +202,19 @@ def fit_batch(model, grid, targets, weights, has_err, z0, solver, model_rtol, id
         versions=dict(versions()),
         seconds={
             "setup": t_setup,
-            "solve (incl. compile)": (t2 - t1) / B,
+            "solve (incl. compile)": (t2 - t1) / B,  # the solve's program holds the analysis's derivatives
             "analysis": (t3 - t2) / B,
             "total": t_setup + (t3 - t1) / B,
         },
         depths=[float(v) for v in np.asarray(grid[0])],
         resolution={"n_k": int(model.n_k), "tail": float(model.tail)},
     )
+    sig, chis = out["signature"], out["chi2"]
     sig_best = sig[rows, best]
     close = np.abs(sig - sig_best[:, None, :]) <= 1e-4 * (1 + np.abs(sig_best[:, None, :]))
     agree = np.all(np.isfinite(chis), axis=1) & np.all(close, axis=(1, 2))
-    converged, steps = ok[rows, best], steps[rows, best]
-    out = []
+    converged, steps = at_best["converged"], at_best["steps"]
+    fits = []
     for b, result in enumerate(results):
         res = FitResult(
             status="converged" if converged[b] else "max_steps",
@@ -221,8 +228,8 @@ def fit_batch(model, grid, targets, weights, has_err, z0, solver, model_rtol, id
             res.warnings.append(
                 "the starts did not agree: the best of them is reported; the problem may have several minima"
             )
-        out.append(res)
-    return model, out
+        fits.append(res)
+    return model, fits
 
 
 def copy_shared(shared):
@@ -280,14 +287,13 @@ def fit_datasets(
     model = build_model(first, fam, fixed=fixed, nuisances=nuisances, scene=scene, rtol=model_rtol)
     if len(model.names) >= first.n_points:
         raise ValueError(f"{first.n_points} data points cannot determine {len(model.names)} free parameters")
-    grid = tuple(jnp.asarray(g) for g in first.grid())
+    grid = tuple(jax.device_put(np.asarray(g)) for g in first.grid())  # device_put: no compilation
     targets, weights = map(np.stack, zip(*(data_arrays(d) for d in datasets)))
     has_err = first.sigma_err is not None
     scales = data_scales(targets, model, first.depths)
     targets = targets / scales[:, None]
     if has_err:  # residuals (model - data)/err are unchanged; without errors they shrink by 1/c
         weights = weights * scales[:, None]
-    z0 = start_vectors(model, n_starts)
     t_setup = time.perf_counter() - t0
     n = len(datasets)
     n_dev = jax.device_count()
@@ -317,10 +323,9 @@ def fit_datasets(
             model, res = fit_batch(
                 model,
                 grid,
-                jnp.asarray(t),
-                jnp.asarray(w),
+                jax.device_put(t),
+                jax.device_put(w),
                 has_err,
-                z0,
                 solver,
                 model_rtol,
                 identify_tol,

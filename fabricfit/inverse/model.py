@@ -143,7 +143,7 @@ def build_model(
     if not isinstance(scene, Scene):
         raise ValueError("data have no scene: give scene=HalfPlane(...) or Layer(...)")
     free = tuple(n for n in fam.params if n not in fixed)
-    fixed = {k: jnp.asarray(float(v)) for k, v in fixed.items()}
+    fixed = {k: jax.device_put(np.asarray(float(v), dtype=jnp.result_type(float))) for k, v in fixed.items()}
     model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), method=fast_route(fam, scene))
     if scene.has_base:
         grid = data.grid()
@@ -201,6 +201,21 @@ def residual(z, model, grid, target, weights):
 def residual_physical(p, model, grid, target, weights):
     """Weighted residuals in the physical parameters p (the projected solver's coordinates)."""
     return (model.predict(p, grid) - target) * weights
+
+
+def residual_and_jacobian(model, z, grid, target, weights):
+    """(r, J_p, J_z) at z: the weighted residuals, their Jacobian in the physical parameters p = physical(z)
+    (one forward-mode pass of the model, which appears once), and J_z = J_p dp/dz (the bijection's Jacobian:
+    no model evaluation). J_p is what the analysis needs at the optimum; J_z what the solver steps with."""
+    p, dp = physical_jacobian(model, z)
+    f = lambda u: ((model.predict(u, grid) - target) * weights,) * 2  # noqa: E731
+    Jp, r = jax.jacfwd(f, has_aux=True)(p)
+    return r, Jp, Jp @ dp
+
+
+def physical_jacobian(model, z):
+    """(p, dp/dz): the physical vector of z and the bijection's Jacobian (forward mode)."""
+    return jax.jacfwd(lambda u: (model.physical(u),) * 2, has_aux=True)(z)[::-1]
 
 
 def chi2(model, z, grid, target, weights):

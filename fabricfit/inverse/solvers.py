@@ -1,27 +1,49 @@
 """Solvers: objects that carry their own settings and minimise chi^2 from a batch of starts.
 
-Each solver's :meth:`~Solver.run` maps start rows ``z0`` (starts, n) to ``(z, converged, steps)``
-(traced: it runs inside the jitted batch solve; the solver itself is a static, hashable value).
+Each solver's :meth:`~Solver.run` maps start rows ``z0`` (starts, n) to a :class:`Solution` (traced: it
+runs inside the jitted batch solve; the solver itself is a static, hashable value).
 
-* :class:`LevenbergMarquardt` (optimistix, the default; measured fastest: see the README);
+* :class:`LevenbergMarquardt` (the default): one model evaluation (r and J together) per iteration, the
+  Jacobian at the optimum handed to the analysis; :class:`OptimistixLM`, optimistix's, for comparison
+  (the README's Performance section measures both);
 * :class:`LBFGS` (optax, with its zoom line search) and :class:`Adam` (cosine schedule), both in the
   admissibility bijection's unconstrained coordinates;
 * :class:`ProjectedAdam`: Adam in the physical parameters, each step followed by the projection onto
   the admissible set (:meth:`fabricfit.fabric.Family.project`; orthotropic families only).
 
 Strings are still accepted wherever a solver is: ``"lm"``, ``"lbfgs"``, ``"adam"``, ``"projected-adam"``
-(:func:`as_solver`).
+(:func:`as_solver`), and ``"optimistix-lm"``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from .model import residual, residual_physical
+from .model import residual, residual_and_jacobian, residual_physical
+
+TAU = 1e-3  # the start's damping, relative to the largest diagonal entry of J^T J (Nielsen)
+MAX_STEP = 0.5  # the longest LM step in a family coordinate (radians, logits): bounded maps saturate beyond
+
+
+class Solution(NamedTuple):
+    """What a solver's run returns per start: the optimum z (unconstrained), whether it converged, the
+    iterations, chi^2 there and the residuals' Jacobian J = dr/dp in the physical parameters there."""
+
+    z: jax.Array
+    converged: jax.Array
+    steps: jax.Array
+    chi2: jax.Array
+    jacobian: jax.Array
+
+
+def finish(model, z, converged, steps, grid, target, weights) -> Solution:
+    """The :class:`Solution` of a solver that does not carry (r, J): one evaluation at its optimum."""
+    r, Jp, _ = residual_and_jacobian(model, z, grid, target, weights)
+    return Solution(z, converged, steps, jnp.sum(r * r), Jp)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,9 +63,86 @@ class Solver:
 
 @dataclasses.dataclass(frozen=True)
 class LevenbergMarquardt(Solver):
-    """optimistix Levenberg-Marquardt on the weighted residuals, from each row of z0 (vmapped)."""
+    """Levenberg-Marquardt on the weighted residuals, from each row of z0 (vmapped), with one model
+    evaluation per iteration: each iteration evaluates (r, J) once, at the trial point z + dz
+    (:func:`~fabricfit.inverse.model.residual_and_jacobian`; the first trial is the start itself), and
+    keeps it if chi^2 fell. The step solves (J^T J + mu I) dz = -J^T r by QR of [J; sqrt(mu) I], its
+    family coordinates capped at MAX_STEP; mu starts at TAU max diag(J^T J) and follows Nielsen's rule
+    (x max(1/3, 1 - (2 rho - 1)^3) on a gain ratio rho > 0, else x 2, 4, 8 ...). The damping is the
+    identity in z, whose family coordinates are dimensionless: it leaves a direction the data cannot see
+    where it is (Marquardt's diag(J^T J) scaling lets such a direction drift into a saturated bijection;
+    measured, with the cap, in the README's Performance section).
+    Converged when an accepted step changes both z and chi^2 by less than ``atol + rtol`` times their
+    size (the Cauchy test optimistix uses), when the gradient vanishes, or when the next step is that small.
+    The Jacobian of the accepted point comes back with the optimum, so the analysis evaluates nothing.
+    """
 
     name: ClassVar[str] = "lm"
+    restartable: ClassVar[bool] = True
+
+    atol: float = 1e-12
+
+    def run(self, model, z0, grid, target, weights):
+        n, nf = z0.shape[-1], len(model.free)
+        dtype = jnp.result_type(z0, target, weights)
+
+        def step(r, J, mu):
+            A = jnp.concatenate([J, jnp.sqrt(mu) * jnp.eye(n, dtype=dtype)])
+            b = jnp.concatenate([-r, jnp.zeros(n, dtype=r.dtype)])
+            Q, R = jnp.linalg.qr(A)
+            dz = jax.scipy.linalg.solve_triangular(R, Q.T @ b)
+            big = jnp.max(jnp.abs(dz[:nf])) if nf else jnp.asarray(0.0, dtype)
+            return dz * jnp.minimum(1.0, MAX_STEP / jnp.maximum(big, jnp.finfo(dtype).tiny))
+
+        def small(dz, z):
+            return jnp.max(jnp.abs(dz)) <= self.atol + self.rtol * jnp.max(jnp.abs(z))
+
+        def one(z_start):
+            m = target.shape[0]  # the carry's shapes, without tracing the model a second time
+            r0, Jp0, Jz0 = jnp.zeros(m, dtype), jnp.zeros((m, n), dtype), jnp.zeros((m, n), dtype)
+            c0 = dict(
+                z=z_start, r=r0, Jp=Jp0, Jz=Jz0, chi=jnp.asarray(jnp.inf, dtype),
+                mu=jnp.asarray(1.0, dtype), nu=jnp.asarray(2.0, dtype),
+                dz=jnp.zeros(n, dtype), i=0, done=False, ok=False,
+            )  # fmt: skip
+
+            def body(c):
+                zt = c["z"] + c["dz"]
+                rt, Jpt, Jzt = residual_and_jacobian(model, zt, grid, target, weights)  # the one model call
+                chit = jnp.sum(rt * rt)
+                first = ~jnp.isfinite(c["chi"])
+                lin = c["r"] + c["Jz"] @ c["dz"]
+                pred = c["chi"] - jnp.sum(lin * lin)  # the reduction the linear model promised
+                rho = (c["chi"] - chit) / jnp.where(pred > 0, pred, jnp.inf)
+                accept = jnp.isfinite(chit) & (first | (chit < c["chi"]))
+                new, chi_before = dict(z=zt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit), c["chi"]
+                c = {**c, **{k: jnp.where(accept, v, c[k]) for k, v in new.items()}}
+                shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
+                mu = jnp.where(first, c["mu"], jnp.where(accept, c["mu"] * shrink, c["mu"] * c["nu"]))
+                nu = jnp.where(accept, 2.0, 2.0 * c["nu"])
+                # Nielsen's start: mu = tau max diag(J^T J) at the start point
+                mu0 = jnp.maximum(TAU * jnp.max(jnp.sum(c["Jz"] ** 2, axis=0)), jnp.finfo(dtype).tiny)
+                mu = jnp.where(first, mu0, mu)
+                dz = step(c["r"], c["Jz"], mu)
+                g = c["Jz"].T @ c["r"]
+                tiny_change = jnp.abs(chi_before - chit) <= self.atol + self.rtol * c["chi"]
+                cauchy = accept & ~first & small(c["dz"], c["z"]) & tiny_change
+                ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | small(dz, c["z"]))
+                failed = first & ~accept  # the start itself has no finite residuals
+                return {**c, "mu": mu, "nu": nu, "dz": dz, "i": c["i"] + 1, "done": ok | failed, "ok": ok}
+
+            c = jax.lax.while_loop(lambda c: (c["i"] < self.max_steps) & ~c["done"], body, c0)
+            return Solution(c["z"], c["ok"], c["i"], c["chi"], c["Jp"])
+
+        return jax.vmap(one)(z0)
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimistixLM(Solver):
+    """optimistix's Levenberg-Marquardt (the previous default; kept for the side-by-side benchmark:
+    it evaluates the model several times per step, see the README's Performance section)."""
+
+    name: ClassVar[str] = "optimistix-lm"
     restartable: ClassVar[bool] = True
 
     atol: float = 1e-12
@@ -56,7 +155,9 @@ class LevenbergMarquardt(Solver):
         def one(z):
             fn = lambda zz, _: residual(zz, model, grid, target, weights)  # noqa: E731
             sol = optx.least_squares(fn, solver, z, max_steps=self.max_steps, throw=False)
-            return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"]
+            return finish(
+                model, sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], grid, target, weights
+            )
 
         return jax.vmap(one)(z0)
 
@@ -100,7 +201,8 @@ class OptaxSolver(Solver):
                 return (carry[2] < self.max_steps) & ~carry[4]
 
             v, _, i, _, done = jax.lax.while_loop(cond, body, (v0, opt.init(v0), 0, jnp.inf, False))
-            return (model.unconstrained(v) if self.projected else v), done, i
+            z = model.unconstrained(v) if self.projected else v
+            return finish(model, z, done, i, grid, target, weights)
 
         return jax.vmap(one)(z0)
 
@@ -146,7 +248,7 @@ class ProjectedAdam(Adam):
     projected: ClassVar[bool] = True
 
 
-SOLVERS = {cls.name: cls for cls in (LevenbergMarquardt, LBFGS, Adam, ProjectedAdam)}
+SOLVERS = {cls.name: cls for cls in (LevenbergMarquardt, OptimistixLM, LBFGS, Adam, ProjectedAdam)}
 
 
 def as_solver(solver, *, rtol=1e-10, atol=1e-12, max_steps=200, learning_rate=0.05) -> Solver:

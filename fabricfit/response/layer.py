@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from ..fabric import compliance
-from .modes import halfplane_amplitudes, mode_fields, pair_sums
+from .modes import halfplane_amplitudes, mode_fields, pair_sums, pair_sums_at_surface
 from .potentials import halfplane_coefficients, window_stress
 from .quadrature import gauss_legendre01, window_factor
 from .roots import slowest_decay, upper_factor
@@ -52,10 +52,10 @@ def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
     m, w2 = 0.5 * s, 0.25 * s * s - q
     mc, w2c, qc = jnp.conj(m), jnp.conj(w2), jnp.conj(q)
     ik = 1j * k
-    up0 = mode_fields(pair_sums(0.0 * ik, m, w2, q), S)
+    up0 = mode_fields(pair_sums_at_surface(m, w2, q), S)
     upH = mode_fields(pair_sums(ik * h, m, w2, q), S)
     lo0 = mode_fields(pair_sums(-ik * h, mc, w2c, qc), S)
-    loH = mode_fields(pair_sums(0.0 * ik, mc, w2c, qc), S)
+    loH = mode_fields(pair_sums_at_surface(mc, w2c, qc), S)
     # half-plane coefficients (upper pair only): -F_one(0) = ty0, F_p(0) = tx0
     a_h = -0.5 * ty0
     b_h = tx0 - s * a_h
@@ -138,8 +138,5 @@ def layer_stress(fabric, scene, x, depth, n_k, tail, n_window):
     )
     kern = window_factor(k, widths) * wu / (jnp.pi * h)  # (nk,)
     phase = jnp.exp(1j * k[:, None] * x[None, :])  # (nk, nx)
-    out = []
-    for c in range(3):
-        r = jnp.real(jnp.einsum("kd,kx->dx", refl[:, c, :] * kern[:, None], phase))
-        out.append(-(half[c] + r))
-    return tuple(out)
+    r = jnp.real(jnp.einsum("kcd,kx->cdx", refl * kern[:, None, None], phase))  # the x-synthesis: one product
+    return tuple(-(half[c] + r[c]) for c in range(3))

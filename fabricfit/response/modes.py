@@ -22,6 +22,17 @@ def pair_sums(lam, m, w2, q):
     }
 
 
+def pair_sums_at_surface(m, w2, q):
+    """:func:`pair_sums` at lam = 0 in closed form (EC = ES = 1): no exponentials to evaluate."""
+    one = 1.0 + 0.0 * m
+    return {
+        "inv": (2 * m / q, -one / q),
+        "one": (2 * one, 0.0 * m),
+        "p": (2 * m, one),
+        "p2": (2 * (m * m + w2), 2 * m),
+    }
+
+
 def mode_fields(pair, S):
     """Per-column amplitudes of (-s_yy, s_xy, -s_xx, pp-field, qq-field) for one pair of modes.
 

@@ -110,13 +110,16 @@ _N_TERMS = 12  # 1/(2*12+1)! < 1e-25: series exact to rounding for |zeta| <= 1
 
 
 def _cosh_sinhc_series(zeta):
-    """cosh(sqrt(zeta)) and sinh(sqrt(zeta))/sqrt(zeta) by Horner on their Taylor series in zeta."""
-    c = jnp.ones_like(zeta)
-    sh = jnp.ones_like(zeta)
-    for n in range(_N_TERMS, 0, -1):
-        c = 1 + zeta * c / ((2 * n) * (2 * n - 1))
-        sh = 1 + zeta * sh / ((2 * n + 1) * (2 * n))
-    return c, sh
+    """cosh(sqrt(zeta)) and sinh(sqrt(zeta))/sqrt(zeta) by Horner on their Taylor series in zeta (a loop
+    of _N_TERMS steps: one step in the compiled program)."""
+
+    def body(j, cs):
+        n = _N_TERMS - j
+        c, sh = cs
+        return 1 + zeta * c / ((2 * n) * (2 * n - 1)), 1 + zeta * sh / ((2 * n + 1) * (2 * n))
+
+    one = jnp.ones_like(zeta)
+    return jax.lax.fori_loop(0, _N_TERMS, body, (one, one))
 
 
 def exp_pair(lam, m, w2):

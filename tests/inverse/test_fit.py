@@ -103,6 +103,51 @@ def test_the_jitted_solver_compiles_once_per_problem_shape():
     assert first <= before + 1 and batching.solve_batch._cache_size() == first  # one shape: at most one compilation
 
 
+def _traced_model_calls(monkeypatch, solver, n_x):
+    """How many times tracing the whole fit program (starts, solve, what the analysis needs) calls the model."""
+    import jax.numpy as jnp
+
+    from fabricfit.inverse import batching
+    from fabricfit.inverse import model as model_mod
+
+    data = synthetic(TRUTH, ff.HalfPlane(), x=np.linspace(-5, 5, n_x))  # a shape no other test traces
+    model = ff.inverse.build_model(data, "orthotropic")
+    calls = []
+    predict = model_mod.Model.predict
+    monkeypatch.setattr(model_mod.Model, "predict", lambda self, p, grid: calls.append(1) or predict(self, p, grid))
+    t, w = batching.data_arrays(data)
+    grid = tuple(jnp.asarray(g) for g in data.grid())
+    batching.solve_batch.lower(model, None, grid, t[None], w[None], solver=solver, n_starts=3)
+    return len(calls)
+
+
+def test_the_compiled_fit_holds_the_model_once(monkeypatch):
+    """LM evaluates (r, J) at one call site per iteration and hands J at the optimum to the analysis:
+    the program traces the model once (optimistix's LM, kept for comparison, traces it more often)."""
+    from fabricfit.inverse import LevenbergMarquardt, OptimistixLM
+
+    assert _traced_model_calls(monkeypatch, LevenbergMarquardt(), 37) == 1
+    assert _traced_model_calls(monkeypatch, OptimistixLM(), 39) > 1
+
+
+def test_a_halfplane_fit_is_one_compiled_program(caplog):
+    """fit() on a new shape compiles one program (starts, solve, derivatives) and nothing eagerly."""
+    import logging
+
+    import jax
+
+    data = synthetic(TRUTH, ff.HalfPlane(), x=np.linspace(-5, 5, 43))
+    jax.config.update("jax_log_compiles", True)
+    try:
+        with caplog.at_level(logging.WARNING):
+            r = ff.fit(data, "incompressible-orthotropic", n_starts=2)
+    finally:
+        jax.config.update("jax_log_compiles", False)
+    compiled = [rec.getMessage() for rec in caplog.records if rec.getMessage().startswith("Compiling")]
+    assert len(compiled) == 1 and "solve_batch" in compiled[0], compiled
+    assert r.converged and abs(r.values["kb1"] - 0.2) < 1e-8
+
+
 def test_sensitivity_maps_match_finite_differences():
     x, d = np.linspace(-2, 2, 9), np.array([0.5, 1.0])
     scene = ff.HalfPlane(angle=0.1)
