@@ -66,9 +66,9 @@ def fit_figure(data, result, model_curve=None):
     ax_r = fig.add_subplot(1, 3, 2)
     ax_k = fig.add_subplot(1, 3, 3)
     xs = np.linspace(float(np.min(data.x)), float(np.max(data.x)), 400)
-    curves = np.asarray(model_curve(xs, depths))
-    pts = np.asarray(model_curve(np.unique(data.x), depths))
     xu = np.unique(data.x)
+    both = np.asarray(model_curve(np.concatenate([xs, xu]), depths))  # one evaluation: one compiled program
+    curves, pts = both[:, : xs.size], both[:, xs.size :]
     for j, d in enumerate(depths):
         m = data.depth == d
         col = f"C{j % 10}"

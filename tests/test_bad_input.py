@@ -181,3 +181,43 @@ def test_row22_a_long_rtol_sweep_compiles_once_and_does_not_grow_memory_maps():
     for f in fabrics:
         assert np.all(np.isfinite(np.asarray(ff.sigma_yy(f, scene, x, d, rtol=1e-8))))
     assert maps() - before < 50, (before, maps())
+
+
+@pytest.mark.parametrize("method", ["closed", "orthotropic"])
+@pytest.mark.parametrize("y", [1e-300, 1e-160, 1e160])
+def test_row17_extreme_depths_give_the_self_similar_value(method, y):
+    """A point-load half-plane field has degree -1: sigma(x, y) = sigma(x/y, 1)/y, which is representable
+    at y = 1e-300 (~1e300) and 1e160 (~1e-160) although x^2 + y^2 is not (it gave -inf and 0)."""
+    f = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
+    u = np.array([0.0, 1.0, -3.0, 40.0])
+    got = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), u * y, np.array([y]), method=method))
+    unit = np.asarray(ff.sigma_yy(f, ff.HalfPlane(), u, np.array([1.0]), method=method)) / y
+    assert np.all(np.isfinite(got)) and np.all(got > 0)
+    np.testing.assert_allclose(got, unit, rtol=1e-12)  # the complex form cancels ~1e-13 far out (x = 40 y)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: ff.Fabric.incompressible(kb1=np.nan),
+        lambda: ff.Fabric.incompressible(kb1=2),
+        lambda: ff.Fabric.with_ratio(0.5, kb1=2),
+        lambda: ff.Fabric.isotropic(kb0=np.nan),
+        lambda: ff.stiffness(ff.Fabric.incompressible(kb1=2, check=False)),
+        lambda: ff.stiffness(ff.Fabric(*([np.nan] * 8))),
+    ],
+    ids=["incompressible kb1=nan", "incompressible kb1=2", "with_ratio kb1=2", "isotropic nan", "stiffness", "nan M"],
+)
+def test_row18_eager_constructors_and_stiffness_refuse_nan_or_inadmissible_moments(make):
+    with pytest.raises(ValueError, match=r"^[A-Za-z_.]+: (moments must be finite|inadmissible moments)"):
+        make()
+
+
+def test_row18_unchecked_fabrics_and_traced_calls_keep_the_nan_policy():
+    import jax
+
+    grid = ff.Fabric.incompressible(kb1=np.array([0.0, 2.0]), check=False)  # grids over the inadmissible region
+    assert np.asarray(ff.is_admissible(grid)).tolist() == [True, False]
+    M = np.asarray(jax.jit(lambda kb1: ff.stiffness(ff.Fabric.incompressible(kb1=kb1)))(2.0))  # no raise traced
+    assert np.min(np.linalg.eigvalsh(M)) < 0  # what the formula gives: an indefinite M
+    assert np.isnan(np.asarray(jax.jit(lambda v: ff.stiffness(ff.Fabric.incompressible(kb1=v)))(np.nan))).any()

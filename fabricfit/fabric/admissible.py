@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import Fabric
+from .core import CHECKS, Fabric
 from .stiffness import stiffness
 
 
@@ -61,7 +61,7 @@ def is_admissible(fabric: Fabric, tol: float = 1e-9):
 
 def stability_margin(fabric: Fabric):
     """lambda_min(M) / tr(M): positive exactly when M is positive definite (stable)."""
-    m = stiffness(fabric)
+    m = stiffness(fabric, check=False)  # a predicate: any moments
     lam = jnp.linalg.eigvalsh(m)[..., 0]
     tr = jnp.trace(m, axis1=-2, axis2=-1)
     return lam / jnp.where(tr > 0, tr, 1.0)
@@ -152,3 +152,21 @@ def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> No
             f"lambda_min/tr = {float(np.min(smargin)):.3g}); columnar or frictionless two-direction packings have no "
             "elastic response"
         )
+
+
+def check_moments(fabric: Fabric, where: str = "fabric") -> None:
+    """One-line ValueError for a concrete fabric with NaN or inadmissible moments (stability is not
+    required: a columnar packing is a fabric, without an elastic response)."""
+    vals = np.asarray(fabric.to_array(), dtype=float)
+    if not np.all(np.isfinite(vals)):
+        raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
+    margin = np.asarray(_margins(fabric)[0])
+    if np.any(~(margin >= -1e-9)):
+        raise ValueError(
+            f"{where}: inadmissible moments (admissibility margin {float(np.min(margin)):.3g}: no non-negative "
+            "contact density has them; e.g. 2(kb1/kb0)^2-1 <= 4kb3/kb0 <= 1; check=False or Fabric(...) keeps them "
+            "unchecked)"
+        )
+
+
+CHECKS.append(check_moments)

@@ -23,9 +23,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..guards import check_positive, check_range
+from ..guards import check_positive, check_range, is_concrete
 
 FIELDS = ("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4")
+
+#: The eager check of the named constructors and of ``stiffness``: finite and admissible moments
+#: (``fabricfit.fabric.admissible.check_moments``, which registers itself here when the package is
+#: imported: the admissible set is defined in terms of Fabric, so this module cannot import it).
+CHECKS = []
+
+
+def validate(fabric: "Fabric", where: str, check: bool = True) -> "Fabric":
+    """``fabric`` itself, after the registered eager checks (one-line ValueError) when ``check`` is set and
+    every moment is concrete; traced fabrics pass unchecked (they follow the NaN policy)."""
+    if check and is_concrete(fabric):
+        for c in CHECKS:
+            c(fabric, where)
+    return fabric
 
 
 @jax.tree_util.register_dataclass
@@ -36,8 +50,9 @@ class Fabric:
     Fields ``k0 k1 k2`` are kappa_0..2 of mu_Q (tangential contact stiffness) and
     ``kb0 .. kb4`` are kappa-bar_0..4 of mu_P (normal minus tangential stiffness).
     Leaves may be scalars or arrays of one common shape (a batch of fabrics).
-    The plain constructor does not validate; use the named constructors or
-    :func:`fabricfit.fabric.is_admissible`.
+    The plain constructor does not validate (grids over the inadmissible region are built with it);
+    the named constructors refuse NaN or inadmissible moments when called eagerly (``check=False``
+    skips that; traced calls keep the NaN policy), through :func:`validate`.
     """
 
     k0: jax.Array
@@ -123,13 +138,14 @@ class Fabric:
 
     # ---------------------------------------------------------------- constructors
     @classmethod
-    def isotropic(cls, kb0=1.0, k0=2.0) -> "Fabric":
+    def isotropic(cls, kb0=1.0, k0=2.0, *, check: bool = True) -> "Fabric":
         """Isotropic fabric: only k0 and kb0 (defaults: incompressible grains, k0 = 2 kb0)."""
         z = jnp.zeros_like(jnp.asarray(kb0, dtype=float))
-        return cls(jnp.asarray(k0, dtype=float) + z, z, z, jnp.asarray(kb0, dtype=float), z, z, z, z)
+        f = cls(jnp.asarray(k0, dtype=float) + z, z, z, jnp.asarray(kb0, dtype=float), z, z, z, z)
+        return validate(f, "Fabric.isotropic", check)
 
     @classmethod
-    def with_ratio(cls, r, kb0=1.0, kb1=0.0, kb2=0.0, kb3=0.0, kb4=0.0) -> "Fabric":
+    def with_ratio(cls, r, kb0=1.0, kb1=0.0, kb2=0.0, kb3=0.0, kb4=0.0, *, check: bool = True) -> "Fabric":
         """Uniform contact-stiffness ratio r = k_perp/k_par in [0, 1): k_i = r/(1-r) kb_i (i=0,1,2).
 
         r = 2/3 (Hertz-Mindlin, incompressible grains) gives k = 2 kb; r -> 0 is low friction.
@@ -140,12 +156,13 @@ class Fabric:
         kb = [jnp.asarray(v, dtype=float) for v in (kb0, kb1, kb2, kb3, kb4)]
         kb = jnp.broadcast_arrays(*kb, f)
         f = kb[-1]
-        return cls(f * kb[0], f * kb[1], f * kb[2], *kb[:5])
+        return validate(cls(f * kb[0], f * kb[1], f * kb[2], *kb[:5]), "Fabric.with_ratio", check)
 
     @classmethod
-    def incompressible(cls, kb1=0.0, kb3=0.0, kb0=1.0, kb2=0.0, kb4=0.0) -> "Fabric":
+    def incompressible(cls, kb1=0.0, kb3=0.0, kb0=1.0, kb2=0.0, kb4=0.0, *, check: bool = True) -> "Fabric":
         """Incompressible grains (Hertz-Mindlin with nu = 1/2, r = 2/3): k = 2 kb. Fig. 1's family."""
-        return cls.with_ratio(2.0 / 3.0, kb0=kb0, kb1=kb1, kb2=kb2, kb3=kb3, kb4=kb4)
+        f = cls.with_ratio(2.0 / 3.0, kb0=kb0, kb1=kb1, kb2=kb2, kb3=kb3, kb4=kb4, check=False)
+        return validate(f, "Fabric.incompressible", check)
 
     @classmethod
     def from_density(
@@ -155,6 +172,8 @@ class Fabric:
         k_perp: Callable | float = 2.0 / 3.0,
         branch: Callable | float = 1.0,
         n: int = 2048,
+        *,
+        check: bool = True,
     ) -> "Fabric":
         """Moments of a contact density given as functions of alpha, by periodic trapezoid quadrature.
 
@@ -168,10 +187,10 @@ class Fabric:
         ev = lambda f: f(a) if callable(f) else jnp.asarray(f, dtype=float) * jnp.ones_like(a)
         m, kp, kt, d = ev(mu), ev(k_par), ev(k_perp), ev(branch)
         w = 2 * jnp.pi / int(n)
-        return cls._from_weights(a, w * kt * d**2 * m, w * (kp - kt) * d**2 * m)
+        return validate(cls._from_weights(a, w * kt * d**2 * m, w * (kp - kt) * d**2 * m), "Fabric.from_density", check)
 
     @classmethod
-    def from_contacts(cls, angles, k_par, k_perp, lengths, area) -> "Fabric":
+    def from_contacts(cls, angles, k_par, k_perp, lengths, area, *, check: bool = True) -> "Fabric":
         """Moments of a list of contacts, each counted once, per unit area.
 
         mu_Q(alpha) = (1/A) sum_c k_perp,c |D_c|^2 delta(alpha - alpha_c) and
@@ -184,10 +203,10 @@ class Fabric:
         )
         check_positive("area", area)
         w = lengths**2 / area
-        return cls._from_weights(angles, k_perp * w, (k_par - k_perp) * w)
+        return validate(cls._from_weights(angles, k_perp * w, (k_par - k_perp) * w), "Fabric.from_contacts", check)
 
     @classmethod
-    def lattice(cls, angles, weights=None, r=2.0 / 3.0) -> "Fabric":
+    def lattice(cls, angles, weights=None, r=2.0 / 3.0, *, check: bool = True) -> "Fabric":
         """Delta-pair fabric: mu_P = sum_i w_i [delta(a - a_i) + delta(a - a_i - pi)], mu_Q = r/(1-r) mu_P.
 
         Each pair contributes kb0 = w_i (weights default to 1/n, so kb0 = 1). n = 1 is a columnar
@@ -201,7 +220,7 @@ class Fabric:
         check_range("r", r, 0.0, 1.0, closed_high=False)
         # a pair is two deltas a pi apart; only even harmonics enter, so it is twice one delta
         wp = 2.0 * weights
-        return cls._from_weights(angles, r / (1.0 - r) * wp, wp)
+        return validate(cls._from_weights(angles, r / (1.0 - r) * wp, wp), "Fabric.lattice", check)
 
     @classmethod
     def _from_weights(cls, angles, wq, wp) -> "Fabric":

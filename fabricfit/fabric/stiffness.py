@@ -11,18 +11,20 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ..guards import safe_div
-from .core import Fabric
+from .core import Fabric, validate
 
 
-def stiffness(fabric: Fabric):
+def stiffness(fabric: Fabric, check: bool = True):
     """The 3x3 stiffness M (paper eq. "compliance"), shape ``batch + (3, 3)``.
 
     M = [[t0+t1+t3, -t3, t2+t4], [-t3, t0-t1+t3, t2-t4], [t2+t4, t2-t4, -t3+t5]] with
     t0 = k0+kb0, t1 = k1+kb1, t2 = (k2+kb2)/2, t3 = kb3 - kb0/4 - k2^2/(2 k0),
     t4 = kb4 + k1 k2/(2 k0), t5 = k0/2 - (k1^2+k2^2)/(2 k0).  (k0 = 0 with k1 = k2 = 0, the
-    frictionless limit r = 0, is handled by continuity.)
+    frictionless limit r = 0, is handled by continuity.) An eager call refuses NaN or inadmissible
+    moments (one-line ValueError; ``check=False`` skips it, as the predicates ``is_stable`` and
+    ``stability_margin`` do); a traced one returns what the formula gives.
     """
-    f = fabric
+    f = validate(fabric, "stiffness", check)  # eager: NaN or inadmissible moments are refused
     t0 = f.k0 + f.kb0
     t1 = f.k1 + f.kb1
     t2 = 0.5 * (f.k2 + f.kb2)

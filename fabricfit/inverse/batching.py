@@ -52,13 +52,13 @@ def solve_batch(model, z0, grid, target, weights, solver, n_starts=0):
             signature=jnp.concatenate([d["moments"], p[nf:]]), **d,
         )  # fmt: skip
 
-    def one(z, t, w):
-        return jax.vmap(at)(solver.run(model, z, grid, t, w))
-
     if z0 is None:
         starts = start_vectors(model, n_starts)
         z0 = jnp.broadcast_to(starts, (target.shape[0],) + starts.shape)
-    return jax.vmap(one)(z0, target, weights)
+    B, S, n = z0.shape
+    pairs = lambda a: jnp.repeat(a, S, axis=0)  # noqa: E731  (each dataset's rows, once per start)
+    out = jax.vmap(at)(solver.run(model, z0.reshape(B * S, n), grid, pairs(target), pairs(weights)))
+    return {k: v.reshape((B, S) + v.shape[1:]) for k, v in out.items()}
 
 
 def solved_on_host(model, z, grid, targets, weights, solver, n_starts=0) -> dict:

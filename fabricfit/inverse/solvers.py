@@ -1,7 +1,8 @@
 """Solvers: objects that carry their own settings and minimise chi^2 from a batch of starts.
 
-Each solver's :meth:`~Solver.run` maps start rows ``z0`` (starts, n) to a :class:`Solution` (traced: it
-runs inside the jitted batch solve; the solver itself is a static, hashable value).
+Each solver's :meth:`~Solver.run` maps start rows ``z0`` (pairs, n), one per (dataset, start) pair with
+that dataset's target and weights rows (pairs, points), to a :class:`Solution` (traced: it runs inside
+the jitted batch solve; the solver itself is a static, hashable value).
 
 * :class:`LevenbergMarquardt` (the default): one model evaluation (r and J together) per iteration, the
   Jacobian at the optimum handed to the analysis; :class:`OptimistixLM`, optimistix's, for comparison
@@ -72,8 +73,9 @@ class LevenbergMarquardt(Solver):
     identity in z, whose family coordinates are dimensionless: it leaves a direction the data cannot see
     where it is (Marquardt's diag(J^T J) scaling lets such a direction drift into a saturated bijection;
     measured, with the cap, in the README's Performance section).
-    Converged when an accepted step changes both z and chi^2 by less than ``atol + rtol`` times their
-    size (the Cauchy test optimistix uses), when the gradient vanishes, or when the next step is that small.
+    Converged when an accepted step changes every z_i and chi^2 by less than ``atol + rtol`` times their
+    size (the Cauchy test optimistix uses), when the gradient vanishes, or when the next step is that small;
+    a trial tied with the current chi^2 to rounding is accepted (near the optimum chi^2 cannot rank them).
     The Jacobian of the accepted point comes back with the optimum, so the analysis evaluates nothing.
     """
 
@@ -83,7 +85,7 @@ class LevenbergMarquardt(Solver):
     atol: float = 1e-12
 
     def run(self, model, z0, grid, target, weights):
-        n, nf = z0.shape[-1], len(model.free)
+        (P, n), m, nf = z0.shape, target.shape[-1], len(model.free)
         dtype = jnp.result_type(z0, target, weights)
 
         def step(r, J, mu):
@@ -94,47 +96,54 @@ class LevenbergMarquardt(Solver):
             big = jnp.max(jnp.abs(dz[:nf])) if nf else jnp.asarray(0.0, dtype)
             return dz * jnp.minimum(1.0, MAX_STEP / jnp.maximum(big, jnp.finfo(dtype).tiny))
 
-        def small(dz, z):
-            return jnp.max(jnp.abs(dz)) <= self.atol + self.rtol * jnp.max(jnp.abs(z))
+        def small(dz, z):  # every coordinate's change within atol + rtol |z_i| (optimistix's Cauchy test)
+            return jnp.all(jnp.abs(dz) <= self.atol + self.rtol * jnp.abs(z))
 
-        def one(z_start):
-            m = target.shape[0]  # the carry's shapes, without tracing the model a second time
-            r0, Jp0, Jz0 = jnp.zeros(m, dtype), jnp.zeros((m, n), dtype), jnp.zeros((m, n), dtype)
-            c0 = dict(
-                z=z_start, r=r0, Jp=Jp0, Jz=Jz0, chi=jnp.asarray(jnp.inf, dtype),
-                mu=jnp.asarray(1.0, dtype), nu=jnp.asarray(2.0, dtype),
-                dz=jnp.zeros(n, dtype), i=0, done=False, ok=False,
-            )  # fmt: skip
+        def update(c, rt, Jpt, Jzt):
+            """One pair's LM bookkeeping after the evaluation (rt, Jpt, Jzt) at its trial point z + dz."""
+            zt, chit = c["z"] + c["dz"], jnp.sum(rt * rt)
+            first = ~jnp.isfinite(c["chi"])
+            lin = c["r"] + c["Jz"] @ c["dz"]
+            pred = c["chi"] - jnp.sum(lin * lin)  # the reduction the linear model promised
+            rho = (c["chi"] - chit) / jnp.where(pred > 0, pred, jnp.inf)
+            # a trial whose chi^2 equals the current one to rounding is kept too: near the optimum chi^2 cannot
+            # rank such points, and rejecting them would inflate mu on noise and stop short of it
+            tie = jnp.abs(chit - c["chi"]) <= 16 * jnp.finfo(dtype).eps * c["chi"]
+            accept = jnp.isfinite(chit) & (first | (chit < c["chi"]) | tie)
+            new, chi_before = dict(z=zt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit), c["chi"]
+            c = {**c, **{k: jnp.where(accept, v, c[k]) for k, v in new.items()}}
+            shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
+            mu = jnp.where(accept, c["mu"] * shrink, c["mu"] * c["nu"])
+            # Nielsen's start: mu = tau max diag(J^T J) at the start point
+            mu0 = jnp.maximum(TAU * jnp.max(jnp.sum(c["Jz"] ** 2, axis=0)), jnp.finfo(dtype).tiny)
+            mu = jnp.where(first, mu0, mu)
+            nu = jnp.where(accept, 2.0, 2.0 * c["nu"])
+            dz = step(c["r"], c["Jz"], mu)
+            g = c["Jz"].T @ c["r"]
+            tiny_change = jnp.abs(chi_before - chit) <= self.atol + self.rtol * c["chi"]
+            cauchy = accept & ~first & small(c["dz"], c["z"]) & tiny_change
+            ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | small(dz, c["z"]))
+            failed = first & ~accept  # the start itself has no finite residuals
+            return {**c, "mu": mu, "nu": nu, "dz": dz, "i": c["i"] + 1, "done": ok | failed, "ok": ok}
 
-            def body(c):
-                zt = c["z"] + c["dz"]
-                rt, Jpt, Jzt = residual_and_jacobian(model, zt, grid, target, weights)  # the one model call
-                chit = jnp.sum(rt * rt)
-                first = ~jnp.isfinite(c["chi"])
-                lin = c["r"] + c["Jz"] @ c["dz"]
-                pred = c["chi"] - jnp.sum(lin * lin)  # the reduction the linear model promised
-                rho = (c["chi"] - chit) / jnp.where(pred > 0, pred, jnp.inf)
-                accept = jnp.isfinite(chit) & (first | (chit < c["chi"]))
-                new, chi_before = dict(z=zt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit), c["chi"]
-                c = {**c, **{k: jnp.where(accept, v, c[k]) for k, v in new.items()}}
-                shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
-                mu = jnp.where(first, c["mu"], jnp.where(accept, c["mu"] * shrink, c["mu"] * c["nu"]))
-                nu = jnp.where(accept, 2.0, 2.0 * c["nu"])
-                # Nielsen's start: mu = tau max diag(J^T J) at the start point
-                mu0 = jnp.maximum(TAU * jnp.max(jnp.sum(c["Jz"] ** 2, axis=0)), jnp.finfo(dtype).tiny)
-                mu = jnp.where(first, mu0, mu)
-                dz = step(c["r"], c["Jz"], mu)
-                g = c["Jz"].T @ c["r"]
-                tiny_change = jnp.abs(chi_before - chit) <= self.atol + self.rtol * c["chi"]
-                cauchy = accept & ~first & small(c["dz"], c["z"]) & tiny_change
-                ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | small(dz, c["z"]))
-                failed = first & ~accept  # the start itself has no finite residuals
-                return {**c, "mu": mu, "nu": nu, "dz": dz, "i": c["i"] + 1, "done": ok | failed, "ok": ok}
+        # every (dataset, start) pair in one loop over batched arrays: the loop itself is not vmapped
+        # (vmap's while-loop rule re-batches the body, model included, until its carry is consistent)
+        evaluate = jax.vmap(residual_and_jacobian, in_axes=(None, 0, None, 0, 0))
+        c0 = dict(
+            z=z0.astype(dtype), r=jnp.zeros((P, m), dtype), Jp=jnp.zeros((P, m, n), dtype),
+            Jz=jnp.zeros((P, m, n), dtype), chi=jnp.full(P, jnp.inf, dtype), mu=jnp.ones(P, dtype),
+            nu=jnp.full(P, 2.0, dtype), dz=jnp.zeros((P, n), dtype), i=jnp.zeros(P, jnp.int32),
+            done=jnp.zeros(P, bool), ok=jnp.zeros(P, bool),
+        )  # fmt: skip
+        running = lambda c: ~c["done"] & (c["i"] < self.max_steps)  # noqa: E731
 
-            c = jax.lax.while_loop(lambda c: (c["i"] < self.max_steps) & ~c["done"], body, c0)
-            return Solution(c["z"], c["ok"], c["i"], c["chi"], c["Jp"])
+        def body(c):
+            new = jax.vmap(update)(c, *evaluate(model, c["z"] + c["dz"], grid, target, weights))  # one model call
+            on = running(c)
+            return {k: jnp.where(on.reshape((P,) + (1,) * (v.ndim - 1)), new[k], v) for k, v in c.items()}
 
-        return jax.vmap(one)(z0)
+        c = jax.lax.while_loop(lambda c: jnp.any(running(c)), body, c0)
+        return Solution(c["z"], c["ok"], c["i"], c["chi"], c["Jp"])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,14 +161,12 @@ class OptimistixLM(Solver):
 
         solver = optx.LevenbergMarquardt(rtol=self.rtol, atol=self.atol)
 
-        def one(z):
-            fn = lambda zz, _: residual(zz, model, grid, target, weights)  # noqa: E731
+        def one(z, t, w):
+            fn = lambda zz, _: residual(zz, model, grid, t, w)  # noqa: E731
             sol = optx.least_squares(fn, solver, z, max_steps=self.max_steps, throw=False)
-            return finish(
-                model, sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], grid, target, weights
-            )
+            return finish(model, sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], grid, t, w)
 
-        return jax.vmap(one)(z0)
+        return jax.vmap(one)(z0, target, weights)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,14 +186,13 @@ class OptaxSolver(Solver):
         import optax
 
         res = residual_physical if self.projected else residual
-
-        def loss(v):
-            r = res(v, model, grid, target, weights)
-            return 0.5 * jnp.sum(r * r)
-
         opt = self.optimiser()
 
-        def one(z):
+        def one(z, t, w):
+            def loss(v):
+                r = res(v, model, grid, t, w)
+                return 0.5 * jnp.sum(r * r)
+
             v0 = model.project(model.physical(z)) if self.projected else z
 
             def body(carry):
@@ -202,9 +208,9 @@ class OptaxSolver(Solver):
 
             v, _, i, _, done = jax.lax.while_loop(cond, body, (v0, opt.init(v0), 0, jnp.inf, False))
             z = model.unconstrained(v) if self.projected else v
-            return finish(model, z, done, i, grid, target, weights)
+            return finish(model, z, done, i, grid, t, w)
 
-        return jax.vmap(one)(z0)
+        return jax.vmap(one)(z0, target, weights)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 
 from ..fabric import Fabric, compliance, reorientation
 from .modes import halfplane_amplitudes
+from .potentials import homogeneous_scale
 from .quadrature import DEFAULT_N_K, DEFAULT_N_THETA, DEFAULT_TAIL, gauss_legendre01, window_factor
 from .roots import slowest_decay, upper_factor
 
@@ -92,9 +93,11 @@ def stress_orthotropic(fabric: Fabric, force, x, depth):
     pr = jnp.sqrt(S[1, 1] / S[0, 0])
     amp = force / jnp.pi * pr * jnp.sqrt(b + 2 * pr)
     y, xx = depth[:, None], x[None, :]
+    rho = homogeneous_scale(xx, y)  # degree -1: evaluated at (x, y)/rho, then / rho
+    y, xx = y / rho, xx / rho
     h = xx**4 + b * xx**2 * y**2 + pr**2 * y**4
     at_load = h == 0  # x = y = 0: the delta itself
-    a = amp * y / jnp.where(at_load, 1.0, h)
+    a = amp * y / jnp.where(at_load, 1.0, h) / rho
     out = (a * xx * xx, a * y * y, a * xx * y)
     return tuple(jnp.where(at_load, jnp.inf, v) for v in out)
 

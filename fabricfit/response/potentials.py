@@ -44,11 +44,22 @@ def components(s, q, b0, b1):
     }
 
 
+def homogeneous_scale(x, y):
+    """rho = max(|x|, |y|) (1 at the load point x = y = 0): a point-load field of degree -1 is evaluated
+    as sigma(x, y) = sigma(x/rho, y/rho)/rho, so neither x^2 + y^2 underflows (depth 1e-160) nor
+    overflows (1e160) on the way to a representable answer."""
+    rho = jnp.maximum(jnp.abs(x), jnp.abs(y))
+    return jnp.where(rho > 0, rho, 1.0)
+
+
 def stress_tension(s, q, b0, b1, x, y):
-    """(sxx, syy, sxy) tension-positive at (x, y)."""
+    """(sxx, syy, sxy) tension-positive at (x, y): 2 Re[(alpha x + beta y)/Z], Z = x^2 + s x y + q y^2,
+    evaluated at the scaled point (x, y)/rho (:func:`homogeneous_scale`)."""
+    rho = homogeneous_scale(x, y)
+    x, y = x / rho, y / rho
     z = x * x + s * x * y + q * y * y
     c = components(s, q, b0, b1)
-    return tuple(2 * jnp.real((a * x + b * y) / z) for a, b in (c["xx"], c["yy"], c["xy"]))
+    return tuple(2 * jnp.real((a * x + b * y) / z) / rho for a, b in (c["xx"], c["yy"], c["xy"]))
 
 
 def _series(zeta2, coef):
@@ -101,9 +112,11 @@ def antiderivatives(s, alpha, beta, x, y, q):
 # ---------------------------------------------------------------- window averages
 def _level_values(s, q, comps, level, X, y):
     """Complex values (before 2 Re) of each component's level-0 field, F or G at (X, y)."""
-    if level == 0:
+    if level == 0:  # the point field, degree -1: at the scaled point (homogeneous_scale)
+        rho = homogeneous_scale(X, y)
+        X, y = X / rho, y / rho
         z = X * X + s * X * y + q * y * y
-        return {c: (a * X + b * y) / z for c, (a, b) in comps.items()}
+        return {c: (a * X + b * y) / z / rho for c, (a, b) in comps.items()}
     sum_ln, l, sum_h, dh = _root_functions(s, q, X, y)
     out = {}
     for c, (a, b) in comps.items():

@@ -12,7 +12,7 @@ def test_orthotropic_bound_of_the_paper():
     xs = np.linspace(-1.2, 1.2, 61)
     ys = np.linspace(-1.5, 1.5, 61)
     X, Y = np.meshgrid(xs, ys)
-    f = ff.Fabric.incompressible(kb1=X, kb3=Y / 4)
+    f = ff.Fabric.incompressible(kb1=X, kb3=Y / 4, check=False)
     got = np.asarray(ff.is_admissible(f, tol=0.0))
     want = (np.abs(X) <= 1) & (2 * X**2 - 1 <= Y + 1e-12) & (Y <= 1 + 1e-12)
     # points exactly on the boundary are numerically ambiguous: exclude a thin band
@@ -50,11 +50,13 @@ def test_three_pairs_are_interior_and_densities_always_admissible():
 
 
 def test_outside_points_have_negative_margin():
-    assert float(ff.fabric.admissibility_margin(ff.Fabric.incompressible(kb3=0.3))) < 0  # 4 kb3 > kb0
-    assert float(ff.fabric.admissibility_margin(ff.Fabric.incompressible(kb1=0.6, kb3=-0.2))) < 0  # below 2x^2 - 1
+    assert float(ff.fabric.admissibility_margin(ff.Fabric.incompressible(kb3=0.3, check=False))) < 0  # 4 kb3 > kb0
+    assert (
+        float(ff.fabric.admissibility_margin(ff.Fabric.incompressible(kb1=0.6, kb3=-0.2, check=False))) < 0
+    )  # below 2x^2 - 1
     bad_q = ff.Fabric.incompressible(kb1=0.1).replace(k1=2.5)  # |k1| > k0
     assert float(ff.fabric.admissibility_margin(bad_q)) < 0
-    assert float(ff.fabric.admissibility_margin(ff.Fabric.isotropic(kb0=-1.0))) < 0
+    assert float(ff.fabric.admissibility_margin(ff.Fabric.isotropic(kb0=-1.0, check=False))) < 0
 
 
 def test_stability():

@@ -40,7 +40,9 @@ def test_orthotropic_ranges_against_the_toeplitz_bound():
     # on each end the Toeplitz matrix is singular (margin 0), just outside it is not PSD
     for kb3 in (lo, hi):
         assert abs(float(ff.fabric.admissibility_margin(ff.Fabric.incompressible(kb1=0.6, kb3=kb3)))) < 1e-12
-        assert not bool(ff.is_admissible(ff.Fabric.incompressible(kb1=0.6, kb3=kb3 + (1e-6 if kb3 == hi else -1e-6))))
+        assert not bool(
+            ff.is_admissible(ff.Fabric.incompressible(kb1=0.6, kb3=kb3 + (1e-6 if kb3 == hi else -1e-6), check=False))
+        )
     lo1, hi1, _ = fam.admissible_range("kb1", fixed={"kb3": 0.0})
     assert np.isclose(hi1, np.sqrt(0.5)) and lo1 == -hi1
     np.testing.assert_allclose(orthotropic_rho2_range(np.array([0.0, 1.0])), ([-1.0, 1.0], [1.0, 1.0]))

@@ -36,9 +36,11 @@ def test_fit_many_agrees_with_one_fit_at_a_time():
         assert m.chi2 == pytest.approx(one.chi2, rel=1e-9)
 
 
-def test_large_batches_solve_in_compacted_passes_with_the_answers_of_single_fits():
-    """Batches of >= 64 fits run LM in passes of 25 steps, the unconverged continuing in a compacted batch:
-    the answers equal those of single fits (one pass) far inside their error bars, whatever the batch."""
+def test_large_batches_solve_in_compacted_passes_with_the_answers_of_single_fits(monkeypatch):
+    """Batches of >= 64 fits run LM in passes, the unconverged continuing in a compacted batch: the answers
+    equal those of single fits (one pass) far inside their error bars, whatever the batch. (Passes of 8
+    steps here: these fits converge within the default 25.)"""
+    monkeypatch.setattr(batching, "LM_PASS_STEPS", 8)
     data = noisy(TRUTH, ff.HalfPlane(), range(96))
     many = ff.fit_many(data, nuisances=(), batch_size=96, progress=False)
     assert max(r.steps for r in many) > batching.LM_PASS_STEPS  # some continued past the first pass

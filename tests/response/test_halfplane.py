@@ -229,7 +229,7 @@ def test_bad_input_raises_one_line_errors():
 def test_under_jit_bad_input_gives_nan_not_garbage():
     fun = jax.jit(lambda m, d: ff.sigma_yy(ff.Fabric.from_array(m), ff.HalfPlane(), X, d))
     good = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2).to_array()
-    bad = ff.Fabric.incompressible(kb3=0.3).to_array()
+    bad = ff.Fabric.incompressible(kb3=0.3, check=False).to_array()
     assert np.all(np.isnan(fun(bad, DEPTHS)))
     out = np.asarray(fun(good, jnp.array([1.0, -1.0])))
     assert np.all(np.isfinite(out[0])) and np.all(np.isnan(out[1]))
