@@ -221,3 +221,7 @@ def test_row18_unchecked_fabrics_and_traced_calls_keep_the_nan_policy():
     M = np.asarray(jax.jit(lambda kb1: ff.stiffness(ff.Fabric.incompressible(kb1=kb1)))(2.0))  # no raise traced
     assert np.min(np.linalg.eigvalsh(M)) < 0  # what the formula gives: an indefinite M
     assert np.isnan(np.asarray(jax.jit(lambda v: ff.stiffness(ff.Fabric.incompressible(kb1=v)))(np.nan))).any()
+    good = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)  # a concrete fabric captured by a jitted function
+    np.testing.assert_allclose(jax.jit(lambda c: c * ff.stiffness(good))(1.0), ff.stiffness(good), rtol=1e-15)
+    columnar32 = jax.tree.map(lambda v: np.asarray(v, np.float32), ff.Fabric.lattice([np.pi / 2]))
+    assert np.all(np.isfinite(np.asarray(ff.stiffness(columnar32))))  # on the boundary to float32 rounding

@@ -161,7 +161,8 @@ def check_moments(fabric: Fabric, where: str = "fabric") -> None:
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
     margin = np.asarray(_margins(fabric)[0])
-    if np.any(~(margin >= -1e-9)):
+    tol = max(1e-9, 64 * float(np.finfo(np.asarray(fabric.kb0).dtype).eps))  # float32 rounding: ~1e-7
+    if np.any(~(margin >= -tol)):
         raise ValueError(
             f"{where}: inadmissible moments (admissibility margin {float(np.min(margin)):.3g}: no non-negative "
             "contact density has them; e.g. 2(kb1/kb0)^2-1 <= 4kb3/kb0 <= 1; check=False or Fabric(...) keeps them "

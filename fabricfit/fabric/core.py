@@ -37,8 +37,9 @@ def validate(fabric: "Fabric", where: str, check: bool = True) -> "Fabric":
     """``fabric`` itself, after the registered eager checks (one-line ValueError) when ``check`` is set and
     every moment is concrete; traced fabrics pass unchecked (they follow the NaN policy)."""
     if check and is_concrete(fabric):
-        for c in CHECKS:
-            c(fabric, where)
+        with jax.ensure_compile_time_eval():  # a concrete fabric captured by a jitted function is still checked
+            for c in CHECKS:
+                c(fabric, where)
     return fabric
 
 

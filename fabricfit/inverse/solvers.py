@@ -77,6 +77,7 @@ class LevenbergMarquardt(Solver):
     size (the Cauchy test optimistix uses), when the gradient vanishes, or when the next step is that small;
     a trial tied with the current chi^2 to rounding is accepted (near the optimum chi^2 cannot rank them).
     The Jacobian of the accepted point comes back with the optimum, so the analysis evaluates nothing.
+    ``steps`` counts model evaluations, the start's included (a restarted pass re-evaluates its start).
     """
 
     name: ClassVar[str] = "lm"
@@ -103,16 +104,16 @@ class LevenbergMarquardt(Solver):
             """One pair's LM bookkeeping after the evaluation (rt, Jpt, Jzt) at its trial point z + dz."""
             zt, chit = c["z"] + c["dz"], jnp.sum(rt * rt)
             first = ~jnp.isfinite(c["chi"])
-            lin = c["r"] + c["Jz"] @ c["dz"]
-            pred = c["chi"] - jnp.sum(lin * lin)  # the reduction the linear model promised
+            jd = c["Jz"] @ c["dz"]
+            pred = -(2 * jnp.sum(c["r"] * jd) + jnp.sum(jd * jd))  # the reduction the linear model promised
             rho = (c["chi"] - chit) / jnp.where(pred > 0, pred, jnp.inf)
             # a trial whose chi^2 equals the current one to rounding is kept too: near the optimum chi^2 cannot
             # rank such points, and rejecting them would inflate mu on noise and stop short of it
             tie = jnp.abs(chit - c["chi"]) <= 16 * jnp.finfo(dtype).eps * c["chi"]
-            accept = jnp.isfinite(chit) & (first | (chit < c["chi"]) | tie)
+            accept = jnp.isfinite(chit) & jnp.all(jnp.isfinite(Jzt)) & (first | (chit < c["chi"]) | tie)
             new, chi_before = dict(z=zt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit), c["chi"]
             c = {**c, **{k: jnp.where(accept, v, c[k]) for k, v in new.items()}}
-            shrink = jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3)
+            shrink = jnp.where(rho > 0, jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3), 1.0)  # a tie keeps mu
             mu = jnp.where(accept, c["mu"] * shrink, c["mu"] * c["nu"])
             # Nielsen's start: mu = tau max diag(J^T J) at the start point
             mu0 = jnp.maximum(TAU * jnp.max(jnp.sum(c["Jz"] ** 2, axis=0)), jnp.finfo(dtype).tiny)
@@ -122,7 +123,8 @@ class LevenbergMarquardt(Solver):
             g = c["Jz"].T @ c["r"]
             tiny_change = jnp.abs(chi_before - chit) <= self.atol + self.rtol * c["chi"]
             cauchy = accept & ~first & small(c["dz"], c["z"]) & tiny_change
-            ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | small(dz, c["z"]))
+            # a tiny next step counts only after an accepted trial: after rejections it is mu that made it tiny
+            ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | (accept & small(dz, c["z"])))
             failed = first & ~accept  # the start itself has no finite residuals
             return {**c, "mu": mu, "nu": nu, "dz": dz, "i": c["i"] + 1, "done": ok | failed, "ok": ok}
 
