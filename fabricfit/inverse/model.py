@@ -216,9 +216,3 @@ def residual_and_jacobian(model, z, grid, target, weights):
 def physical_jacobian(model, z):
     """(p, dp/dz): the physical vector of z and the bijection's Jacobian (forward mode)."""
     return jax.jacfwd(lambda u: (model.physical(u),) * 2, has_aux=True)(z)[::-1]
-
-
-def chi2(model, z, grid, target, weights):
-    """sum r(z)^2."""
-    r = residual(z, model, grid, target, weights)
-    return jnp.sum(r * r)

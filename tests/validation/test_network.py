@@ -23,19 +23,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 R_VALUES = (0.05, 0.3, 2.0 / 3.0, 0.9)
 
 
-def lattices(r):
-    return [
-        net.square(0.0, r),
-        net.square(math.pi / 4, r),
-        net.square(0.37, r),
-        net.square(1.1, r),
-        net.triangular(0.0, r),
-        net.triangular(0.2, r),
-        net.rhombic(math.radians(75.0), r=r),
-        net.rhombic(math.radians(100.0), angle=0.4, r=r),
-        net.square(0.0, r, k_par=(1.0, 0.4)),
-        net.square(0.3, r, k_par=(1.0, 2.5)),
-    ]
+lattices = net.reference_lattices
 
 
 def rel(a, b):

@@ -97,7 +97,17 @@ localised mechanisms (e.g. chains of two-contact grains after bond removal) -- a
 from .build import layer, periodic_cell, unit_cell
 from .cuts import CutProfile, continuum_rows, continuum_scene, cut_profile, grain_stress, row_profiles
 from .homogenisation import contacts, effective_stiffness, fabric, homogenise
-from .lattice import ZERO_MODE_TOL, Disorder, Lattice, Packing, ZeroModeError, rhombic, square, triangular  # noqa: F401 (ZERO_MODE_TOL: public, not in __all__, as before)
+from .lattice import (  # noqa: F401 (ZERO_MODE_TOL: public, not in __all__, as before)
+    ZERO_MODE_TOL,
+    Disorder,
+    Lattice,
+    Packing,
+    ZeroModeError,
+    reference_lattices,
+    rhombic,
+    square,
+    triangular,
+)
 from .mechanics import Response, contact_forces, solve, stiffness_matrix
 
 __all__ = [
@@ -110,6 +120,7 @@ __all__ = [
     "square",
     "triangular",
     "rhombic",
+    "reference_lattices",
     "unit_cell",
     "periodic_cell",
     "layer",

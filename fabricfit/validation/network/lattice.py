@@ -92,6 +92,24 @@ def rhombic(opening, angle=math.pi / 2, r=0.5, k_par=(1.0, 1.0)) -> Lattice:
     )
 
 
+def reference_lattices(r) -> list[Lattice]:
+    """The ten lattices the homogenisation is checked on (tests/validation/test_network.py) and reported
+    for (benchmarks/network_vs_continuum.py): square at four orientations, triangular at two, two rhombic
+    (one rotated off the axes), two squares with unequal contact families; tangential ratio ``r``."""
+    return [
+        square(0.0, r),
+        square(math.pi / 4, r),
+        square(0.37, r),
+        square(1.1, r),
+        triangular(0.0, r),
+        triangular(0.2, r),
+        rhombic(math.radians(75.0), r=r),
+        rhombic(math.radians(100.0), angle=0.4, r=r),
+        square(0.0, r, k_par=(1.0, 0.4)),
+        square(0.3, r, k_par=(1.0, 2.5)),
+    ]
+
+
 @dataclasses.dataclass(frozen=True)
 class Disorder:
     """Seeded disorder: ``remove`` fraction of bonds removed (keeping >= ``min_contacts`` per grain),
