@@ -1,8 +1,10 @@
 """Regenerate the README's measured tables from the benchmark JSON (no hand-copied numbers).
 
 Run: python benchmarks/readme_tables.py [--check]
-  Rewrites the block between ``<!-- first_answer:begin -->`` and ``<!-- first_answer:end -->`` in
-  README.md from benchmarks/first_answer.json; ``--check`` exits 1 if the README is out of date.
+  Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in README.md:
+  ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
+  ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json
+  and ``consistency`` from benchmarks/consistency.json; ``--check`` exits 1 if the README is out of date.
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import pathlib
 import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-BEGIN, END = "<!-- first_answer:begin -->", "<!-- first_answer:end -->"
 ROWS = [
     ("new_shape_seconds_layer", "eager layer σ_yy, 200 then 230 points", 0.5),
     ("new_bucket_seconds_layer", "200 then 400 points: a new bucket", None),
@@ -60,8 +61,120 @@ def first_answer_table(data: dict) -> str:
     return "\n".join(lines)
 
 
-def render(readme: str, table: str) -> str:
-    i, j = readme.index(BEGIN) + len(BEGIN), readme.index(END)
+# (key, what, goal as (">=" or "<=", value) or None, unit) of benchmarks/run.py's JSON
+PERFORMANCE_ROWS = [
+    ("forward_speedup_vs_numpy", "jitted half-plane σ_yy, 8 depths × 256 points, against NumPy", (">=", 1.5), "x"),
+    ("forward_seconds", "… its time per call (NumPy: `numpy_forward_seconds`)", None, "s"),
+    ("numpy_forward_seconds", "… NumPy's", None, "s"),
+    ("dispatch_floor_seconds", "a jitted `x + 1` of the same size", None, "s"),
+    ("forward_over_dispatch_floor", "the forward call over that floor", ("<=", 1.5), "x"),
+    ("forward_batch_speedup_vs_numpy", "1000 fabrics at once (vmap) against a NumPy loop", (">=", 15), "x"),
+    ("grad_over_forward", "reverse-mode gradient in the 8 moments over the forward", ("<=", 2), "x"),
+    ("fit_speedup_vs_scipy", "`fit()` end to end against SciPy `least_squares`, both to 1e-6", (">=", 10), "x"),
+    ("fit_seconds", "… `fit()`'s time", None, "s"),
+    ("scipy_fit_seconds", "… SciPy's", None, "s"),
+    ("compile_seconds_forward", "first call of the jitted half-plane forward", ("<=", 5), "s"),
+    ("compile_seconds_fit", "first half-plane `fit()`", ("<=", 5), "s"),
+    ("fits_per_second_batched", "`fit_many`, two-parameter half-plane fits, batch 64", (">=", 1700), "/s"),
+    ("layer_speedup_vs_fem", "spectral layer at rtol 1e-6 against scikit-fem at its last level", (">=", 100), "x"),
+    ("layer_error_ratio_fem_over_spectral", "… at an error this many times the spectral one", (">=", 100), "x"),
+    ("growth_exponent_points", "log-log slope of the forward time in points", ("<=", 1), ""),
+    ("growth_exponent_depths", "… in depths", ("<=", 1), ""),
+]
+
+
+def _v(v, unit) -> str:
+    if unit == "s":
+        return f"{v * 1e6:.0f} µs" if v < 1e-3 else f"{v * 1e3:.3g} ms" if v < 1 else f"{v:.3g} s"
+    text = f"{v:.3g}" if v < 100 else f"{v:.0f}" if v < 1e4 else f"{v:.2g}"
+    return text + ("" if unit in ("", "x") else " " + unit)
+
+
+def performance_table(data: dict) -> str:
+    m = data["machine"]
+    lines = [
+        f"Measured by `python benchmarks/run.py --json benchmarks/full.json` ({data['mode']} run; {m['cpu']}, "
+        f"{m['cores']} cores, {m['devices']} {m['backend'].upper()} device, jax {m['jax']}, numpy {m['numpy']}).",
+        "",
+        "| key | what | measured | goal |",
+        "|---|---|---:|---|",
+    ]
+    for key, what, goal, unit in PERFORMANCE_ROWS:
+        if key not in data:
+            continue
+        v = data[key]
+        status = "—"
+        if goal is not None:
+            op, g = goal
+            met = v >= g if op == ">=" else v <= g
+            status = f"{'≥' if op == '>=' else '≤'} {g:g}{' s' if unit == 's' else ''}: {'met' if met else 'not met'}"
+        lines.append(f"| `{key}` | {what} | {_v(v, unit)} | {status} |")
+    if "fits_per_second_by_batch_size" in data:
+        by = ", ".join(f"{k}: {v:.0f}/s" for k, v in data["fits_per_second_by_batch_size"].items())
+        lines += ["", f"`fit_many` throughput over the batch size (4096 fits each at most): {by}."]
+    if data.get("fit_tolerance"):
+        rows = "; ".join(
+            f"rtol {t['rtol']:g}: {t['max_error_over_sigma']:.1e} σ at {t['fits_per_second']:.0f} fits/s "
+            f"({t['mean_steps']:.1f} steps on average, at most {t['max_steps']})"
+            for t in data["fit_tolerance"]
+        )
+        lines += [
+            "",
+            f"Fit tolerance (max |p − p*| over the datasets in units of each fit's σ, p* at rtol 1e-14): {rows}.",
+        ]
+    if data.get("pareto"):
+        for dt in ("float64", "float32"):
+            r = [row for row in data["pareto"] if row["dtype"] == dt]
+            pts = ", ".join(f"{row['n_k']}: {row['error']:.1e} in {_v(row['seconds'], 's')}" for row in r)
+            lines += ["", f"Spectral layer over n_k ({dt}; n_k: relative L2 error in time per call): {pts}."]
+        tails = ", ".join(f"{t['tail_over_chosen']:g}×: {t['error']:.1e}" for t in data["pareto_tail"])
+        lines += [
+            "",
+            f"Over the tail at the n_k = {data['pareto_default_n_k_at_rtol_1e6']} that `rtol=1e-6` picks "
+            f"(multiples of the tail it picks: error): {tails}.",
+        ]
+    return "\n".join(lines)
+
+
+def joint_table(data: dict) -> str:
+    """benchmarks/joint_calibration.py's coverage per parameter."""
+    lines = [
+        f"`python benchmarks/joint_calibration.py --json benchmarks/joint_calibration.json`: {data['groups']} seeded "
+        f"noisy groups (vertical + oblique half-plane, 3 % noise), {data['converged']} converged, "
+        f"{data['seconds']:.0f} s; mean χ²/dof {data['mean_reduced_chi2']:.3f}.",
+        "",
+        "| parameter | 1σ coverage (68.3 %) | 2σ coverage (95.4 %) |",
+        "|---|---:|---:|",
+    ]
+    for name, c in data["parameters"].items():
+        lines.append(f"| `{name}` | {100 * c['one_sigma']:.1f} % | {100 * c['two_sigma']:.1f} % |")
+    return "\n".join(lines)
+
+
+def consistency_table(data: dict) -> str:
+    """benchmarks/consistency.py's false-alarm rate and its checks of the network's shallow depths."""
+    fa = data["false_alarms"]
+    lines = [
+        f"`python benchmarks/consistency.py --json benchmarks/consistency.json`: on {fa['datasets']} continuum "
+        f"datasets the check flags {100 * fa['false_alarm_rate']:.1f} % at alpha = {fa['alpha']:g} "
+        f"(T_g/dof averages {fa['mean_statistic_over_dof']:.3f}; {1e3 * fa['seconds_per_fit']:.0f} ms per fit with "
+        "its check). On the grain network (square lattice at 45°, r = 0.1, a layer 40 rows deep; σ_yy per grain "
+        "from the first row below the load), dropping the shallowest depth until the check passes:",
+        "",
+        "| shallowest depth (d) | consistent | Bonferroni p | depth that disagrees most | χ²/dof |",
+        "|---:|---|---:|---:|---:|",
+    ]
+    for r in data["network"]["checks"]:
+        lines.append(
+            f"| {r['shallowest_depth']:.3g} | {'yes' if r['consistent'] else 'no'} | {r['p_bonferroni']:.2g} | "
+            f"{r['worst_depth']} | {r['reduced_chi2']:.3g} |"
+        )
+    return "\n".join(lines)
+
+
+def render(readme: str, name: str, table: str) -> str:
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    i, j = readme.index(begin) + len(begin), readme.index(end)
     return readme[:i] + "\n" + table + "\n" + readme[j:]
 
 
@@ -69,10 +182,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if README.md is out of date")
     args = ap.parse_args(argv)
-    data = json.loads((ROOT / "benchmarks" / "first_answer.json").read_text())
+    bench = ROOT / "benchmarks"
     path = ROOT / "README.md"
     old = path.read_text()
-    new = render(old, first_answer_table(data))
+    new = render(old, "first_answer", first_answer_table(json.loads((bench / "first_answer.json").read_text())))
+    new = render(new, "performance", performance_table(json.loads((bench / "full.json").read_text())))
+    new = render(new, "joint", joint_table(json.loads((bench / "joint_calibration.json").read_text())))
+    new = render(new, "consistency", consistency_table(json.loads((bench / "consistency.json").read_text())))
     if args.check:
         return int(new != old)
     path.write_text(new)

@@ -3,7 +3,8 @@
 Run: python benchmarks/run.py [--quick | --smoke] [--json FILE]
   (full: ~10 min on 2 cores; --quick: < 3 min; --smoke: seconds, for CI: numbers meaningless)
 
-Keys (ratios > 1 mean fabricfit wins; times are medians of repeated calls after compilation):
+Keys (ratios > 1 mean fabricfit wins; times are medians of repeated calls after compilation, a ratio's
+  two sides interleaved call by call: _timing.side_by_side):
   forward_speedup_vs_numpy        jitted half-plane sigma_yy, 8 depths x 256 points, vs benchmarks/baselines.py
   forward_over_dispatch_floor     that per-call time / a jitted x + 1 on an array of the same size
   forward_batch_speedup_vs_numpy  1000 fabrics at once (vmap) vs a NumPy loop
@@ -41,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _timing import median_time  # noqa: E402
+from _timing import median_time, side_by_side  # noqa: E402
 from baselines import incompressible, numpy_sigma_yy, scipy_fit  # noqa: E402
 
 import fabricfit as ff  # noqa: E402
@@ -73,20 +74,28 @@ def forward(out, n_rep, n_batch):
     t = time.perf_counter()
     fwd(m).block_until_ready()
     out["compile_seconds_forward"] = time.perf_counter() - t
-    t_jax = median_time(lambda: fwd(m).block_until_ready(), n_rep)
-    t_np = median_time(lambda: numpy_sigma_yy(m, x, d), n_rep)
     noop = jax.jit(lambda a: a + 1.0)
     arr = jnp.zeros((8, 256))
-    t_floor = median_time(lambda: noop(arr).block_until_ready(), n_rep)
     grad = jax.jit(jax.grad(lambda a: jnp.sum(ff.sigma_yy(ff.Fabric.from_array(a), ff.HalfPlane(), x, d))))
-    t_grad = median_time(lambda: grad(m).block_until_ready(), n_rep)
+    t_jax, t_np, t_floor, t_grad = side_by_side(
+        [
+            lambda: fwd(m).block_until_ready(),
+            lambda: numpy_sigma_yy(m, x, d),
+            lambda: noop(arr).block_until_ready(),
+            lambda: grad(m).block_until_ready(),
+        ],
+        n_rep,
+    )
     rng = np.random.default_rng(0)
     batch = np.stack(
         [incompressible(kb1, kb3) for kb1, kb3 in zip(rng.uniform(-0.3, 0.3, n_batch), rng.uniform(-0.2, 0.1, n_batch))]
     )
     vfwd = jax.jit(jax.vmap(lambda a: ff.sigma_yy(ff.Fabric.from_array(a), ff.HalfPlane(), x, d)))
-    t_vb = median_time(lambda: vfwd(batch).block_until_ready(), max(3, n_rep // 50))
-    t_nb = median_time(lambda: [numpy_sigma_yy(b, x, d) for b in batch], max(1, n_rep // 100))
+    t_vb, t_nb = side_by_side(
+        [lambda: vfwd(batch).block_until_ready(), lambda: [numpy_sigma_yy(b, x, d) for b in batch]],
+        max(3, n_rep // 50),
+        warmup=2,
+    )
     out.update(
         forward_seconds=t_jax,
         numpy_forward_seconds=t_np,

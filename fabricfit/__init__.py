@@ -25,6 +25,11 @@ from .cache import enable_compilation_cache  # noqa: E402
 
 enable_compilation_cache()  # on by default ($FABRICFIT_CACHE, "off" to disable): a second session starts warm
 
+from .dispatch import sequential_cpu_scheduler, synchronous_cpu_dispatch  # noqa: E402
+
+sequential_cpu_scheduler()  # XLA:CPU's concurrent scheduler deadlocked joint layer fits (fabricfit.dispatch)
+synchronous_cpu_dispatch()  # small programs read at once: no thread hand-off ($FABRICFIT_ASYNC_DISPATCH=on keeps it)
+
 from . import fabric, inverse, io, response, scenes, validation  # noqa: E402,F401  (the stages, as namespaces)
 from .fabric import FAMILIES, Fabric, is_admissible, stiffness  # noqa: E402
 from .inverse import FitResult, IdentifiabilityWarning, LikelihoodProfile, fit, fit_many, profile  # noqa: E402

@@ -36,6 +36,7 @@ def _figure1(args) -> int:
 
 
 DEFAULT_EXAMPLE = "square45_r0.1"
+JOINT_EXAMPLE = ("square45_r0.1", "square45_r0.1_h14")  # one packing, two layer heights (fabricfit fit --joint-example)
 
 
 def _parse_fixed(items):
@@ -142,19 +143,37 @@ def _fit(args) -> int:
     if args.plot and not args.plot.lower().endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
     scene = _scene_from_args(args)
-    if args.data is None:
-        data = load_example(DEFAULT_EXAMPLE)
-        data = data if scene is None else data.replace(scene=scene)
+    if args.joint_example and args.data:
+        raise ValueError("--joint-example fits the bundled pair: give no data files with it")
+    if args.joint_example:
+        datasets = [load_example(name) for name in JOINT_EXAMPLE]
+    elif not args.data:
+        datasets = [load_example(DEFAULT_EXAMPLE)]
     else:
-        data = Profiles.from_csv(args.data, scene=scene)
-    scene = data.scene
+        seen = {}
+        for path in args.data:
+            key = os.path.realpath(path)
+            if key in seen:
+                raise ValueError(f"{path}: given twice (as {seen[key]!r}): a joint fit counts each dataset once")
+            seen[key] = path
+        datasets = [Profiles.from_csv(path, scene=scene) for path in args.data]
+        for path, d in zip(args.data, datasets):
+            if d.scene is None:
+                raise ValueError(f"{path}: no scene (no JSON sidecar): give its sidecar, or --scene and its flags")
+    if scene is not None:  # the flags describe every dataset's scene
+        datasets = [d.replace(scene=scene) for d in datasets]
+    data = datasets[0] if len(datasets) == 1 else datasets
     nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
     fixed = _fixed_from_args(args)
+    shared = tuple(args.share or ())
+    if shared and len(datasets) == 1:
+        raise ValueError("--share needs several datasets (a joint fit)")
 
     def work():
         result = fit(
-            data, args.family, fixed=fixed, nuisances=nuisances, scene=scene, solver=args.solver, n_starts=args.starts
-        )
+            data, args.family, fixed=fixed, nuisances=nuisances, shared=shared, solver=args.solver,
+            n_starts=args.starts,
+        )  # fmt: skip
         fig = None
         if args.plot:
             _headless()
@@ -164,11 +183,13 @@ def _fit(args) -> int:
         return result, fig
 
     result, fig = _interruptible(work)
-    print(f"data: {data.source} ({data.n_points} points at {len(data.depths)} depths)")
+    for d in datasets:
+        print(f"data: {d.source} ({d.n_points} points at {len(d.depths)} depths)")
     print(result.report())
-    if data.fabric is not None:
+    known = datasets[0].fabric
+    if known is not None:
         print("[[Against the moments measured from the packing's contacts]]")
-        for name, (known, fitted, err) in result.compare(data.fabric).items():
+        for name, (known, fitted, err) in result.compare(known).items():
             print(
                 f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, "
                 f"{(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)"
@@ -204,10 +225,28 @@ def build_parser() -> argparse.ArgumentParser:
     ft = sub.add_parser(
         "fit",
         help="fit fabric moments to measured sigma_yy depth profiles",
-        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar). "
+        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar); "
+        "several files are fitted jointly, one fabric for all, each file with its own scene and nuisances. "
         f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.",
     )
-    ft.add_argument("data", nargs="?", default=None, help="CSV file (default: the bundled example)")
+    ft.add_argument(
+        "data",
+        nargs="*",
+        default=None,
+        help="CSV file(s), each with its JSON sidecar; several are fitted jointly (one fabric; default: the bundled "
+        "example)",
+    )
+    ft.add_argument(
+        "--joint-example",
+        action="store_true",
+        help=f"fit the bundled pair {' + '.join(JOINT_EXAMPLE)} jointly (one packing, two layer heights)",
+    )
+    ft.add_argument(
+        "--share",
+        action="append",
+        choices=["force_scale", "offset"],
+        help="in a joint fit, one parameter for every dataset instead of one each (repeatable)",
+    )
     ft.add_argument(
         "--family", default="orthotropic", help="incompressible-orthotropic, orthotropic (default), rotated or general"
     )

@@ -49,22 +49,20 @@ def figure1(n_theta: int = 721):
     return fig
 
 
-def fit_figure(data, result, model_curve=None):
-    """Data with error bars and the fitted model per depth, residuals, and the admissible domain.
+def _scene_text(scene: dict) -> str:
+    """A short description of a scene's JSON form (a joint fit's row titles)."""
+    if scene.get("type") == "layer":
+        text = f"layer h = {scene['thickness']:.3g}, {scene['base']} base"
+    else:
+        text = "half-plane"
+    if scene.get("angle"):
+        text += f", force at {scene['angle']:.3g} rad"
+    return text
 
-    ``model_curve(x, depth)`` evaluates the fitted model (sigma_yy, shape depth x x); default
-    :meth:`FitResult.predict <fabricfit.FitResult.predict>` (the fit's own resolution). The domain
-    panel shows (kb1/kb0, 4 kb3/kb0) with its boundary 2 rho1^2 - 1 <= rho2 <= 1, the Fig. 1
-    fabrics, the fit and its 1 and 2 sigma ellipses (delta-method covariance of kb1, kb3).
-    """
-    import matplotlib.pyplot as plt
 
+def _profile_row(ax_d, ax_r, data, model_curve, reduced_chi2, title=""):
+    """One dataset's row of :func:`fit_figure`: data and model per depth, and the residuals."""
     depths = np.asarray(data.depths)
-    model_curve = result.predict if model_curve is None else model_curve
-    fig = plt.figure(figsize=(13, 4.6))
-    ax_d = fig.add_subplot(1, 3, 1)
-    ax_r = fig.add_subplot(1, 3, 2)
-    ax_k = fig.add_subplot(1, 3, 3)
     xs = np.linspace(float(np.min(data.x)), float(np.max(data.x)), 400)
     xu = np.unique(data.x)
     both = np.asarray(model_curve(np.concatenate([xs, xu]), depths))  # one evaluation: one compiled program
@@ -80,12 +78,38 @@ def fit_figure(data, result, model_curve=None):
         ax_r.plot(data.x[m], res / (err if err is not None else 1.0), "o", ms=2.5, color=col)
     ax_d.set_xlabel("x")
     ax_d.set_ylabel(r"$\sigma_{yy}$ (compression > 0)")
-    ax_d.set_title("data and fit")
+    ax_d.set_title("data and fit" + (f" — {title}" if title else ""), fontsize=9 if title else None)
     ax_d.legend(fontsize=7, frameon=False)
     ax_r.axhline(0, color="0.5", lw=0.8)
     ax_r.set_xlabel("x")
     ax_r.set_ylabel("residual / uncertainty" if data.sigma_err is not None else "residual")
-    ax_r.set_title(f"residuals, reduced $\\chi^2$ = {result.reduced_chi2:.3g}")
+    ax_r.set_title(f"residuals, reduced $\\chi^2$ = {reduced_chi2:.3g}")
+
+
+def fit_figure(data, result, model_curve=None):
+    """Data with error bars and the fitted model per depth, residuals, and the admissible domain.
+
+    ``data`` is one :class:`~fabricfit.Profiles`, or the list a joint fit used: one panel row per
+    dataset. ``model_curve(x, depth)`` (one dataset only) evaluates the fitted model (sigma_yy, shape
+    depth x x); default :meth:`FitResult.predict <fabricfit.FitResult.predict>` (the fit's own
+    resolution). The domain panel shows (kb1/kb0, 4 kb3/kb0) with its boundary 2 rho1^2 - 1 <= rho2 <= 1,
+    the Fig. 1 fabrics, the fit and its 1 and 2 sigma ellipses (delta-method covariance of kb1, kb3).
+    """
+    import matplotlib.pyplot as plt
+
+    datasets = list(data) if isinstance(data, (list, tuple)) else [data]
+    if model_curve is not None and len(datasets) > 1:
+        raise ValueError("model_curve= draws one dataset: leave it out for a joint fit")
+    rows = len(datasets)
+    fig = plt.figure(figsize=(13, 4.6 * rows if rows == 1 else 3.6 * rows + 1.0))
+    per = result.datasets if len(result.datasets) == rows else [{}] * rows
+    for i, d in enumerate(datasets):
+        curve = (lambda x, depth, i=i: result.predict(x, depth, dataset=i)) if model_curve is None else model_curve
+        chi = per[i].get("reduced_chi2", result.reduced_chi2)
+        title = "" if rows == 1 else f"{per[i].get('label', i)}: {_scene_text(per[i].get('scene') or {})}"
+        _profile_row(fig.add_subplot(rows, 3, 3 * i + 1), fig.add_subplot(rows, 3, 3 * i + 2), d, curve, chi, title)
+    ax_k = fig.add_subplot(rows, 3, 3)
+    data = datasets[0]
     r1 = np.linspace(-1, 1, 400)
     lower, upper = orthotropic_rho2_range(r1)
     ax_k.fill_between(r1, lower, upper, color="0.92", label="admissible")

@@ -44,6 +44,23 @@ DATASETS = {
         xmax=40.0,
         description="45 deg square lattice, k_perp/k_par = 0.1, ordered: a double-peaked response",
     ),
+    "square45_r0.1_h14": dict(
+        lattice="square",
+        angle_deg=45.0,
+        r=0.1,
+        disorder={},
+        realisations=1,
+        seed=20261216,
+        width=160.0,
+        thickness=14.2,
+        depths=(2.83, 5.66, 8.49, 11.3),
+        xmax=30.0,
+        description=(
+            "the packing of square45_r0.1 (45 deg square lattice, k_perp/k_par = 0.1, ordered) as a thinner layer, "
+            "20 rows on a no-slip base, profiles down to 3 d above the base: the second scene of the joint example "
+            "(fabricfit fit --joint-example)"
+        ),
+    ),
     "triangular_r0.5": dict(
         lattice="triangular",
         angle_deg=0.0,

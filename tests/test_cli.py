@@ -34,3 +34,45 @@ def test_figure1_bad_output_exits_2_and_writes_nothing(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("fabricfit figure1: error:") for line in err)
     assert os.listdir(tmp_path) == []
+
+
+def _halfplane_files(tmp_path, angles=(0.0, 0.3)):
+    import numpy as np
+
+    import fabricfit as ff
+
+    truth = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
+    x, d = np.linspace(-6, 6, 31), np.array([1.0, 2.0])
+    paths = []
+    for i, a in enumerate(angles):
+        sc = ff.HalfPlane(angle=a)
+        y = np.asarray(ff.sigma_yy(truth, sc, x, d))
+        err = 0.02 * np.abs(y) + 1e-3
+        y = y + err * np.random.default_rng(i).normal(size=y.shape)
+        p = tmp_path / f"run{i}.csv"
+        ff.Profiles.from_arrays(d, x, y, err, scene=sc, name=f"run{i}").to_csv(p)
+        paths.append(str(p))
+    return paths
+
+
+def test_several_files_are_fitted_jointly(tmp_path, capsys):
+    import json
+
+    a, b = _halfplane_files(tmp_path)
+    out = tmp_path / "r.json"
+    assert main(["fit", a, b, "--family", "incompressible-orthotropic", "--starts", "1", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert [d["label"] for d in r["datasets"]] == ["run0", "run1"] and "force_scale[run1]" in r["names"]
+    assert main(["fit", a, b, "--family", "incompressible-orthotropic", "--starts", "1", "--share", "force_scale"]) == 0
+    assert "force_scale[run0]" not in capsys.readouterr().out.split("[[Variables]]")[-1]
+
+
+def test_a_file_given_twice_or_without_scene_exits_2_and_writes_nothing(tmp_path, capsys):
+    a, b = _halfplane_files(tmp_path)
+    out = tmp_path / "r.json"
+    assert main(["fit", a, a, "--out", str(out)]) == 2
+    assert "given twice" in capsys.readouterr().err and not out.exists()
+    os.remove(b[:-4] + ".json")
+    assert main(["fit", a, b, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "run1.csv" in err and not out.exists()

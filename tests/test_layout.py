@@ -16,6 +16,7 @@ PACKAGE = ROOT / "fabricfit"
 #: stage of each top-level part of the package: a module may import its own part and lower stages only
 STAGES = {
     "cache": 0,
+    "dispatch": 0,
     "guards": 0,
     "fabric": 1,
     "scenes": 2,

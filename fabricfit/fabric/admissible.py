@@ -53,10 +53,35 @@ def admissibility_margin(fabric: Fabric):
     return jnp.minimum(0.5 * lam, q) / scale
 
 
+def _psd_3x3(d, a10, a20, a21):
+    """Whether the Hermitian 3x3 matrix with real diagonal d (all three equal) and lower entries
+    a10, a20, a21 (complex) is positive semidefinite: the pivots of its LDL^H factorisation, in
+    closed form. Such pivots are backward stable (each exact for a matrix within a few eps of the
+    given one), unlike a determinant by cofactors, which cancels to eps |A|^3 at the rank-deficient
+    corners of the admissible set."""
+    s1 = jnp.where(d > 0, d, 1.0)
+    d2 = d - jnp.abs(a10) ** 2 / s1
+    b21 = a21 - a20 * jnp.conj(a10) / s1
+    s2 = jnp.where(d2 > 0, d2, 1.0)
+    d3 = d - jnp.abs(a20) ** 2 / s1 - jnp.where(d2 > 0, jnp.abs(b21) ** 2 / s2, 0.0)
+    d2_ok = (d2 > 0) | ((d2 == 0) & (b21 == 0))
+    return (d >= 0) & d2_ok & (d3 >= 0)
+
+
 def is_admissible(fabric: Fabric, tol: float = 1e-9):
-    """True where some non-negative contact density has these moments (margin >= -tol)."""
-    m = admissibility_margin(fabric)
-    return jnp.isfinite(m) & (m >= -tol)
+    """True where some non-negative contact density has these moments (margin >= -tol).
+
+    Equivalent to :func:`admissibility_margin` >= -tol without its eigensolver: T + 2 tol scale I
+    is positive semidefinite (LDL pivots of the Hermitian Toeplitz matrix, :func:`_psd_3x3`) and
+    k0 + tol scale >= |k1 + i k2|."""
+    f = fabric
+    scale = jnp.abs(f.k0) + jnp.abs(f.kb0)
+    scale = jnp.where(scale > 0, scale, 1.0)
+    eps = tol * scale
+    c0, c1, c2 = jnp.broadcast_arrays(2 * f.kb0 + 2 * eps, 2 * (f.kb1 + 1j * f.kb2), 8 * (f.kb3 + 1j * f.kb4))
+    q_ok = f.k0 + eps >= jnp.hypot(f.k1, f.k2)
+    finite = jnp.isfinite(f.k0 + f.k1 + f.k2 + f.kb0 + f.kb1 + f.kb2 + f.kb3 + f.kb4)
+    return finite & _psd_3x3(c0, c1, c2, c1) & q_ok
 
 
 def stability_margin(fabric: Fabric):
@@ -71,9 +96,25 @@ STABILITY_TOL = 1e-12
 
 
 def is_stable(fabric: Fabric, tol: float = STABILITY_TOL):
-    """True where M is positive definite beyond rounding: lambda_min(M)/tr(M) > tol."""
-    m = stability_margin(fabric)
-    return jnp.isfinite(m) & (m > tol)
+    """True where M is positive definite beyond rounding: lambda_min(M)/tr(M) > tol, i.e.
+    M - tol tr(M) I positive definite (its LDL pivots > 0, :func:`_psd_3x3`; no eigensolver)."""
+    m = stiffness(fabric, check=False)  # a predicate: any moments
+    tr = jnp.trace(m, axis1=-2, axis2=-1)
+    d = tol * tr
+    pivots = _ldl_pivots_real(m - d[..., None, None] * jnp.eye(3, dtype=m.dtype))
+    return jnp.isfinite(tr) & (tr > 0) & pivots
+
+
+def _ldl_pivots_real(a):
+    """All three LDL^T pivots of a (batch of) real symmetric 3x3 matrices positive (definite)."""
+    d1 = a[..., 0, 0]
+    s1 = jnp.where(d1 > 0, d1, 1.0)
+    l10, l20 = a[..., 1, 0] / s1, a[..., 2, 0] / s1
+    d2 = a[..., 1, 1] - l10 * a[..., 1, 0]
+    b21 = a[..., 2, 1] - l20 * a[..., 1, 0]
+    s2 = jnp.where(d2 > 0, d2, 1.0)
+    d3 = a[..., 2, 2] - l20 * a[..., 2, 0] - b21 * b21 / s2
+    return (d1 > 0) & (d2 > 0) & (d3 > 0)
 
 
 # ------------------------------------------------------------------- the bijection
@@ -154,6 +195,12 @@ def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> No
         )
 
 
+def rounding_tol(dtype, tol: float = 1e-9) -> float:
+    """The admissibility tolerance a fabric of this precision can resolve: max(tol, 64 eps)
+    (1e-9 in float64, ~8e-6 in float32, where moments on the boundary round to either side)."""
+    return max(tol, 64 * float(np.finfo(dtype).eps))
+
+
 def check_moments(fabric: Fabric, where: str = "fabric") -> None:
     """One-line ValueError for a concrete fabric with NaN or inadmissible moments (stability is not
     required: a columnar packing is a fabric, without an elastic response)."""
@@ -161,7 +208,7 @@ def check_moments(fabric: Fabric, where: str = "fabric") -> None:
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
     margin = np.asarray(_margins(fabric)[0])
-    tol = max(1e-9, 64 * float(np.finfo(np.asarray(fabric.kb0).dtype).eps))  # float32 rounding: ~1e-7
+    tol = rounding_tol(np.asarray(fabric.kb0).dtype)
     if np.any(~(margin >= -tol)):
         raise ValueError(
             f"{where}: inadmissible moments (admissibility margin {float(np.min(margin)):.3g}: no non-negative "

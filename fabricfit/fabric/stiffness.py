@@ -41,8 +41,17 @@ def stiffness(fabric: Fabric, check: bool = True):
 
 
 def compliance(fabric: Fabric):
-    """S = M^-1, mapping stress [sxx, syy, sxy] to strain [exx, eyy, 2 exy]."""
-    return jnp.linalg.inv(stiffness(fabric))
+    """S = M^-1, mapping stress [sxx, syy, sxy] to strain [exx, eyy, 2 exy]: the symmetric 3x3
+    inverse by cofactors, S = adj(M)/det(M) (closed form; as accurate as LU for a 3x3, and no
+    LAPACK call in every compiled model)."""
+    m = stiffness(fabric)
+    a, b, c = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
+    d, e, f = m[..., 0, 1], m[..., 1, 2], m[..., 0, 2]
+    c00, c11, c22 = b * c - e * e, a * c - f * f, a * b - d * d
+    c01, c12, c02 = f * e - d * c, d * f - a * e, d * e - b * f
+    det = a * c00 + d * c01 + f * c02
+    rows = [jnp.stack([c00, c01, c02], -1), jnp.stack([c01, c11, c12], -1), jnp.stack([c02, c12, c22], -1)]
+    return jnp.stack(rows, -2) / det[..., None, None]
 
 
 def fabric_tensors(fabric: Fabric):

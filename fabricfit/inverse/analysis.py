@@ -13,6 +13,7 @@ import jax
 import numpy as np
 
 from ..fabric import FIELDS, admissibility_margin, stiffness
+from .joint import parts_of
 
 UNDETERMINED_TOL = 1e-8  # relative singular value below which a direction is not determined at all
 
@@ -35,16 +36,17 @@ def fabric_derivatives(model, p):
     )
 
 
-def undetermined(names, rel, vt, norms, identify_tol, scene):
+def undetermined(names, rel, vt, norms, identify_tol, scenes):
     """The directions of parameter space whose relative singular value is below ``identify_tol``, in words,
     with what would determine them (notebook 03: a half-plane's sigma_yy depends on M only through the
     directional compliance, whatever the force angle; a no-slip base separates kb3 from r, a frictionless
     one does not)."""
-    if scene.has_base and scene.base == "no-slip":
+    scenes = scenes if isinstance(scenes, (list, tuple)) else (scenes,)
+    if any(sc.has_base and sc.base == "no-slip" for sc in scenes):
         advice = (
             "fix one of these parameters, or add depths nearer the base (where the base's reflection separates them)"
         )
-    elif scene.has_base:
+    elif any(sc.has_base for sc in scenes):
         advice = (
             "fix one of these parameters, or add data over a no-slip base (a frictionless base does not separate them)"
         )
@@ -104,6 +106,7 @@ def analyse(model, d, has_err, P, identify_tol):
                 out_err[b, np.abs(D @ comb) > 1e-6] = np.inf
     margin = np.asarray(d["margin"], dtype=float)
     names = model.names
+    scenes = tuple(m.scene for m in parts_of(model))
     columns = {nm: P[:, i] for i, nm in enumerate(names)}
     lo_hi = [model.family.admissible_range(nm, columns, _fixed_values(model))[:2] for nm in names]
     lo = np.stack([np.broadcast_to(np.asarray(a, dtype=float), (B,)) for a, _ in lo_hi], axis=1)
@@ -178,7 +181,7 @@ def analyse(model, d, has_err, P, identify_tol):
                 dof=int(dof),
                 reduced_chi2=red_l[b],
                 singular_values=rel_l[b],
-                undetermined=undetermined(names, rel[b], vt[b], norms[b], identify_tol, model.scene) if poor[b] else [],
+                undetermined=undetermined(names, rel[b], vt[b], norms[b], identify_tol, scenes) if poor[b] else [],
                 at_boundary=margin_l[b] < 1e-6,
                 admissibility_margin=margin_l[b],
                 intervals={nm: [ivlo_l[b][i], ivhi_l[b][i]] for i, nm in enumerate(names)},

@@ -18,6 +18,7 @@ def fit(
     *,
     fixed: dict | None = None,
     nuisances=("force_scale",),
+    shared=(),
     scene=None,
     solver: str | Solver = "lm",
     n_starts: int = 4,
@@ -27,8 +28,14 @@ def fit(
     learning_rate: float = 0.05,
     model_rtol: float = 1e-8,
     identify_tol: float = 1e-2,
+    consistency: bool | None = None,
 ) -> FitResult:
-    """Fit ``family`` (+ nuisances) to the sigma_yy profiles of ``data`` (a :class:`fabricfit.Profiles`).
+    """Fit ``family`` (+ nuisances) to the sigma_yy profiles of ``data`` (a :class:`fabricfit.Profiles`),
+    or jointly to a list of them: one fabric shared by every dataset, each with its own scene and, by
+    default, its own nuisances (``force_scale[name]``, ``offset[name]``, ``baseline[name, d]``);
+    ``shared=("force_scale",)`` (or ``"offset"``) makes one parameter serve them all. ``scene``
+    overrides the datasets' scenes (one Scene for all, or one per dataset). The result's ``datasets``
+    lists each dataset's scene and its own chi^2 (:mod:`fabricfit.inverse.joint`).
 
     Runs ``n_starts`` deterministic starts (the neutral fabric first) with ``solver``, a
     :mod:`fabricfit.inverse.solvers` object (:class:`~fabricfit.inverse.LevenbergMarquardt`,
@@ -38,12 +45,16 @@ def fit(
     the best, and reports whether the starts agreed. ``fixed`` holds family parameters at given
     values (the rest are free). See :mod:`fabricfit.inverse.analysis` for the uncertainty and identifiability
     analysis; a direction the data do not determine raises an :class:`IdentifiabilityWarning`.
+    ``consistency`` runs the leave-one-out check over the depths (or the datasets of a joint fit;
+    :mod:`fabricfit.inverse.consistency`): None (default) on half-plane fits, where it costs
+    milliseconds, off for layers unless True; its verdict is ``result.consistency`` and a warning.
     """
     (res,) = fit_datasets(
         [data],
         family,
         fixed=fixed,
         nuisances=nuisances,
+        shared=shared,
         scene=scene,
         solver=solver,
         n_starts=n_starts,
@@ -55,6 +66,7 @@ def fit(
         identify_tol=identify_tol,
         batch_size=1,
         progress=False,
+        consistency=consistency,
     )
     for u in res.undetermined:
         warnings.warn(u, IdentifiabilityWarning, stacklevel=2)
@@ -87,6 +99,7 @@ def fit_many(
     unknown = sorted(set(options) - set(defaults))
     if unknown:
         raise TypeError(f"fit_many() got unexpected keyword arguments: {', '.join(unknown)}")
+    options = {"consistency": False, **options}  # per fit G refits: ask for them in an ensemble
     out = fit_datasets(
         datasets, family, **{**defaults, **options, "n_starts": n_starts}, batch_size=batch_size, progress=progress
     )

@@ -11,7 +11,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import os
 import time
 import types
 
@@ -21,7 +20,10 @@ import numpy as np
 
 from ..fabric import Fabric, family
 from ..response import spectral_resolution
+from . import joint
 from .analysis import analyse, fabric_derivatives
+from .consistency import leave_one_out, verdict, wants_consistency
+from .joint import as_groups, check_group, check_same_shape, dataset_chi2, dataset_info, grids_of, parts_of
 from .model import build_model, start_vectors
 from .result import FitResult, versions
 from .solvers import as_solver, check_solver
@@ -40,7 +42,8 @@ def solve_batch(model, z0, grid, target, weights, solver, n_starts=0):
     are compared by (the fabric's moments and the nuisances: parameters may differ by a symmetry of the
     same fabric, e.g. phi + pi/2 with -kb1 in the rotated family) and what the analysis needs
     (:func:`~fabricfit.inverse.analysis.fabric_derivatives`). Returns a dict of arrays with leading
-    axes (batch, starts): z, p, converged, steps, chi2, J (dr/dp), signature, moments, G, M, GM, margin.
+    axes (batch, starts): z, p, converged, steps, chi2, J (dr/dp), r (the weighted residuals), signature,
+    moments, G, M, GM, margin.
     """
     nf = len(model.free)
 
@@ -48,7 +51,7 @@ def solve_batch(model, z0, grid, target, weights, solver, n_starts=0):
         p = model.physical(sol.z)
         d = fabric_derivatives(model, p)
         return dict(
-            z=sol.z, p=p, converged=sol.converged, steps=sol.steps, chi2=sol.chi2, J=sol.jacobian,
+            z=sol.z, p=p, converged=sol.converged, steps=sol.steps, chi2=sol.chi2, J=sol.jacobian, r=sol.residuals,
             signature=jnp.concatenate([d["moments"], p[nf:]]), **d,
         )  # fmt: skip
 
@@ -118,21 +121,6 @@ def solve_in_passes(model, z, grid, targets, weights, solver, n_starts=0):
     return out
 
 
-def check_dataset(data, i: int = 0) -> None:
-    """One-line errors for what a fit cannot use: not a dataset (TypeError), or data without signal."""
-    if not all(hasattr(data, k) for k in ("grid", "sigma_yy", "depth", "x", "scene")):
-        hint = " (read a file with fabricfit.Profiles.from_csv(path))" if isinstance(data, (str, os.PathLike)) else ""
-        raise TypeError(f"dataset {i} must be a fabricfit.Profiles{hint}, got {type(data).__name__}")
-    if not np.any(np.asarray(data.sigma_yy) != 0):
-        raise ValueError(f"dataset {i} ({data.name or data.source}): every sigma_yy is 0: the data carry no signal")
-
-
-def data_arrays(data):
-    target = np.asarray(data.sigma_yy, dtype=float)
-    weights = 1.0 / np.asarray(data.sigma_err, dtype=float) if data.sigma_err is not None else np.ones_like(target)
-    return target, weights
-
-
 def shard_batch(*arrays):
     """Split the leading (dataset) axis of each array across every JAX device (a 1-D mesh "batch"), so the
     jitted batch solver runs data-parallel on several CPUs, GPUs or hosts; unchanged on one device.
@@ -163,9 +151,12 @@ def to_host(a) -> np.ndarray:
     return np.array(a)
 
 
-def fit_batch(model, grid, targets, weights, has_err, solver, model_rtol, identify_tol, n_starts, t_setup):
+def fit_batch(
+    model, grid, targets, weights, has_err, solver, model_rtol, identify_tol, n_starts, t_setup, consistency=False
+):
     """Solve and analyse a batch of datasets that share ``model`` and ``grid``: (model, FitResults); the
-    returned model carries the resolution a layer's optima needed (later batches start from it)."""
+    returned model carries the resolution a layer's optima needed (later batches start from it). With
+    ``consistency`` every fit is followed by its leave-one-out refits (:mod:`~fabricfit.inverse.consistency`)."""
     B = targets.shape[0]
     t1 = time.perf_counter()
     targets, weights = shard_batch(targets, weights)
@@ -177,28 +168,35 @@ def fit_batch(model, grid, targets, weights, has_err, solver, model_rtol, identi
 
     out, best = solved(None)
     rows = np.arange(B)
-    if model.scene.has_base:  # an optimum may need a finer resolution than the start did
-        need, tail = model.n_k, model.tail
-        x_np, d_np = np.asarray(grid[1]), np.asarray(grid[0])
+    parts, finer = list(parts_of(model)), False
+    for i, (part, g) in enumerate(zip(parts, grids_of(model, grid))):
+        if not part.scene.has_base:
+            continue
+        # an optimum may need a finer resolution than the start did
+        need, tail = part.n_k, part.tail
+        x_np, d_np = np.asarray(g[1]), np.asarray(g[0])
         for moments in out["moments"][rows, best]:
-            n_b, t_b = spectral_resolution(Fabric.from_array(moments), model.scene, x_np, d_np, model_rtol)
+            n_b, t_b = spectral_resolution(Fabric.from_array(moments), part.scene, x_np, d_np, model_rtol)
             if n_b > need:
                 need, tail = n_b, t_b
-        if need > model.n_k:
-            model = dataclasses.replace(model, n_k=need, tail=tail)
-            out, best = solved(jax.device_put(out["z"]))
+        if need > part.n_k:
+            parts[i], finer = dataclasses.replace(part, n_k=need, tail=tail), True
+    if finer:
+        model = joint.with_parts(model, parts)
+        out, best = solved(jax.device_put(out["z"]))
     t2 = time.perf_counter()
     at_best = {k: v[rows, best] for k, v in out.items()}
     p_best = at_best["p"]
     results = analyse(model, at_best, has_err, p_best, identify_tol)
     t3 = time.perf_counter()
     # everything shared by the batch, brought to the host once
+    parts = parts_of(model)
     shared = dict(
         family=model.family.name,
         names=list(model.names),
         solver=solver.name,
         starts=int(n_starts),
-        scene=model.scene.to_dict(),
+        scene=parts[0].scene.to_dict(),
         versions=dict(versions()),
         seconds={
             "setup": t_setup,
@@ -206,14 +204,25 @@ def fit_batch(model, grid, targets, weights, has_err, solver, model_rtol, identi
             "analysis": (t3 - t2) / B,
             "total": t_setup + (t3 - t1) / B,
         },
-        depths=[float(v) for v in np.asarray(grid[0])],
-        resolution={"n_k": int(model.n_k), "tail": float(model.tail)},
+        depths=[float(v) for v in np.asarray(grids_of(model, grid)[0][0])],
+        resolution={"n_k": int(parts[0].n_k), "tail": float(parts[0].tail)},
     )
+    per_dataset = dataset_chi2(model, grid, at_best["r"], len(p_best[0]))
     sig, chis = out["signature"], out["chi2"]
     sig_best = sig[rows, best]
     close = np.abs(sig - sig_best[:, None, :]) <= 1e-4 * (1 + np.abs(sig_best[:, None, :]))
     agree = np.all(np.isfinite(chis), axis=1) & np.all(close, axis=(1, 2))
     converged, steps = at_best["converged"], at_best["steps"]
+    checks = [{}] * B
+    if consistency:
+        t_host, w_host = to_host(targets), to_host(weights)
+        checks = [
+            leave_one_out(model, grid, t_host[b], w_host[b], at_best["z"][b], p_best[b], at_best["J"][b],
+                          at_best["chi2"][b], has_err, solver, solve_in_passes)
+            for b in range(B)
+        ]  # fmt: skip
+        for c in checks:
+            c["seconds"] = (time.perf_counter() - t3) / B
     fits = []
     for b, result in enumerate(results):
         res = FitResult(
@@ -221,9 +230,13 @@ def fit_batch(model, grid, targets, weights, has_err, solver, model_rtol, identi
             converged=bool(converged[b]),
             steps=int(steps[b]),
             starts_agree=bool(agree[b]),
+            datasets=[{**info, **chi[b]} for info, chi in zip(dataset_info(model, grid), per_dataset)],
+            consistency=checks[b],
             **copy_shared(shared),
             **result,
         )
+        if verdict(checks[b]):
+            res.warnings.append(verdict(checks[b]))
         if not agree[b]:
             res.warnings.append(
                 "the starts did not agree: the best of them is reported; the problem may have several minima"
@@ -243,6 +256,7 @@ def fit_datasets(
     *,
     fixed,
     nuisances,
+    shared=(),
     scene,
     solver,
     n_starts,
@@ -254,8 +268,10 @@ def fit_datasets(
     identify_tol,
     batch_size,
     progress,
+    consistency=False,
 ):
-    """Fit every dataset (one shape, one scene) in batches of ``batch_size``: a list of FitResults."""
+    """Fit every dataset (one shape, one scene) — or every group of datasets jointly (one fabric; each
+    position of the groups one shape and one scene) — in batches of ``batch_size``: a list of FitResults."""
     datasets = list(datasets)
     if not datasets:
         raise ValueError("fit_many needs at least one dataset")
@@ -265,37 +281,30 @@ def fit_datasets(
     solver = as_solver(solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
     check_solver(solver, fam, n_starts)
     t0 = time.perf_counter()
-    for i, d in enumerate(datasets):
-        check_dataset(d, i)
-    first = datasets[0]
-    scene = scene if scene is not None else first.scene
-    for i, d in enumerate(datasets[1:], 1):
-        same = d.n_points == first.n_points and np.array_equal(d.depth, first.depth) and np.array_equal(d.x, first.x)
-        if not same:
-            raise ValueError(
-                f"dataset {i} ({d.name or d.source}) has other depths or positions than dataset 0: fit_many needs one "
-                "shape"
-            )
-        if (d.sigma_err is None) != (first.sigma_err is None):
-            raise ValueError(
-                f"dataset {i} ({d.name or d.source}) differs from dataset 0 in whether it carries sigma_err"
-            )
-        if scene is first.scene and d.scene.to_dict() != first.scene.to_dict():
-            raise ValueError(
-                f"dataset {i} ({d.name or d.source}) has another scene than dataset 0: give scene= to fit them with one"
-            )
-    model = build_model(first, fam, fixed=fixed, nuisances=nuisances, scene=scene, rtol=model_rtol)
-    if len(model.names) >= first.n_points:
-        raise ValueError(f"{first.n_points} data points cannot determine {len(model.names)} free parameters")
-    grid = tuple(jax.device_put(np.asarray(g)) for g in first.grid())  # device_put: no compilation
-    targets, weights = map(np.stack, zip(*(data_arrays(d) for d in datasets)))
-    has_err = first.sigma_err is not None
-    scales = data_scales(targets, model, first.depths)
+    groups = as_groups(datasets)
+    for i, group in enumerate(groups):
+        check_group(group, i, len(groups[0]))
+    scenes = joint.group_scenes(groups[0], scene)
+    for i, group in enumerate(groups[1:], 1):
+        check_same_shape(group, groups[0], i, scene is None)
+    first = groups[0]
+    parts = [
+        build_model(d, fam, fixed=fixed, nuisances=nuisances, scene=sc, rtol=model_rtol) for d, sc in zip(first, scenes)
+    ]
+    model = parts[0] if len(parts) == 1 else joint.joint_model(parts, joint.group_labels(first), shared)
+    n_points = sum(d.n_points for d in first)
+    if len(model.names) >= n_points:
+        raise ValueError(f"{n_points} data points cannot determine {len(model.names)} free parameters")
+    grids = tuple(tuple(jax.device_put(np.asarray(g)) for g in d.grid()) for d in first)  # device_put: no compile
+    grid = grids[0] if len(parts) == 1 else grids
+    targets, weights = (np.stack(a) for a in zip(*(joint.group_arrays(g) for g in groups)))
+    has_err = first[0].sigma_err is not None
+    scales = data_scales(targets, parts[0], first[0].depths)
     targets = targets / scales[:, None]
     if has_err:  # residuals (model - data)/err are unchanged; without errors they shrink by 1/c
         weights = weights * scales[:, None]
     t_setup = time.perf_counter() - t0
-    n = len(datasets)
+    n = len(groups)
     n_dev = jax.device_count()
     bs = min(batch_size, n)
     if jax.default_backend() == "cpu":  # XLA:CPU stalls on larger vmapped LM batches (README: Performance)
@@ -331,6 +340,7 @@ def fit_datasets(
                 identify_tol,
                 n_starts,
                 t_setup / n,
+                consistency=wants_consistency(consistency, model),
             )
             out += res[: stop - start]
             bar.update(stop - start)
@@ -363,7 +373,7 @@ def data_scales(targets, model, depths) -> np.ndarray:
 def unscale(r: FitResult, c: float, has_err: bool) -> None:
     """Bring a fit of data divided by ``c`` back to the data's units: the force scale and baselines
     (values, errors, intervals, covariance rows and columns) times c, chi^2 times c^2 without errors."""
-    idx = [i for i, n in enumerate(r.names) if n == "force_scale" or n.startswith("baseline[")]
+    idx = [i for i, n in enumerate(r.names) if n.split("[")[0] in ("force_scale", "baseline")]
     for i in idx:
         n = r.names[i]
         r.values[n] *= c

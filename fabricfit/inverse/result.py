@@ -50,28 +50,35 @@ class FitResult:
     warnings: list = dataclasses.field(default_factory=list)
     depths: list = dataclasses.field(default_factory=list)
     resolution: dict = dataclasses.field(default_factory=dict)
+    datasets: list = dataclasses.field(default_factory=list)  # per dataset: label, scene, depths, chi2, ...
+    consistency: dict = dataclasses.field(default_factory=dict)  # leave-one-out check (inverse.consistency)
 
     @property
     def fabric(self) -> Fabric:
         return Fabric(**{k: jnp.asarray(v) for k, v in self.moments.items()})
 
-    def predict(self, x, depths=None):
-        """The fitted model sigma_yy, shape (len(depths), len(x)), at the resolution the fit used:
-        s sigma_yy(fabric, scene, x - x0, depth) + b_depth. ``depths`` defaults to the fitted
-        depths; with per-depth baselines only those depths have a baseline, so no others are allowed."""
-        du = np.asarray(self.depths if depths is None else depths, dtype=float).reshape(-1)
+    def predict(self, x, depths=None, dataset: int = 0):
+        """The fitted model sigma_yy of one dataset (a joint fit's ``dataset``-th), shape
+        (len(depths), len(x)), at the resolution the fit used: s sigma_yy(fabric, scene, x - x0, depth)
+        + b_depth. ``depths`` defaults to that dataset's fitted depths; with per-depth baselines only
+        those depths have a baseline, so no others are allowed."""
+        info = self.datasets[dataset] if self.datasets else {}
+        fitted = np.asarray(info.get("depths", self.depths), dtype=float)
+        own = info.get("parameters") or {n: n for n in self.names}  # own name -> this result's name
+        value = lambda n, default: self.values[own[n]] if n in own else default  # noqa: E731
+        du = np.asarray(fitted if depths is None else depths, dtype=float).reshape(-1)
         base = np.zeros(du.size)
-        if any(n.startswith("baseline[") for n in self.names):
-            fitted = np.asarray(self.depths, dtype=float)
+        if any(n.startswith("baseline[") for n in own):
             idx = [int(np.argmin(np.abs(fitted - d))) for d in du]
             if not np.allclose(fitted[idx], du, rtol=1e-12, atol=0):
                 raise ValueError("this fit has per-depth baselines: predict only at its fitted depths")
-            base = np.array([self.values[f"baseline[{i}]"] for i in idx])
-        scene = scene_from_dict(self.scene)
-        opts = dict(n_k=int(self.resolution["n_k"]), tail=float(self.resolution["tail"]))
-        x0 = self.values.get("offset", 0.0)
+            base = np.array([value(f"baseline[{i}]", 0.0) for i in idx])
+        scene = scene_from_dict(info.get("scene", self.scene))
+        res = info.get("resolution", self.resolution)
+        opts = dict(n_k=int(res["n_k"]), tail=float(res["tail"]))
+        x0 = value("offset", 0.0)
         s = np.asarray(stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts).yy)
-        return self.values.get("force_scale", 1.0) * s + base[:, None]
+        return value("force_scale", 1.0) * s + base[:, None]
 
     def compare(self, fabric: Fabric) -> dict:
         """The fit against a known fabric (e.g. the moments measured from a packing's contacts):
@@ -97,6 +104,11 @@ class FitResult:
             f"    chi-square         = {self.chi2:.6g}",
             f"    degrees of freedom = {self.dof}",
             f"    reduced chi-square = {self.reduced_chi2:.6g}",
+            *(
+                f"      dataset {d['label']:10s} chi-square {d['chi2']:.6g} over {d['n_points']} points, "
+                f"reduced {d['reduced_chi2']:.4g}  ({d['scene'].get('type')})"
+                for d in (self.datasets if len(self.datasets) > 1 else [])
+            ),
             f"    admissibility margin = {self.admissibility_margin:.3g}"
             + ("  (AT THE BOUNDARY: errors are one-sided)" if self.at_boundary else ""),
             "[[Variables]]",
@@ -123,6 +135,14 @@ class FitResult:
             for j in range(i + 1, len(self.names)):
                 if abs(c[i, j]) > 0.1:
                     lines.append(f"    C({self.names[i]}, {self.names[j]}) = {c[i, j]: .4f}")
+        c = self.consistency
+        if c:
+            lines.append(
+                f"[[Consistency]] (leave one {c['groups']} out; T ~ chi^2(dof) under the model; Bonferroni p = "
+                f"{c['p_bonferroni']:.3g}: {'consistent' if c['consistent'] else 'INCONSISTENT'} at {c['alpha']:g})"
+            )
+            for lab, T, k, pv in zip(c["labels"], c["statistic"], c["dof"], c["p_values"]):
+                lines.append(f"    {c['groups']} {lab:>10s}: T = {T:8.3g}  dof {k}  p = {pv:.3g}")
         if self.undetermined:
             lines.append("[[Not determined by these data]]")
             lines += [f"    {u}" for u in self.undetermined]

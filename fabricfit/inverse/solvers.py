@@ -32,19 +32,21 @@ MAX_STEP = 0.5  # the longest LM step in a family coordinate (radians, logits): 
 
 class Solution(NamedTuple):
     """What a solver's run returns per start: the optimum z (unconstrained), whether it converged, the
-    iterations, chi^2 there and the residuals' Jacobian J = dr/dp in the physical parameters there."""
+    iterations, chi^2 there, the weighted residuals r and their Jacobian J = dr/dp in the physical
+    parameters there."""
 
     z: jax.Array
     converged: jax.Array
     steps: jax.Array
     chi2: jax.Array
     jacobian: jax.Array
+    residuals: jax.Array
 
 
 def finish(model, z, converged, steps, grid, target, weights) -> Solution:
     """The :class:`Solution` of a solver that does not carry (r, J): one evaluation at its optimum."""
     r, Jp, _ = residual_and_jacobian(model, z, grid, target, weights)
-    return Solution(z, converged, steps, jnp.sum(r * r), Jp)
+    return Solution(z, converged, steps, jnp.sum(r * r), Jp, r)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +75,10 @@ class LevenbergMarquardt(Solver):
     identity in z, whose family coordinates are dimensionless: it leaves a direction the data cannot see
     where it is (Marquardt's diag(J^T J) scaling lets such a direction drift into a saturated bijection;
     measured, with the cap, in the README's Performance section).
-    Converged when an accepted step changes every z_i and chi^2 by less than ``atol + rtol`` times their
-    size (the Cauchy test optimistix uses), when the gradient vanishes, or when the next step is that small;
+    Converged when an accepted step changes every z_i (or every physical p_i: on the admissible
+    boundary z runs off along a saturated bijection while p has stopped) and chi^2 by less than
+    ``atol + rtol`` times their size (the Cauchy test optimistix uses), when the gradient vanishes, or
+    when the next step is that small;
     a trial tied with the current chi^2 to rounding is accepted (near the optimum chi^2 cannot rank them).
     The Jacobian of the accepted point comes back with the optimum, so the analysis evaluates nothing.
     ``steps`` counts model evaluations, the start's included (a restarted pass re-evaluates its start).
@@ -100,8 +104,9 @@ class LevenbergMarquardt(Solver):
         def small(dz, z):  # every coordinate's change within atol + rtol |z_i| (optimistix's Cauchy test)
             return jnp.all(jnp.abs(dz) <= self.atol + self.rtol * jnp.abs(z))
 
-        def update(c, rt, Jpt, Jzt):
-            """One pair's LM bookkeeping after the evaluation (rt, Jpt, Jzt) at its trial point z + dz."""
+        def update(c, pt, rt, Jpt, Jzt):
+            """One pair's LM bookkeeping after the evaluation (rt, Jpt, Jzt) at its trial point z + dz, whose
+            physical vector is pt."""
             zt, chit = c["z"] + c["dz"], jnp.sum(rt * rt)
             first = ~jnp.isfinite(c["chi"])
             jd = c["Jz"] @ c["dz"]
@@ -111,7 +116,10 @@ class LevenbergMarquardt(Solver):
             # rank such points, and rejecting them would inflate mu on noise and stop short of it
             tie = jnp.abs(chit - c["chi"]) <= 16 * jnp.finfo(dtype).eps * c["chi"]
             accept = jnp.isfinite(chit) & jnp.all(jnp.isfinite(Jzt)) & (first | (chit < c["chi"]) | tie)
-            new, chi_before = dict(z=zt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit), c["chi"]
+            # the Cauchy test in z, or in the physical p: on the admissible boundary z runs off to infinity
+            # along a saturated bijection while p (what the user reads) has stopped moving
+            step_small = small(c["dz"], c["z"]) | small(pt - c["p"], c["p"])
+            new, chi_before = dict(z=zt, p=pt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit), c["chi"]
             c = {**c, **{k: jnp.where(accept, v, c[k]) for k, v in new.items()}}
             shrink = jnp.where(rho > 0, jnp.maximum(1 / 3, 1 - (2 * rho - 1) ** 3), 1.0)  # a tie keeps mu
             mu = jnp.where(accept, c["mu"] * shrink, c["mu"] * c["nu"])
@@ -122,7 +130,7 @@ class LevenbergMarquardt(Solver):
             dz = step(c["r"], c["Jz"], mu)
             g = c["Jz"].T @ c["r"]
             tiny_change = jnp.abs(chi_before - chit) <= self.atol + self.rtol * c["chi"]
-            cauchy = accept & ~first & small(c["dz"], c["z"]) & tiny_change
+            cauchy = accept & ~first & step_small & tiny_change
             # a tiny next step counts only after an accepted trial: after rejections it is mu that made it tiny
             ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | (accept & small(dz, c["z"])))
             failed = first & ~accept  # the start itself has no finite residuals
@@ -132,7 +140,7 @@ class LevenbergMarquardt(Solver):
         # (vmap's while-loop rule re-batches the body, model included, until its carry is consistent)
         evaluate = jax.vmap(residual_and_jacobian, in_axes=(None, 0, None, 0, 0))
         c0 = dict(
-            z=z0.astype(dtype), r=jnp.zeros((P, m), dtype), Jp=jnp.zeros((P, m, n), dtype),
+            z=z0.astype(dtype), p=jnp.zeros((P, n), dtype), r=jnp.zeros((P, m), dtype), Jp=jnp.zeros((P, m, n), dtype),
             Jz=jnp.zeros((P, m, n), dtype), chi=jnp.full(P, jnp.inf, dtype), mu=jnp.ones(P, dtype),
             nu=jnp.full(P, 2.0, dtype), dz=jnp.zeros((P, n), dtype), i=jnp.zeros(P, jnp.int32),
             done=jnp.zeros(P, bool), ok=jnp.zeros(P, bool),
@@ -140,12 +148,13 @@ class LevenbergMarquardt(Solver):
         running = lambda c: ~c["done"] & (c["i"] < self.max_steps)  # noqa: E731
 
         def body(c):
-            new = jax.vmap(update)(c, *evaluate(model, c["z"] + c["dz"], grid, target, weights))  # one model call
+            zt = c["z"] + c["dz"]
+            new = jax.vmap(update)(c, jax.vmap(model.physical)(zt), *evaluate(model, zt, grid, target, weights))
             on = running(c)
             return {k: jnp.where(on.reshape((P,) + (1,) * (v.ndim - 1)), new[k], v) for k, v in c.items()}
 
         c = jax.lax.while_loop(lambda c: jnp.any(running(c)), body, c0)
-        return Solution(c["z"], c["ok"], c["i"], c["chi"], c["Jp"])
+        return Solution(c["z"], c["ok"], c["i"], c["chi"], c["Jp"], c["r"])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import Fabric, check_fabric, compliance, is_admissible, is_stable
+from ..fabric.admissible import rounding_tol
 from ..guards import is_concrete
 from ..scenes import HalfPlane, check_scene
 from . import fullplane, halfplane, layer, potentials
@@ -34,12 +35,15 @@ class PolarResponse(NamedTuple):
 
 
 def _dtype(fabric):
-    """Working precision: that of the fabric's moments (float64 unless they are all float32)."""
-    return jnp.result_type(*jax.tree_util.tree_leaves(fabric), jnp.float32)
+    """Working precision: that of the fabric's moments (float64 unless they are all float32). By the
+    moments' dtypes, not JAX's promotion: a weakly typed moment (a Python float, ``jnp.asarray(0.2)``)
+    promotes with float32 to float32, which ran ``Fabric(k0=2.0, ...)`` in single precision."""
+    dts = [np.dtype(getattr(v, "dtype", None) or np.result_type(v)) for v in jax.tree_util.tree_leaves(fabric)]
+    return jnp.float32 if dts and all(d == np.float32 for d in dts) else jnp.float64
 
 
 def _valid(fabric):
-    return is_admissible(fabric, ADMISSIBLE_TOL) & is_stable(fabric)
+    return is_admissible(fabric, rounding_tol(_dtype(fabric), ADMISSIBLE_TOL)) & is_stable(fabric)
 
 
 def _check_array(name, v, nonnegative=False):

@@ -52,14 +52,30 @@ def homogeneous_scale(x, y):
     return jnp.where(rho > 0, rho, 1.0)
 
 
+def point_values(s, q, comps, x, y):
+    """Re[(alpha x + beta y)/Z] of each component at (x, y), Z = x^2 + s x y + q y^2, in real
+    arithmetic: (N_r Z_r + N_i Z_i)/(Z_r^2 + Z_i^2), at the scaled point (x, y)/rho
+    (:func:`homogeneous_scale`), so Z is of order one and its square neither under- nor overflows
+    (XLA's complex division is several times slower than these real operations)."""
+    rho = homogeneous_scale(x, y)
+    x, y = x / rho, y / rho
+    xx, xy, yy = x * x, x * y, y * y
+    zr = xx + jnp.real(s) * xy + jnp.real(q) * yy
+    zi = jnp.imag(s) * xy + jnp.imag(q) * yy
+    scale = 1.0 / ((zr * zr + zi * zi) * rho)
+    out = {}
+    for c, (a, b) in comps.items():
+        nr = jnp.real(a) * x + jnp.real(b) * y
+        ni = jnp.imag(a) * x + jnp.imag(b) * y
+        out[c] = (nr * zr + ni * zi) * scale
+    return out
+
+
 def stress_tension(s, q, b0, b1, x, y):
     """(sxx, syy, sxy) tension-positive at (x, y): 2 Re[(alpha x + beta y)/Z], Z = x^2 + s x y + q y^2,
     evaluated at the scaled point (x, y)/rho (:func:`homogeneous_scale`)."""
-    rho = homogeneous_scale(x, y)
-    x, y = x / rho, y / rho
-    z = x * x + s * x * y + q * y * y
-    c = components(s, q, b0, b1)
-    return tuple(2 * jnp.real((a * x + b * y) / z) / rho for a, b in (c["xx"], c["yy"], c["xy"]))
+    v = point_values(s, q, components(s, q, b0, b1), x, y)
+    return 2 * v["xx"], 2 * v["yy"], 2 * v["xy"]
 
 
 def _series(zeta2, coef):
@@ -113,10 +129,7 @@ def antiderivatives(s, alpha, beta, x, y, q):
 def _level_values(s, q, comps, level, X, y):
     """Complex values (before 2 Re) of each component's level-0 field, F or G at (X, y)."""
     if level == 0:  # the point field, degree -1: at the scaled point (homogeneous_scale)
-        rho = homogeneous_scale(X, y)
-        X, y = X / rho, y / rho
-        z = X * X + s * X * y + q * y * y
-        return {c: (a * X + b * y) / z / rho for c, (a, b) in comps.items()}
+        return point_values(s, q, comps, X, y)
     sum_ln, l, sum_h, dh = _root_functions(s, q, X, y)
     out = {}
     for c, (a, b) in comps.items():

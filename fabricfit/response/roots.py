@@ -54,6 +54,25 @@ def _factor_jacobian(v):
     )
 
 
+def _factor_solve(v, r):
+    """dv with J(v) dv = r for :func:`_factor_jacobian` (r: (4,) or (4, k)), by its structure: row 0
+    gives dsr, the rest is a 3x3 system in (dsi, dqr, dqi) solved by cofactors (closed form, no
+    LAPACK call; det J = -2 det A is nonzero while the upper and lower root pairs are distinct)."""
+    sr, si, qr, qi = v[0], v[1], v[2], v[3]
+    d0 = -0.5 * r[0]
+    b1 = r[1] - 2 * sr * d0
+    b2 = r[2] + 2 * qr * d0
+    b3 = r[3]
+    # A = [[2 si, 2, 0], [-2 qi, -2 sr, -2 si], [0, 2 qr, 2 qi]]
+    a00, a01, a10, a11, a12, a21, a22 = 2 * si, 2.0, -2 * qi, -2 * sr, -2 * si, 2 * qr, 2 * qi
+    c00, c01 = a11 * a22 - a12 * a21, -(a10 * a22)
+    det = a00 * c00 + a01 * c01
+    d1 = (b1 * c00 - a01 * (b2 * a22 - a12 * b3)) / det
+    d2 = (a00 * (b2 * a22 - a12 * b3) - b1 * (a10 * a22)) / det
+    d3 = (a00 * (a11 * b3 - b2 * a21) - a01 * (a10 * b3) + b1 * (a10 * a21)) / det
+    return jnp.stack([d0, d1, d2, d3])
+
+
 @jax.custom_jvp
 def _upper_factor_real(a):
     """(sr, si, qr, qi) of the upper factor of one monic real quartic ``a = (a3, a2, a1, a0)``."""
@@ -66,7 +85,7 @@ def _upper_factor_real(a):
     s, q = p1 + p2, p1 * p2
     v = jnp.stack([jnp.real(s), jnp.imag(s), jnp.real(q), jnp.imag(q)]).astype(a.dtype)
     for _ in range(3):  # Newton polish: quadratic convergence, the factorisation is well conditioned
-        v = v - jnp.linalg.solve(_factor_jacobian(v), _factor_residual(v, a))
+        v = v - _factor_solve(v, _factor_residual(v, a))
     return v
 
 
@@ -75,7 +94,7 @@ def _upper_factor_real_jvp(primals, tangents):
     (a,), (da,) = primals, tangents
     v = _upper_factor_real(a)
     # F(v) = a  =>  J dv = da
-    return v, jnp.linalg.solve(_factor_jacobian(v), da)
+    return v, _factor_solve(v, da)
 
 
 def upper_factor(S):

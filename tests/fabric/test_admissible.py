@@ -99,3 +99,20 @@ def test_bijection_jacobian_is_finite_everywhere():
         assert np.all(np.isfinite(np.asarray(jac(jnp.asarray(z)))))
     jac_inv = jax.jacfwd(lambda a: ff.fabric.to_unconstrained(ff.Fabric.from_array(a)))
     assert np.all(np.isfinite(np.asarray(jac_inv(ff.Fabric.isotropic().to_array()))))
+
+
+def test_the_closed_form_predicates_agree_with_the_eigenvalue_margins():
+    """is_admissible / is_stable (LDL pivots, no eigensolver) against their definitions by
+    eigenvalues (admissibility_margin >= -tol, stability_margin > tol), on random moments (most
+    inadmissible) and on points within 1e-12 and 1e-7 of the admissible boundary."""
+    from fabricfit.fabric.admissible import admissibility_margin, stability_margin
+
+    rng = np.random.default_rng(5)
+    m = rng.normal(size=(50000, 8))
+    m[:, 0], m[:, 3] = np.abs(m[:, 0]) + 0.5, np.abs(m[:, 3]) + 0.5
+    edge = np.asarray(ff.fabric.from_unconstrained(rng.normal(size=(20000, 8)) * 40).to_array())
+    for arr in (m, edge * (1 + 1e-12 * rng.normal(size=edge.shape)), edge * (1 - 1e-7 * rng.normal(size=edge.shape))):
+        f = ff.Fabric.from_array(jnp.asarray(arr))
+        for tol in (0.0, 1e-9, 1e-3):
+            np.testing.assert_array_equal(ff.is_admissible(f, tol), admissibility_margin(f) >= -tol)
+        np.testing.assert_array_equal(ff.fabric.is_stable(f), stability_margin(f) > ff.fabric.admissible.STABILITY_TOL)

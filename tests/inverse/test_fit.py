@@ -107,7 +107,7 @@ def _traced_model_calls(monkeypatch, solver, n_x):
     """How many times tracing the whole fit program (starts, solve, what the analysis needs) calls the model."""
     import jax.numpy as jnp
 
-    from fabricfit.inverse import batching
+    from fabricfit.inverse import batching, joint
     from fabricfit.inverse import model as model_mod
 
     data = synthetic(TRUTH, ff.HalfPlane(), x=np.linspace(-5, 5, n_x))  # a shape no other test traces
@@ -115,7 +115,7 @@ def _traced_model_calls(monkeypatch, solver, n_x):
     calls = []
     predict = model_mod.Model.predict
     monkeypatch.setattr(model_mod.Model, "predict", lambda self, p, grid: calls.append(1) or predict(self, p, grid))
-    t, w = batching.data_arrays(data)
+    t, w = joint.data_arrays(data)
     grid = tuple(jnp.asarray(g) for g in data.grid())
     batching.solve_batch.lower(model, None, grid, t[None], w[None], solver=solver, n_starts=3)
     return len(calls)
@@ -131,21 +131,28 @@ def test_the_compiled_fit_holds_the_model_once(monkeypatch):
 
 
 def test_a_halfplane_fit_is_one_compiled_program(caplog):
-    """fit() on a new shape compiles one program (starts, solve, derivatives) and nothing eagerly."""
+    """fit() on a new shape compiles one program (starts, solve, derivatives) and nothing eagerly; its
+    leave-one-depth-out check (on by default for half-planes) one more, the batched refits."""
     import logging
 
     import jax
 
-    data = synthetic(TRUTH, ff.HalfPlane(), x=np.linspace(-5, 5, 43))
-    jax.config.update("jax_log_compiles", True)
-    try:
-        with caplog.at_level(logging.WARNING):
-            r = ff.fit(data, "incompressible-orthotropic", n_starts=2)
-    finally:
-        jax.config.update("jax_log_compiles", False)
-    compiled = [rec.getMessage() for rec in caplog.records if rec.getMessage().startswith("Compiling")]
+    def compiles(n_points, **kw):
+        data = synthetic(TRUTH, ff.HalfPlane(), x=np.linspace(-5, 5, n_points))
+        caplog.clear()
+        jax.config.update("jax_log_compiles", True)
+        try:
+            with caplog.at_level(logging.WARNING):
+                r = ff.fit(data, "incompressible-orthotropic", n_starts=2, **kw)
+        finally:
+            jax.config.update("jax_log_compiles", False)
+        assert r.converged and abs(r.values["kb1"] - 0.2) < 1e-8
+        return [rec.getMessage() for rec in caplog.records if rec.getMessage().startswith("Compiling")]
+
+    compiled = compiles(43, consistency=False)
     assert len(compiled) == 1 and "solve_batch" in compiled[0], compiled
-    assert r.converged and abs(r.values["kb1"] - 0.2) < 1e-8
+    compiled = compiles(45)
+    assert len(compiled) == 2 and all("solve_batch" in c for c in compiled), compiled
 
 
 def test_sensitivity_maps_match_finite_differences():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import fabricfit as ff
-from fabricfit.inverse import batching
+from fabricfit.inverse import batching, joint
 from fabricfit.inverse.model import residual
 
 X = np.linspace(-6, 6, 41)
@@ -189,7 +189,7 @@ def test_the_solvers_forward_jacobian_matches_finite_differences(z_kb3):
     data = noisy(TRUTH, ff.HalfPlane(), [0])[0]
     model = ff.inverse.build_model(data, "orthotropic", nuisances=("force_scale", "offset"))
     grid = tuple(np.asarray(g) for g in data.grid())
-    t, w = batching.data_arrays(data)
+    t, w = joint.data_arrays(data)
     z = np.array([0.2, z_kb3, -2.0, 1.1, 0.05])  # r = sigmoid(-2) = 0.12: low friction
     import jax
 

@@ -68,3 +68,23 @@ def test_every_response_works_under_jit_vmap_and_grad():
         assert np.all(np.isfinite(g))
     z = jax.jit(jax.vmap(ff.fabric.from_unconstrained))(np.zeros((4, 8)))
     assert np.all(np.asarray(jax.jit(ff.is_admissible)(z)))
+
+
+def test_moments_given_as_python_floats_run_in_float64():
+    """Fabric(k0=2.0, ...) of weakly typed Python floats (as FitResult.fabric builds it) computes in
+    float64, like the named constructor: JAX's promotion of a weak float with float32 is float32,
+    which once ran such fabrics in single precision (errors ~1e-8); only all-float32 moments run in float32."""
+    import jax.numpy as jnp
+
+    named = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
+    floats = ff.Fabric(**{k: float(getattr(named, k)) for k in ff.fabric.FIELDS})
+    weak = ff.Fabric(**{k: jnp.asarray(float(getattr(named, k))) for k in ff.fabric.FIELDS})
+    x, d = np.linspace(-3, 3, 31), np.array([0.5, 1.5])
+    for scene in (ff.HalfPlane(angle=0.3), ff.HalfPlane()):
+        ref = np.asarray(ff.sigma_yy(named, scene, x, d))
+        for f in (floats, weak):
+            out = ff.sigma_yy(f, scene, x, d)
+            assert out.dtype == np.float64
+            np.testing.assert_allclose(np.asarray(out), ref, rtol=1e-14, atol=1e-15)
+    single = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), named)
+    assert ff.sigma_yy(single, ff.HalfPlane(), x, d).dtype == np.float32

@@ -1,0 +1,307 @@
+"""Several experiments, one fabric: the joint model of a series of datasets.
+
+sigma_i(x, y) = s_i sigma_yy(fabric(p), scene_i, x - x0_i, y) + b_{i, d}: every dataset i keeps its
+own scene (half-plane or layer, thickness, base, force angle, widths), its own resolution and, by
+default, its own nuisances (force scale, offset, baselines per depth); ``shared`` names nuisance kinds
+that all datasets share (one force scale for a series measured with one load cell, say). The
+parameter vector is
+
+    [family parameters | shared nuisances | dataset 0's own nuisances | dataset 1's | ...],
+
+and the residuals are the datasets' residuals one after the other. A :class:`JointModel` answers
+the questions a :class:`~fabricfit.inverse.model.Model` does (names, physical, predict, ...), so the
+solvers, the batching and the analysis run on it unchanged; each dataset's part is an ordinary Model,
+compiled once per scene shape.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..scenes import Scene
+from .model import NUISANCES
+
+SHAREABLE = ("force_scale", "offset")  # baselines belong to one dataset's depths
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["parts"], meta_fields=["labels", "shared", "index"])
+@dataclasses.dataclass(frozen=True)
+class JointModel:
+    """One fabric fitted to several datasets: ``parts`` (a :class:`Model` per dataset, all of one family
+    with the same free and fixed parameters), ``labels`` (the datasets' names in parameter names),
+    ``shared`` (the nuisance kinds one parameter serves for all) and ``index`` (for each part, where its
+    own vector lies in the joint one)."""
+
+    parts: tuple
+    labels: tuple[str, ...]
+    shared: tuple[str, ...]
+    index: tuple[tuple[int, ...], ...]
+
+    @property
+    def family(self):
+        return self.parts[0].family
+
+    @property
+    def free(self) -> tuple[str, ...]:
+        return self.parts[0].free
+
+    @property
+    def fixed(self) -> dict:
+        return self.parts[0].fixed
+
+    @property
+    def nuisances(self) -> tuple[str, ...]:
+        return tuple(n for n in NUISANCES if any(n in m.nuisances for m in self.parts))
+
+    @property
+    def scenes(self) -> tuple:
+        return tuple(m.scene for m in self.parts)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Free parameter names in vector order: family, shared nuisances, then each dataset's own."""
+        out = list(self.free) + [n for n in SHAREABLE if n in self.shared]
+        for label, m in zip(self.labels, self.parts):
+            for n in m.names[len(m.free) :]:
+                kind = n.split("[")[0]
+                if kind in self.shared:
+                    continue
+                out.append(f"{kind}[{label}]" if kind != "baseline" else f"baseline[{label}, {n[9:-1]}]")
+        return tuple(out)
+
+    def part_vector(self, p, i: int):
+        """Dataset i's own physical vector (its Model's layout) from the joint vector."""
+        return p[np.asarray(self.index[i])]
+
+    def physical(self, z):
+        return self.parts[0].physical(z)  # the family transform of the leading entries; nuisances as they are
+
+    def unconstrained(self, p):
+        return self.parts[0].unconstrained(p)
+
+    def project(self, p):
+        return self.parts[0].project(p)
+
+    def fabric(self, p):
+        return self.parts[0].fabric(self.part_vector(p, 0))
+
+    def predict(self, p, grid):
+        """Every dataset's model sigma_yy at its points, one after the other; ``grid`` a tuple of their grids."""
+        return jnp.concatenate([m.predict(self.part_vector(p, i), g) for i, (m, g) in enumerate(zip(self.parts, grid))])
+
+    def neutral_vector(self):
+        out = jnp.zeros(len(self.names))
+        for i, m in enumerate(self.parts):
+            out = out.at[np.asarray(self.index[i])].set(m.neutral_vector())
+        return out
+
+    def slices(self, sizes) -> list[slice]:
+        """The residual slice of each dataset, given their numbers of points."""
+        ends = np.cumsum(sizes)
+        return [slice(int(e - n), int(e)) for n, e in zip(sizes, ends)]
+
+
+def joint_model(parts, labels, shared=()) -> JointModel:
+    """The :class:`JointModel` of per-dataset Models (each built with every nuisance it carries)."""
+    shared = tuple(shared)
+    for n in shared:
+        if n not in SHAREABLE:
+            raise ValueError(
+                f"shared={n!r}: only {', '.join(SHAREABLE)} can be shared (baselines belong to one dataset's depths)"
+            )
+        if any(n not in m.nuisances for m in parts):
+            raise ValueError(f"shared={n!r} is not a fitted nuisance: add it to nuisances=")
+    nf = len(parts[0].free)
+    k = nf
+    shared_at = {}
+    for n in SHAREABLE:
+        if n in shared:
+            shared_at[n] = k
+            k += 1
+    index = []
+    for m in parts:
+        idx = list(range(nf))
+        for n in m.names[nf:]:
+            kind = n.split("[")[0]
+            if kind in shared_at:
+                idx.append(shared_at[kind])
+            else:
+                idx.append(k)
+                k += 1
+        index.append(tuple(idx))
+    return JointModel(tuple(parts), tuple(labels), shared, tuple(index))
+
+
+def parts_of(model) -> tuple:
+    """The per-dataset Models of a model (a Model is its own single part)."""
+    return model.parts if isinstance(model, JointModel) else (model,)
+
+
+def grids_of(model, grid) -> tuple:
+    """The per-dataset grids of a model's grid."""
+    return tuple(grid) if isinstance(model, JointModel) else (grid,)
+
+
+def with_parts(model, parts):
+    """``model`` with its per-dataset Models replaced (e.g. at a finer resolution)."""
+    if isinstance(model, JointModel):
+        return dataclasses.replace(model, parts=tuple(parts))
+    (only,) = parts
+    return only
+
+
+def is_joint(model) -> bool:
+    return isinstance(model, JointModel)
+
+
+# ------------------------------------------------------------------ the datasets of a fit
+def check_dataset(data, i=0) -> None:
+    """One-line errors for what a fit cannot use: not a dataset (TypeError), or data without signal."""
+    if not all(hasattr(data, k) for k in ("grid", "sigma_yy", "depth", "x", "scene")):
+        hint = " (read a file with fabricfit.Profiles.from_csv(path))" if isinstance(data, (str, os.PathLike)) else ""
+        raise TypeError(f"dataset {i} must be a fabricfit.Profiles{hint}, got {type(data).__name__}")
+    if not np.any(np.asarray(data.sigma_yy) != 0):
+        raise ValueError(f"dataset {i} ({data.name or data.source}): every sigma_yy is 0: the data carry no signal")
+
+
+def data_arrays(data):
+    """(target, weights) of one dataset: sigma_yy and 1/sigma_err (ones without uncertainties)."""
+    target = np.asarray(data.sigma_yy, dtype=float)
+    weights = 1.0 / np.asarray(data.sigma_err, dtype=float) if data.sigma_err is not None else np.ones_like(target)
+    return target, weights
+
+
+def as_groups(datasets) -> list[tuple]:
+    """Each item a dataset or a list/tuple of datasets fitted jointly: a list of tuples, all of one length."""
+    groups = [tuple(d) if isinstance(d, (list, tuple)) else (d,) for d in datasets]
+    for i, g in enumerate(groups):
+        if not g:
+            raise ValueError(f"group {i} is empty: a joint fit needs at least one dataset")
+        if len(g) != len(groups[0]):
+            raise ValueError(f"group {i} has {len(g)} datasets, group 0 has {len(groups[0])}: fit_many needs one shape")
+    return groups
+
+
+def _where(i, j, n) -> str:
+    return f"{i}" if n == 1 else f"{j} of group {i}"
+
+
+def check_group(group, i: int, n: int) -> None:
+    """One-line errors for datasets that cannot share a fabric: not datasets, no signal, a dataset given
+    twice, other length units or grain diameters, some with uncertainties and some without. (Every scene
+    fabricfit models can share a fabric: a half-plane and layers of any base, force angle and widths.)"""
+    for j, d in enumerate(group):
+        check_dataset(d, _where(i, j, n))
+    first = group[0]
+    for j, d in enumerate(group[1:], 1):
+        name = f"dataset {_where(i, j, n)} ({d.name or d.source})"
+        for k, e in enumerate(group[:j]):
+            same_file = d.source == e.source and d.source != "<arrays>"
+            if d is e or same_file or d == e:
+                raise ValueError(f"{name} is dataset {_where(i, k, n)} again: a joint fit counts each dataset once")
+        if dict(d.units) != dict(first.units):
+            raise ValueError(f"{name} has units {dict(d.units)}, dataset 0 {dict(first.units)}: give them one unit")
+        if d.grain_diameter != first.grain_diameter:
+            raise ValueError(
+                f"{name} has grain diameter {d.grain_diameter}, dataset 0 {first.grain_diameter}: "
+                "lengths must be in one unit"
+            )
+        if (d.sigma_err is None) != (first.sigma_err is None):
+            raise ValueError(f"{name} differs from dataset 0 in whether it carries sigma_err")
+
+
+def check_same_shape(group, first, i: int, own_scenes: bool) -> None:
+    """Group i against group 0, position by position: same depths, positions, uncertainty columns and
+    (unless ``scene=`` overrides them) scenes, so one compiled fit serves every group."""
+    for j, (d, f) in enumerate(zip(group, first)):
+        name = f"dataset {_where(i, j, len(first))} ({d.name or d.source})"
+        ref = f"dataset {_where(0, j, len(first))}"
+        same = d.n_points == f.n_points and np.array_equal(d.depth, f.depth) and np.array_equal(d.x, f.x)
+        if not same:
+            raise ValueError(f"{name} has other depths or positions than {ref}: fit_many needs one shape")
+        if (d.sigma_err is None) != (f.sigma_err is None):
+            raise ValueError(f"{name} differs from {ref} in whether it carries sigma_err")
+        if own_scenes and d.scene.to_dict() != f.scene.to_dict():
+            raise ValueError(f"{name} has another scene than {ref}: give scene= to fit them with one")
+
+
+def group_scenes(group, scene) -> tuple:
+    """The scene of each dataset: its own, or ``scene`` (one Scene for all, or one per dataset)."""
+    if scene is None:
+        return tuple(d.scene for d in group)
+    if isinstance(scene, (list, tuple)):
+        if len(scene) != len(group):
+            raise ValueError(f"scene= gives {len(scene)} scenes for {len(group)} datasets")
+        return tuple(scene)
+    if not isinstance(scene, Scene):
+        raise ValueError("scene must be a HalfPlane or Layer (or one per dataset)")
+    return (scene,) * len(group)
+
+
+def group_labels(group) -> tuple[str, ...]:
+    """The datasets' names in parameter names (their index where names repeat)."""
+    names = [d.name or str(j) for j, d in enumerate(group)]
+    return tuple(names) if len(set(names)) == len(names) else tuple(str(j) for j in range(len(group)))
+
+
+def group_arrays(group):
+    """(target, weights) of a group: its datasets' rows one after the other."""
+    t, w = zip(*(data_arrays(d) for d in group))
+    return np.concatenate(t), np.concatenate(w)
+
+
+def dataset_info(model, grid) -> list[dict]:
+    """What a result records of each dataset: its label, scene, depths, resolution and which joint
+    parameters its own force scale, offset and baselines are (``parameters``: own name -> joint name)."""
+    names = model.names
+    out = []
+    for i, (part, g) in enumerate(zip(parts_of(model), grids_of(model, grid))):
+        idx = model.index[i] if is_joint(model) else range(len(names))
+        own = part.names
+        out.append(
+            dict(
+                label=model.labels[i] if is_joint(model) else "0",
+                scene=part.scene.to_dict(),
+                depths=[float(v) for v in np.asarray(g[0])],
+                n_points=int(np.asarray(g[2]).size),
+                resolution={"n_k": int(part.n_k), "tail": float(part.tail)},
+                parameters={own[j]: names[k] for j, k in enumerate(idx) if j >= len(part.free)},
+            )
+        )
+    return out
+
+
+def dataset_chi2(model, grid, r, k: int) -> list[np.ndarray]:
+    """Per dataset and fit: chi^2 of its residuals, and its share of the degrees of freedom
+    dof_i = n_i (1 - k/n) (the k parameters apportioned by points, so the dof_i sum to n - k)."""
+    sizes = [int(np.asarray(g[2]).size) for g in grids_of(model, grid)]
+    n = sum(sizes)
+    out = []
+    ends = np.cumsum(sizes)
+    for size, end in zip(sizes, ends):
+        chi2 = np.sum(np.asarray(r)[:, end - size : end] ** 2, axis=1)
+        dof = size * (1 - k / n)
+        out.append([dict(chi2=float(c), dof=float(dof), reduced_chi2=float(c / dof) if dof > 0 else float("nan"))
+                    for c in chi2])  # fmt: skip
+    return out  # [dataset][fit]
+
+
+__all__ = [
+    "SHAREABLE",
+    "JointModel",
+    "as_groups",
+    "check_dataset",
+    "check_group",
+    "data_arrays",
+    "grids_of",
+    "is_joint",
+    "joint_model",
+    "parts_of",
+    "with_parts",
+]
