@@ -83,6 +83,8 @@ def fit_many(
     **options,
 ) -> list[FitResult]:
     """:func:`fit` for many datasets of one shape at once (ensembles, bootstrap): one list of FitResults.
+    An item may be a list of datasets, fitted jointly (one fabric; the groups of one shape, position by
+    position); the leave-one-out check runs only with ``consistency=True``.
 
     The datasets must share depths, positions, scene and whether they carry uncertainties (their
     sigma_yy and sigma_err may differ). They are solved ``batch_size`` at a time by one vmapped,
