@@ -20,6 +20,8 @@ import jax
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
+from .joint import grids_of, is_joint, parts_of
+
 DEFAULT_ALPHA = 0.01  # measured false-alarm rate at 0.05 was 7 % (the tests are not independent and slightly liberal)
 RANK_TOL = 1e-9  # eigenvalues of C_(-g) - C below this fraction of the largest of C_(-g) are dropped
 
@@ -28,8 +30,6 @@ def wants_consistency(setting, model) -> bool:
     """Whether to run the leave-one-out check: ``setting`` True/False, or None (auto: when every scene is a
     half-plane, where the refits cost milliseconds; a layer's cost a batched layer solve: ask for them)."""
     if setting is None:
-        from .joint import parts_of
-
         return not any(m.scene.has_base for m in parts_of(model))
     return bool(setting)
 
@@ -37,8 +37,6 @@ def wants_consistency(setting, model) -> bool:
 def point_groups(model, grid) -> tuple[str, list[str], list[np.ndarray]]:
     """(kind, labels, point indices) of the groups a fit is checked over: the datasets of a joint fit,
     else the depths of its one dataset."""
-    from .joint import grids_of, is_joint
-
     if is_joint(model):
         sizes = [int(np.asarray(g[2]).size) for g in grids_of(model, grid)]
         ends = np.cumsum(sizes)

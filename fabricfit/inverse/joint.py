@@ -25,7 +25,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..scenes import Scene
-from .model import NUISANCES
 
 SHAREABLE = ("force_scale", "offset")  # baselines belong to one dataset's depths
 
@@ -54,14 +53,6 @@ class JointModel:
     @property
     def fixed(self) -> dict:
         return self.parts[0].fixed
-
-    @property
-    def nuisances(self) -> tuple[str, ...]:
-        return tuple(n for n in NUISANCES if any(n in m.nuisances for m in self.parts))
-
-    @property
-    def scenes(self) -> tuple:
-        return tuple(m.scene for m in self.parts)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -100,11 +91,6 @@ class JointModel:
         for i, m in enumerate(self.parts):
             out = out.at[np.asarray(self.index[i])].set(m.neutral_vector())
         return out
-
-    def slices(self, sizes) -> list[slice]:
-        """The residual slice of each dataset, given their numbers of points."""
-        ends = np.cumsum(sizes)
-        return [slice(int(e - n), int(e)) for n, e in zip(sizes, ends)]
 
 
 def joint_model(parts, labels, shared=()) -> JointModel:
