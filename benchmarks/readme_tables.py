@@ -4,7 +4,8 @@ Run: python benchmarks/readme_tables.py [--check]
   Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in README.md:
   ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
   ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json
-  and ``consistency`` from benchmarks/consistency.json; ``--check`` exits 1 if the README is out of date.
+  ``consistency`` from benchmarks/consistency.json, ``design`` from benchmarks/design.json and ``posterior``
+  from benchmarks/posterior.json; ``--check`` exits 1 if the README is out of date.
 """
 
 from __future__ import annotations
@@ -172,6 +173,79 @@ def consistency_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _scene(d: dict) -> str:
+    return f"layer h = {d['thickness']:.3g} d ({d['base']})" if d["type"] == "layer" else "half-plane"
+
+
+def design_table(data: dict) -> str:
+    """benchmarks/design.py's predicted against simulated errors of three experiments, and the gains."""
+    ps = data["parameters"]
+    prior = ", ".join(f"{k} = {v:g}" for k, v in data["prior"].items())
+    ranked = "; ".join(f"{_scene(c['scene'])} {c['log_det']:.4g}" for c in data["candidates"])
+    lines = [
+        f"`python benchmarks/design.py --json benchmarks/design.json`: prior {prior} ({data['family']}), noise "
+        f"{100 * data['noise'][0]:g} % + {data['noise'][1]:g}. Candidates by log det of the information of "
+        f"({', '.join(ps)}): {ranked}. Design computed in {data['seconds_design_cold']:.0f} s cold (compile "
+        f"included), {data['seconds_design_warm']:.1f} s warm; {data['datasets']} simulated datasets per experiment, "
+        "each fitted:",
+        "",
+        "| experiment | depths (d) | parameter | predicted σ | spread of the fits | ratio |",
+        "|---|---|---|---:|---:|---:|",
+    ]
+    words = {"design": "the design", "even_same_scene": "even depths, same scene", "even_usual_scene": "even depths"}
+    for key, run in data["runs"].items():
+        where = f"{words[key]}, {_scene(run['scene'])}"
+        depths = ", ".join(f"{v:.3g}" for v in run["depths"])
+        for i, p in enumerate(ps):
+            head = f"{where} | {depths}" if i == 0 else " | "
+            lines.append(
+                f"| {head} | `{p}` | {run['predicted'][p]:.3g} | {run['simulated'][p]:.3g} | {run['ratio'][p]:.3f} |"
+            )
+    g = data["gain"]
+    lines += [
+        "",
+        f"Largest |ratio − 1|: {data['max_ratio_error']:.3f}. Gain of the design (geometric-mean error of "
+        f"{', '.join(ps)}, even / design): over even depths in its own scene {g['even_same_scene']['predicted']:.2f} "
+        f"predicted, {g['even_same_scene']['simulated']:.2f} simulated; over even depths in the "
+        f"{_scene(data['runs']['even_usual_scene']['scene'])} {g['even_usual_scene']['predicted']:.2f} predicted, "
+        f"{g['even_usual_scene']['simulated']:.2f} simulated.",
+    ]
+    return "\n".join(lines)
+
+
+def posterior_table(data: dict) -> str:
+    """benchmarks/posterior.py's calibration, Laplace agreement and speed."""
+    sp, cal = data["speed"], data["calibration"]
+    lines = [
+        f"`python benchmarks/posterior.py --json benchmarks/posterior.json`. Simulation-based calibration: "
+        f"{cal['datasets']} fabrics drawn from the prior, one noisy half-plane dataset each, {cal['chains']} chains x "
+        f"{cal['draws_per_chain']} draws ({cal['warmup']} warmup); {cal['draws_outside_admissible']} draws outside "
+        f"the admissible set, {cal['divergences']} divergences, largest R-hat {cal['rhat_max']:.3f}, "
+        f"{cal['seconds']:.0f} s.",
+        "",
+        "| parameter | rank χ² p (10 bins) | 68 % interval coverage | 95 % interval coverage |",
+        "|---|---:|---:|---:|",
+    ]
+    for p, c in cal["parameters"].items():
+        lines.append(
+            f"| `{p}` | {c['chi2_p_value']:.2f} | {100 * c['coverage_68']:.1f} % | {100 * c['coverage_95']:.1f} % |"
+        )
+    lines += [
+        "",
+        "| well-determined half-plane dataset | (mean − fit) / error | sd / error |",
+        "|---|---:|---:|",
+    ]
+    for n, q in sp["laplace"].items():
+        lines.append(f"| `{n}` | {q['mean_shift_over_error']:+.3f} | {q['sd_over_error']:.3f} |")
+    lines += [
+        "",
+        f"Speed (half-plane, 4 chains x 1000 draws after 500 warmup): {sp['seconds_4x1000']:.1f} s after "
+        f"compilation (goal ≤ 10 s), compile {sp['seconds_compile']:.0f} s; smallest ESS {sp['min_ess']:.0f}, "
+        f"{sp['ess_per_second']:.0f} effective draws per second.",
+    ]
+    return "\n".join(lines)
+
+
 def render(readme: str, name: str, table: str) -> str:
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     i, j = readme.index(begin) + len(begin), readme.index(end)
@@ -189,6 +263,8 @@ def main(argv=None) -> int:
     new = render(new, "performance", performance_table(json.loads((bench / "full.json").read_text())))
     new = render(new, "joint", joint_table(json.loads((bench / "joint_calibration.json").read_text())))
     new = render(new, "consistency", consistency_table(json.loads((bench / "consistency.json").read_text())))
+    new = render(new, "design", design_table(json.loads((bench / "design.json").read_text())))
+    new = render(new, "posterior", posterior_table(json.loads((bench / "posterior.json").read_text())))
     if args.check:
         return int(new != old)
     path.write_text(new)

@@ -9,8 +9,9 @@ The pipeline, one subpackage a stage (imports flow one way, docs/design.md)::
     fabric     Fabric, stiffness M, admissibility, families
     scenes     HalfPlane, Layer (a module)
     response   stress / sigma_yy, polar responses, resolutions, rays, sensitivity
-    inverse    fit, fit_many, profile likelihood, solvers, FitResult
+    inverse    fit, fit_many, profile likelihood, solvers, FitResult; sample (NUTS), Posterior
     io         Profiles (CSV + JSON sidecar), bundled examples
+    planning   design: the D-optimal next experiment for a prior fabric
     validation finite elements, grain networks, accuracy audit
     plot, cli  at the edges
 
@@ -30,10 +31,11 @@ from .dispatch import sequential_cpu_scheduler, synchronous_cpu_dispatch  # noqa
 sequential_cpu_scheduler()  # XLA:CPU's concurrent scheduler deadlocked joint layer fits (fabricfit.dispatch)
 synchronous_cpu_dispatch()  # small programs read at once: no thread hand-off ($FABRICFIT_ASYNC_DISPATCH=on keeps it)
 
-from . import fabric, inverse, io, response, scenes, validation  # noqa: E402,F401  (the stages, as namespaces)
+from . import fabric, inverse, io, planning, response, scenes, validation  # noqa: E402,F401  (the stages, as namespaces)
 from .fabric import FAMILIES, Fabric, is_admissible, stiffness  # noqa: E402
-from .inverse import FitResult, IdentifiabilityWarning, LikelihoodProfile, fit, fit_many, profile  # noqa: E402
+from .inverse import FitResult, IdentifiabilityWarning, LikelihoodProfile, fit, fit_many, profile, sample  # noqa: E402
 from .io import Profiles, load_example  # noqa: E402
+from .planning import Design, design  # noqa: E402
 from .response import (  # noqa: E402
     ResolutionWarning,
     Stress,
@@ -49,6 +51,7 @@ from .scenes import HalfPlane, Layer  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
+    "Design",
     "FAMILIES",
     "Fabric",
     "FitResult",
@@ -59,6 +62,7 @@ __all__ = [
     "Profiles",
     "ResolutionWarning",
     "Stress",
+    "design",
     "fit",
     "fit_many",
     "fullplane_polar",
@@ -66,6 +70,7 @@ __all__ = [
     "is_admissible",
     "load_example",
     "profile",
+    "sample",
     "sensitivity",
     "sigma_yy",
     "spectral_resolution",

@@ -134,18 +134,42 @@ def _interruptible(work):
     return out["value"]
 
 
-def _fit(args) -> int:
-    from .inverse import fit
-    from .io import Profiles, atomic_path, check_destinations, load_example
+def _checked_outputs(args) -> list:
+    """The --out and --plot paths, checked writable (and the figure's format) before any work."""
+    from .io import check_destinations
 
     outputs = [p for p in (args.out, args.plot) if p]
-    check_destinations(*outputs)  # before the fit: nothing is computed for an output that cannot be written
+    check_destinations(*outputs)
     if args.plot and not args.plot.lower().endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
+    return outputs
+
+
+def _write_outputs(args, outputs, text: str, fig) -> int:
+    """Write the JSON ``text`` to --out and ``fig`` to --plot: both or neither (atomic writes)."""
+    from .io import atomic_path
+
+    with contextlib.ExitStack() as stack:
+        tmps = {path: stack.enter_context(atomic_path(path)) for path in outputs}
+        if args.out:
+            with open(tmps[args.out], "w") as fh:
+                fh.write(text)
+        if fig is not None:
+            fig.savefig(tmps[args.plot], dpi=130, format=args.plot.rsplit(".", 1)[-1].lower())
+    for path in outputs:
+        print(f"wrote {path}")
+    return 0
+
+
+def _datasets_from_args(args):
+    """The datasets the command names (or the bundled example), with the flags' scene: (list, data), data being
+    the one dataset or the list (a joint fit)."""
+    from .io import Profiles, load_example
+
     scene = _scene_from_args(args)
-    if args.joint_example and args.data:
+    if getattr(args, "joint_example", False) and args.data:
         raise ValueError("--joint-example fits the bundled pair: give no data files with it")
-    if args.joint_example:
+    if getattr(args, "joint_example", False):
         datasets = [load_example(name) for name in JOINT_EXAMPLE]
     elif not args.data:
         datasets = [load_example(DEFAULT_EXAMPLE)]
@@ -163,6 +187,39 @@ def _fit(args) -> int:
     if scene is not None:  # the flags describe every dataset's scene
         datasets = [d.replace(scene=scene) for d in datasets]
     data = datasets[0] if len(datasets) == 1 else datasets
+    return datasets, data
+
+
+def _sample(args) -> int:
+    from .inverse import sample
+
+    outputs = _checked_outputs(args)
+    datasets, data = _datasets_from_args(args)
+    nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
+
+    def work():
+        post = sample(data, args.family, draws=args.draws, chains=args.chains, warmup=args.warmup, seed=args.seed,
+                      nuisances=nuisances)  # fmt: skip
+        fig = None
+        if args.plot:
+            _headless()
+            from .plot import corner_figure
+
+            fig = corner_figure(post)
+        return post, fig
+
+    post, fig = _interruptible(work)
+    for d in datasets:
+        print(f"data: {d.source} ({d.n_points} points at {len(d.depths)} depths)")
+    print(post.report())
+    return _write_outputs(args, outputs, post.to_json(), fig)
+
+
+def _fit(args) -> int:
+    from .inverse import fit
+
+    outputs = _checked_outputs(args)  # before the work: nothing is computed for an output that cannot be written
+    datasets, data = _datasets_from_args(args)
     nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
     fixed = _fixed_from_args(args)
     shared = tuple(args.share or ())
@@ -194,17 +251,7 @@ def _fit(args) -> int:
                 f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, "
                 f"{(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)"
             )
-    # write both outputs or neither
-    with contextlib.ExitStack() as stack:
-        tmps = {path: stack.enter_context(atomic_path(path)) for path in outputs}
-        if args.out:
-            with open(tmps[args.out], "w") as fh:
-                fh.write(result.to_json())
-        if fig is not None:
-            fig.savefig(tmps[args.plot], dpi=130, format=args.plot.rsplit(".", 1)[-1].lower())
-    for path in outputs:
-        print(f"wrote {path}")
-    return 0
+    return _write_outputs(args, outputs, result.to_json(), fig)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -292,6 +339,31 @@ def build_parser() -> argparse.ArgumentParser:
         "--plot", default=None, help="write a figure (data and fit per depth, residuals, admissible domain)"
     )
     ft.set_defaults(func=_fit)
+    sp = sub.add_parser(
+        "sample",
+        help="sample the posterior of the fabric moments (NUTS) given sigma_yy profiles",
+        description="Draw from the posterior of a fabric family given sigma_yy profiles (NUTS, blackjax; prior uniform "
+        "on the admissible set, flat for the nuisances); several files are sampled jointly. Without DATA the bundled "
+        f"example {DEFAULT_EXAMPLE!r}.",
+    )
+    sp.add_argument("data", nargs="*", default=None, help="CSV file(s) with their JSON sidecars (default: the example)")
+    sp.add_argument("--family", default="orthotropic", help="incompressible-orthotropic or orthotropic (default)")
+    sp.add_argument(
+        "--nuisance",
+        action="append",
+        choices=["force_scale", "offset", "baseline", "none"],
+        help="nuisance parameters (repeatable; default force_scale; 'none' for none)",
+    )
+    sp.add_argument("--draws", type=int, default=1000, help="draws per chain after warmup (default 1000)")
+    sp.add_argument("--chains", type=int, default=4, help="chains (default 4)")
+    sp.add_argument("--warmup", type=int, default=500, help="window-adaptation steps per chain (default 500)")
+    sp.add_argument("--seed", type=int, default=0, help="random seed (default 0): the same seed, the same draws")
+    for flag in ("thickness", "force", "angle", "load_width", "sensor_width"):
+        sp.set_defaults(**{flag: None})
+    sp.set_defaults(scene=None, base=None)
+    sp.add_argument("--out", default=None, help="write the posterior (summaries and draws) as JSON here")
+    sp.add_argument("--plot", default=None, help="write a corner plot here (.png, .pdf or .svg)")
+    sp.set_defaults(func=_sample)
     return p
 
 

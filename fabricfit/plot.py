@@ -171,3 +171,49 @@ def sensitivity_figure(maps, x, depth, names=None):
         ax.set_ylabel("depth y")
     fig.tight_layout()
     return fig
+
+
+def corner_figure(posterior, names=None, bins: int = 40):
+    """Corner plot of posterior draws (:class:`~fabricfit.inverse.Posterior`): histograms on the diagonal with the
+    95 % HDI and the fit's value, 2D histograms below it; the (kb1, kb3) panel draws the admissible boundary
+    (2 kb1^2 - 1)/4 <= kb3 <= 1/4 (kb0 = 1). ``names``: the parameters to show (default every family parameter
+    and the first force scale)."""
+    import matplotlib.pyplot as plt
+
+    if names is None:
+        fam = [n for n in posterior.names if "[" not in n and n not in ("force_scale", "offset")]
+        names = fam + [n for n in posterior.names if n.startswith("force_scale")][:1]
+    k = len(names)
+    fig, axes = plt.subplots(k, k, figsize=(2.4 * k + 0.6, 2.4 * k + 0.3), squeeze=False)
+    draws = {n: posterior.draws(n) for n in names}
+    for i, a in enumerate(names):
+        for j, b in enumerate(names):
+            ax = axes[i, j]
+            if j > i:
+                ax.axis("off")
+                continue
+            if i == j:
+                ax.hist(draws[a], bins=bins, color="0.55", density=True)
+                lo, hi = posterior.summary[a]["hdi95"]
+                ax.axvspan(lo, hi, color="C0", alpha=0.12)
+                ax.axvline(posterior.fit.values[a], color="C3", lw=1)
+                ax.set_yticks([])
+            else:
+                ax.hist2d(draws[b], draws[a], bins=bins, cmap="Greys")
+                ax.plot(posterior.fit.values[b], posterior.fit.values[a], "C3+", ms=8)
+                if (b, a) == ("kb1", "kb3"):
+                    x = np.linspace(*ax.get_xlim(), 200)
+                    ax.plot(x, (2 * x**2 - 1) / 4, "C0", lw=1.2, label="admissible boundary")
+                    ax.axhline(0.25, color="C0", lw=1.2)
+                    ax.set_ylim(min(ax.get_ylim()[0], float(np.min(draws[a]))), ax.get_ylim()[1])
+                    ax.legend(fontsize=6, frameon=False, loc="upper right")
+            if i == k - 1:
+                ax.set_xlabel(b)
+            else:
+                ax.set_xticklabels([])
+            if j == 0 and i > 0:
+                ax.set_ylabel(a)
+    s = posterior.settings
+    fig.suptitle(f"posterior ({posterior.family}; NUTS {s['chains']} x {s['draws']}); red: the fit", fontsize=9)
+    fig.tight_layout()
+    return fig

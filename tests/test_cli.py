@@ -76,3 +76,29 @@ def test_a_file_given_twice_or_without_scene_exits_2_and_writes_nothing(tmp_path
     assert main(["fit", a, b, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "run1.csv" in err and not out.exists()
+
+
+def test_sample_writes_the_posterior_and_a_corner_plot(tmp_path, capsys):
+    import json
+
+    (a,) = _halfplane_files(tmp_path, angles=(0.0,))
+    out, plot = tmp_path / "post.json", tmp_path / "corner.png"
+    argv = ["sample", a, "--family", "incompressible-orthotropic", "--draws", "100", "--chains", "2", "--warmup", "100"]
+    assert main(argv + ["--out", str(out), "--plot", str(plot)]) == 0
+    text = capsys.readouterr().out
+    assert "[[Posterior]]" in text and f"wrote {out}" in text
+    post = json.loads(out.read_text())
+    assert post["settings"]["chains"] == 2 and len(post["draws"]["kb1"][0]) == 100
+    with open(plot, "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sample_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
+    (a,) = _halfplane_files(tmp_path, angles=(0.0,))
+    before = sorted(os.listdir(tmp_path))
+    out = tmp_path / "post.json"
+    assert main(["sample", a, "--family", "general", "--out", str(out)]) == 2
+    assert main(["sample", a, "--draws", "0", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("fabricfit sample: error:") for line in err)
+    assert sorted(os.listdir(tmp_path)) == before

@@ -24,6 +24,7 @@ STAGES = {
     "inverse": 4,
     "io": 5,
     "validation": 5,
+    "planning": 6,
     "plot": 6,
     "cli": 7,
 }

@@ -67,6 +67,19 @@ class Family:
     def fabric(self, p: dict) -> Fabric:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _values(self, f: Fabric) -> dict:
+        raise ValueError(f"the {self.name} family cannot read its parameters off a Fabric: give them as a dict")
+
+    def values_of(self, fabric: Fabric) -> dict:
+        """The family's parameter values of ``fabric`` (scaled to kb0 = 1), the inverse of :meth:`fabric`;
+        one-line ValueError when the fabric is not a member of the family (to 1e-9)."""
+        f = fabric.scale(1.0 / float(fabric.kb0))
+        values = {k: float(v) for k, v in self._values(f).items()}
+        back = np.asarray(self.fabric({k: jnp.asarray(v) for k, v in values.items()}).to_array())
+        if not np.allclose(back, np.asarray(f.to_array(), dtype=float), rtol=1e-9, atol=1e-9):
+            raise ValueError(f"the fabric {fabric.to_dict()} is not in the {self.name} family")
+        return values
+
     def to_physical(self, z: dict, fixed: dict | None = None) -> dict:  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -129,6 +142,14 @@ class OrthotropicFamily(Family):
         else:
             f = Fabric.incompressible(kb1=p["kb1"], kb3=p["kb3"])
         return f.rotate(p["phi"]) if "phi" in p else f
+
+    def _values(self, f: Fabric) -> dict:
+        if "phi" in self.params:
+            return super()._values(f)
+        out = {"kb1": f.kb1, "kb3": f.kb3}
+        if "r" in self.params:
+            out["r"] = f.k0 / (f.k0 + 1.0)  # k_i = r/(1 - r) kb_i with kb0 = 1
+        return out
 
     @staticmethod
     def kb1_bound(fixed):
@@ -228,6 +249,9 @@ class GeneralFamily(Family):
 
     def fabric(self, p: dict) -> Fabric:
         return Fabric(p["k0"], p["k1"], p["k2"], jnp.ones_like(p["k0"]), p["kb1"], p["kb2"], p["kb3"], p["kb4"])
+
+    def _values(self, f: Fabric) -> dict:
+        return {n: getattr(f, n) for n in self.params}
 
     def to_physical(self, z: dict, fixed: dict | None = None) -> dict:
         f = from_unconstrained(jnp.stack([jnp.asarray(_KB0_ONE)] + [z[n] for n in _GENERAL]))

@@ -3,14 +3,17 @@
 ``model`` (what is fitted, the residuals) -> ``solvers`` (objects) -> ``batching`` (vmapped batch
 solves, passes, sharding) -> ``analysis`` (covariance, delta method, identifiability) -> ``result``
 (:class:`FitResult`); ``api`` holds :func:`fit` and :func:`fit_many`, ``profile`` the profile
-likelihood.
+likelihood, ``sampling`` the posterior sampler :func:`sample` (NUTS) and ``posterior`` its :class:`Posterior`;
+``problem`` builds the model and data arrays a fit or a sampler solves.
 """
 
 from .analysis import IdentifiabilityWarning
 from .api import fit, fit_many
 from .model import NUISANCES, Model, build_model
+from .posterior import Posterior
 from .profile import LikelihoodProfile, profile
 from .result import FitResult
+from .sampling import sample
 from .solvers import LBFGS, SOLVERS, Adam, LevenbergMarquardt, OptimistixLM, ProjectedAdam, Solver, as_solver
 
 __all__ = [
@@ -24,6 +27,7 @@ __all__ = [
     "LikelihoodProfile",
     "Model",
     "OptimistixLM",
+    "Posterior",
     "ProjectedAdam",
     "Solver",
     "as_solver",
@@ -31,4 +35,5 @@ __all__ = [
     "fit",
     "fit_many",
     "profile",
+    "sample",
 ]

@@ -23,8 +23,9 @@ from ..response import spectral_resolution
 from . import joint
 from .analysis import analyse, fabric_derivatives
 from .consistency import leave_one_out, verdict, wants_consistency
-from .joint import as_groups, check_group, check_same_shape, dataset_chi2, dataset_info, grids_of, parts_of
-from .model import build_model, start_vectors
+from .joint import dataset_chi2, dataset_info, grids_of, parts_of
+from .model import start_vectors
+from .problem import prepare
 from .result import FitResult, versions
 from .solvers import as_solver, check_solver
 
@@ -273,36 +274,15 @@ def fit_datasets(
     """Fit every dataset (one shape, one scene) — or every group of datasets jointly (one fabric; each
     position of the groups one shape and one scene) — in batches of ``batch_size``: a list of FitResults."""
     datasets = list(datasets)
-    if not datasets:
-        raise ValueError("fit_many needs at least one dataset")
     if batch_size < 1:
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     fam = family(family_name)
     solver = as_solver(solver, rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
     check_solver(solver, fam, n_starts)
     t0 = time.perf_counter()
-    groups = as_groups(datasets)
-    for i, group in enumerate(groups):
-        check_group(group, i, len(groups[0]))
-    scenes = joint.group_scenes(groups[0], scene)
-    for i, group in enumerate(groups[1:], 1):
-        check_same_shape(group, groups[0], i, scene is None)
-    first = groups[0]
-    parts = [
-        build_model(d, fam, fixed=fixed, nuisances=nuisances, scene=sc, rtol=model_rtol) for d, sc in zip(first, scenes)
-    ]
-    model = parts[0] if len(parts) == 1 else joint.joint_model(parts, joint.group_labels(first), shared)
-    n_points = sum(d.n_points for d in first)
-    if len(model.names) >= n_points:
-        raise ValueError(f"{n_points} data points cannot determine {len(model.names)} free parameters")
-    grids = tuple(tuple(jax.device_put(np.asarray(g)) for g in d.grid()) for d in first)  # device_put: no compile
-    grid = grids[0] if len(parts) == 1 else grids
-    targets, weights = (np.stack(a) for a in zip(*(joint.group_arrays(g) for g in groups)))
-    has_err = first[0].sigma_err is not None
-    scales = data_scales(targets, parts[0], first[0].depths)
-    targets = targets / scales[:, None]
-    if has_err:  # residuals (model - data)/err are unchanged; without errors they shrink by 1/c
-        weights = weights * scales[:, None]
+    pb = prepare(datasets, fam, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
+    model, grid, targets, weights, has_err, scales = pb.model, pb.grid, pb.targets, pb.weights, pb.has_err, pb.scales
+    groups = pb.groups
     t_setup = time.perf_counter() - t0
     n = len(groups)
     n_dev = jax.device_count()
@@ -348,26 +328,6 @@ def fit_datasets(
         if c != 1.0:
             unscale(r, float(c), has_err)
     return out
-
-
-SCALE_FREE_RANGE = 2.0**10  # data within this factor of the expected magnitude are fitted as they are
-
-
-def data_scales(targets, model, depths) -> np.ndarray:
-    """Per dataset, the power of two c the data are divided by before the fit, so that a fit of
-    sigma_yy and sigma_err multiplied by 10^k (k up to +-300) is the fit at scale 1: c = 1 when the
-    largest |sigma_yy| lies within a factor SCALE_FREE_RANGE of P/(pi y_min) (the point-load magnitude
-    at the shallowest depth), else the power of two nearest to the ratio (exact: no rounding). Only
-    with a fitted force scale; without it the data's scale is the force's, and is kept."""
-    if "force_scale" not in model.nuisances:
-        return np.ones(targets.shape[0])
-    positive = np.asarray(depths, dtype=float)[np.asarray(depths) > 0]
-    y_min = float(positive.min()) if positive.size else 1.0
-    ref = float(np.asarray(model.scene.force)) / (np.pi * y_min)
-    peak = np.max(np.abs(targets), axis=1)
-    ratio = np.where(peak > 0, peak / ref, 1.0)
-    far = (ratio > SCALE_FREE_RANGE) | (ratio < 1.0 / SCALE_FREE_RANGE)
-    return np.where(far, np.exp2(np.round(np.log2(ratio))), 1.0)
 
 
 def unscale(r: FitResult, c: float, has_err: bool) -> None:

@@ -154,7 +154,7 @@ class FitResult:
         """Standard JSON (no ``Infinity``/``NaN`` tokens): a non-finite number is written as the string
         ``"inf"``, ``"-inf"`` or ``"nan"`` (an infinite error: a direction the data do not determine);
         :meth:`from_json` reads them back as floats."""
-        return json.dumps(_finite_json(dataclasses.asdict(self)), indent=1, allow_nan=False)
+        return json.dumps(finite_json(dataclasses.asdict(self)), indent=1, allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str) -> "FitResult":
@@ -164,19 +164,19 @@ class FitResult:
 _NONFINITE = {"inf": float("inf"), "-inf": float("-inf"), "nan": float("nan")}
 
 
-def _finite_json(v):
+def finite_json(v):
     """``v`` with every non-finite float replaced by its string (see :meth:`FitResult.to_json`)."""
     if isinstance(v, float) and not np.isfinite(v):
         return "nan" if np.isnan(v) else ("inf" if v > 0 else "-inf")
     if isinstance(v, dict):
-        return {k: _finite_json(u) for k, u in v.items()}
+        return {k: finite_json(u) for k, u in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_finite_json(u) for u in v]
+        return [finite_json(u) for u in v]
     return v
 
 
 def _from_finite_json(v, key=None):
-    """Inverse of :func:`_finite_json` (the strings "inf", "-inf", "nan" back to floats; other strings,
+    """Inverse of :func:`finite_json` (the strings "inf", "-inf", "nan" back to floats; other strings,
     the family name or the warnings, stay strings)."""
     if isinstance(v, str) and v in _NONFINITE and key not in ("family", "solver", "status"):
         return _NONFINITE[v]

@@ -80,3 +80,24 @@ def test_check_fixed_and_starts():
     assert len(starts) == 5 and all(set(s) == set(fam.params) for s in starts)
     np.testing.assert_allclose([float(v) for v in fam.to_physical(starts[0]).values()], [0.0, 0.0, 0.5], atol=1e-12)
     assert len({tuple(float(v) for v in s.values()) for s in starts}) == 5  # distinct
+
+
+@pytest.mark.parametrize("name", ["incompressible-orthotropic", "orthotropic", "general"])
+def test_values_of_inverts_fabric_at_any_scale(name):
+    fam = family(name)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        z = {p: jnp.asarray(rng.normal()) for p in fam.params}
+        p = {k: float(v) for k, v in fam.to_physical(z).items()}
+        f = fam.fabric({k: jnp.asarray(v) for k, v in p.items()}).scale(2.5)  # kb0 = 2.5: the family scales to 1
+        got = fam.values_of(f)
+        assert got.keys() == p.keys() and all(abs(got[k] - p[k]) < 1e-12 for k in p)
+
+
+def test_values_of_refuses_a_fabric_outside_the_family():
+    with pytest.raises(ValueError, match="is not in the incompressible-orthotropic family"):
+        family("incompressible-orthotropic").values_of(ff.Fabric.with_ratio(0.1, kb0=1.0, kb1=0.0, kb3=-0.2))
+    with pytest.raises(ValueError, match="is not in the orthotropic family"):
+        family("orthotropic").values_of(ff.Fabric(0.3, 0.0, 0.05, 1.0, 0.1, 0.02, -0.1, 0.0))
+    with pytest.raises(ValueError, match="rotated family cannot read its parameters"):
+        family("rotated").values_of(ff.Fabric.with_ratio(0.1, kb0=1.0, kb1=0.0, kb3=-0.2))

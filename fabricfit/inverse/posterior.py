@@ -1,0 +1,171 @@
+"""The result of posterior sampling: draws of every parameter, moment and entry of M, summaries, diagnostics.
+
+Summaries per quantity: mean, standard deviation, median, central intervals (68 %, 95 %), highest-density
+intervals (the shortest interval holding that fraction of the draws), R-hat (rank-normalised split R-hat)
+and bulk and tail effective sample sizes (blackjax.diagnostics). The report flags R-hat > 1.01, an ESS
+below 400 and divergent transitions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..fabric import FIELDS
+from .result import FitResult, finite_json
+
+RHAT_MAX = 1.01
+ESS_MIN = 400
+M_NAMES = tuple(f"M[{i}][{j}]" for i in range(3) for j in range(3))
+
+
+def hdi(x: np.ndarray, mass: float) -> list[float]:
+    """The shortest interval holding ``mass`` of the draws x (flat)."""
+    s = np.sort(np.asarray(x, dtype=float).reshape(-1))
+    k = max(1, int(np.ceil(mass * s.size)))
+    if k >= s.size:
+        return [float(s[0]), float(s[-1])]
+    widths = s[k - 1 :] - s[: s.size - k + 1]
+    i = int(np.argmin(widths))
+    return [float(s[i]), float(s[i + k - 1])]
+
+
+@jax.jit
+def diagnostics(X):
+    """(R-hat, bulk ESS, tail ESS) of every quantity of X (quantities, chains, draws): one compiled program."""
+    from blackjax.diagnostics import ess_bulk, ess_tail, rhat
+
+    return jax.vmap(lambda x: jnp.stack([rhat(x), ess_bulk(x), ess_tail(x)]))(X)
+
+
+def summarise(X: np.ndarray) -> list[dict]:
+    """Summaries of every quantity's draws X (quantities, chains, draws); a constant quantity (a moment the
+    family holds fixed) has R-hat 1 and the number of draws as its ESS."""
+    Q, C, D = X.shape
+    flat = X.reshape(Q, -1)
+    constant = np.ptp(flat, axis=1) == 0
+    diag = np.asarray(diagnostics(jnp.asarray(X))) if D >= 4 else np.tile([1.0, C * D, C * D], (Q, 1))
+    diag = np.where(constant[:, None] | ~np.isfinite(diag), [1.0, C * D, C * D], diag)
+    q = np.quantile(flat, [0.025, 0.16, 0.5, 0.84, 0.975], axis=1)
+    sd = flat.std(axis=1, ddof=1) if C * D > 1 else np.zeros(Q)
+    return [
+        dict(
+            mean=float(flat[i].mean()),
+            sd=float(sd[i]),
+            median=float(q[2, i]),
+            central68=[float(q[1, i]), float(q[3, i])],
+            central95=[float(q[0, i]), float(q[4, i])],
+            hdi68=hdi(flat[i], 0.6827),
+            hdi95=hdi(flat[i], 0.9545),
+            rhat=float(diag[i, 0]),
+            ess_bulk=float(diag[i, 1]),
+            ess_tail=float(diag[i, 2]),
+        )
+        for i in range(Q)
+    ]
+
+
+@dataclasses.dataclass
+class Posterior:
+    """Draws (chains, draws, ...) of the free parameters (``names``), the eight moments and M (row-major), with
+    ``summary`` (quantity name -> :func:`summarise`), diagnostics, the fit the chains started from, the
+    sampler's settings and ``warnings``."""
+
+    family: str
+    names: list
+    values: np.ndarray
+    moments: np.ndarray
+    stiffness: np.ndarray
+    log_density: np.ndarray
+    divergent: np.ndarray
+    integration_steps: np.ndarray
+    step_size: np.ndarray
+    fit: FitResult
+    settings: dict
+    summary: dict
+    warnings: list
+
+    @classmethod
+    def from_draws(cls, **kw) -> "Posterior":
+        qs = {n: kw["values"][..., i] for i, n in enumerate(kw["names"])}
+        qs |= {n: kw["moments"][..., i] for i, n in enumerate(FIELDS) if n not in qs}
+        qs |= {n: kw["stiffness"][..., i] for i, n in enumerate(M_NAMES)}
+        summary = dict(zip(qs, summarise(np.stack([np.asarray(x, dtype=float) for x in qs.values()]))))
+        warnings = []
+        bad = [n for n in kw["names"] if summary[n]["rhat"] > RHAT_MAX]
+        if bad:
+            warnings.append(f"R-hat > {RHAT_MAX} for {', '.join(bad)}: the chains disagree; run more warmup and draws")
+        low = [n for n in kw["names"] if min(summary[n]["ess_bulk"], summary[n]["ess_tail"]) < ESS_MIN]
+        if low:
+            warnings.append(f"effective sample size < {ESS_MIN} for {', '.join(low)}: run more draws")
+        n_div = int(np.sum(kw["divergent"]))
+        if n_div:
+            warnings.append(f"{n_div} divergent transitions: the posterior has regions NUTS cannot integrate")
+        return cls(**kw, summary=summary, warnings=warnings)
+
+    def draws(self, name: str) -> np.ndarray:
+        """Every draw of a parameter, a moment or an entry M[i][j], flat (chains x draws)."""
+        if name not in self.summary:
+            raise ValueError(f"no quantity {name!r}: choose from {', '.join(self.summary)}")
+        if name in self.names:
+            return self.values[..., self.names.index(name)].reshape(-1)
+        if name in FIELDS:
+            return self.moments[..., FIELDS.index(name)].reshape(-1)
+        return self.stiffness[..., M_NAMES.index(name)].reshape(-1)
+
+    def report(self) -> str:
+        """A text report in the style of :meth:`FitResult.report`."""
+        s = self.settings
+        lines = [
+            "[[Posterior]]",
+            f"    family             = {self.family}",
+            f"    sampler            = NUTS (blackjax), {s['chains']} chains x {s['draws']} draws after "
+            f"{s['warmup']} warmup, seed {s['seed']}",
+            f"    prior              = {s['prior']}{' + user log_prior' if s['user_log_prior'] else ''}",
+            f"    divergences        = {int(np.sum(self.divergent))}",
+            f"    step size          = {', '.join(f'{v:.3g}' for v in np.ravel(self.step_size))}",
+            "[[Parameters]]  mean +/- sd   [68 % HDI]   [95 % HDI]   R-hat   ESS bulk/tail   (fit: value +/- error)",
+        ]
+        for n in self.names:
+            q = self.summary[n]
+            lines.append(
+                f"    {n:<18} = {q['mean']:.5g} +/- {q['sd']:.2g}   [{q['hdi68'][0]:.4g}, {q['hdi68'][1]:.4g}]   "
+                f"[{q['hdi95'][0]:.4g}, {q['hdi95'][1]:.4g}]   {q['rhat']:.3f}   "
+                f"{q['ess_bulk']:.0f}/{q['ess_tail']:.0f}"
+                f"   (fit: {self.fit.values[n]:.5g} +/- {self.fit.errors[n]:.2g})"
+            )
+        lines.append("[[Moments]]  mean +/- sd")
+        lines += [f"    {n:<18} = {self.summary[n]['mean']:.5g} +/- {self.summary[n]['sd']:.2g}" for n in FIELDS]
+        if self.warnings:
+            lines.append("[[Warnings]]")
+            lines += [f"    {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+    def to_json(self) -> str:
+        """Standard JSON: settings, summaries, warnings, the fit, and the parameter draws (chains x draws)."""
+        out = dict(
+            family=self.family,
+            names=self.names,
+            settings=self.settings,
+            summary=self.summary,
+            warnings=self.warnings,
+            divergences=int(np.sum(self.divergent)),
+            draws={n: self.values[..., i].tolist() for i, n in enumerate(self.names)},
+            fit=json.loads(self.fit.to_json()),
+        )
+        return json.dumps(finite_json(out), indent=1)
+
+    def to_arviz(self):
+        """An ArviZ ``InferenceData`` of the parameter and moment draws (``pip install arviz``)."""
+        try:
+            import arviz
+        except ImportError:
+            raise ImportError("Posterior.to_arviz needs arviz: pip install arviz") from None
+        post = {n: self.values[..., i] for i, n in enumerate(self.names)}
+        post |= {n: self.moments[..., i] for i, n in enumerate(FIELDS) if n not in post}
+        stats = dict(diverging=self.divergent, lp=self.log_density, n_steps=self.integration_steps)
+        return arviz.from_dict(posterior=post, sample_stats=stats)

@@ -1,0 +1,235 @@
+"""Posterior sampling: NUTS (blackjax) in coordinates where the admissible set is the whole space.
+
+The posterior of the free parameters p (family parameters and nuisances) given the data is
+
+    log pi(p | data) = -chi^2(p) / (2 s^2) + log prior(p) + const,
+
+with s^2 = 1 when the data carry uncertainties, else the fit's chi^2/dof (a plug-in noise level). The
+default prior ("uniform-admissible") is uniform on the admissible set for the family parameters — a
+bounded set for the orthotropic families (|kb1| < 1, (2 kb1^2 - 1)/4 <= kb3 <= 1/4, 0 < r < 1) — and flat
+(improper; the likelihood makes the posterior proper) for the nuisances; ``log_prior`` adds a user term.
+NUTS runs in coordinates w with p = phi(w) a bijection of R^k onto the open admissible set: the solver's
+bijection (:mod:`fabricfit.fabric.families`) with kb3's z = gd(w) (the Gudermannian, onto the open interval
+(-pi/2, pi/2) where the solver's sin map is one-to-one), so the density in w carries log|det dphi/dw| and
+every draw is admissible. Chains (vmapped) start near the fit's optimum, their window adaptation seeded with
+the Laplace covariance in w as the (dense) inverse mass matrix; keys come from ``seed``: reproducible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import blackjax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..fabric import stiffness
+from .joint import parts_of, with_parts
+from .model import residual_physical
+from .posterior import Posterior
+from .problem import prepare
+
+PRIORS = ("uniform-admissible",)
+EDGE = 1e-6  # a start on the boundary is moved this far (in gd) inside
+
+
+def gd(w):
+    """The Gudermannian gd(w) = 2 arctan(tanh(w/2)): a bijection of R onto (-pi/2, pi/2)."""
+    return 2.0 * jnp.arctan(jnp.tanh(0.5 * w))
+
+
+def gd_inverse(z):
+    return 2.0 * jnp.arctanh(jnp.tan(0.5 * z))
+
+
+def _bounded(model) -> tuple[int, ...]:
+    """Positions in the vector of the parameters whose solver coordinate goes through gd (kb3 of the
+    orthotropic families: its sin map is periodic)."""
+    return tuple(i for i, n in enumerate(model.free) if n == "kb3")
+
+
+def to_solver(model, w):
+    idx = _bounded(model)
+    return w.at[jnp.asarray(idx, dtype=int)].set(gd(w[jnp.asarray(idx, dtype=int)])) if idx else w
+
+
+def from_solver(model, z):
+    idx = list(_bounded(model))
+    z = np.asarray(z, dtype=float).copy()
+    z[idx] = np.asarray(gd_inverse(jnp.clip(z[idx], -np.pi / 2 + EDGE, np.pi / 2 - EDGE)))
+    return z
+
+
+def physical_of(model, w):
+    """p = phi(w): sampling coordinates -> physical vector."""
+    return model.physical(to_solver(model, w))
+
+
+def log_density(w, model, grid, target, weights, noise2, log_prior):
+    """log pi(phi(w) | data) + log |det dphi/dw| (the prior is uniform in p: its density in w is the Jacobian)."""
+    J, p = jax.jacfwd(lambda u: (physical_of(model, u),) * 2, has_aux=True)(w)
+    r = residual_physical(p, model, grid, target, weights)
+    out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1]
+    if log_prior is not None:
+        out = out + log_prior(dict(zip(model.names, p)))
+    return jnp.where(jnp.isfinite(out), out, -jnp.inf)
+
+
+@functools.partial(jax.jit, static_argnames=("warmup", "draws", "log_prior", "max_tree_depth"))
+def run_chains(model, grid, target, weights, noise2, w0, inv_mass, keys, *, warmup, draws, log_prior, max_tree_depth):
+    """Window adaptation then ``draws`` NUTS steps for every chain (rows of w0, keys): positions, log density,
+    divergence flags and tree sizes (chains, draws, ...), and each chain's adapted step size."""
+    logdensity = functools.partial(
+        log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, log_prior=log_prior
+    )
+
+    def chain(key, w):
+        k_warm, k_draw = jax.random.split(key)
+        adapt = blackjax.window_adaptation(
+            blackjax.nuts,
+            logdensity,
+            is_mass_matrix_diagonal=False,
+            initial_inverse_mass_matrix=inv_mass,
+            adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn(),
+            max_num_doublings=max_tree_depth,
+        )
+        (state, params), _ = adapt.run(k_warm, w, num_steps=warmup)
+        step = blackjax.nuts(logdensity, **params).step  # params carry max_num_doublings
+
+        def one(state, k):
+            state, info = step(k, state)
+            return state, (state.position, state.logdensity, info.is_divergent, info.num_integration_steps)
+
+        _, out = jax.lax.scan(one, state, jax.random.split(k_draw, draws))
+        return out, params["step_size"]
+
+    return jax.vmap(chain)(keys, w0)
+
+
+@jax.jit
+def _derived(model, W):
+    """Physical vectors, the eight moments and the entries of M of every draw (chains, draws, k)."""
+
+    def one(w):
+        p = physical_of(model, w)
+        f = model.fabric(p)
+        return p, f.to_array(), stiffness(f).reshape(-1)
+
+    return jax.vmap(jax.vmap(one))(W)
+
+
+def sample(
+    data,
+    family: str = "incompressible-orthotropic",
+    *,
+    draws: int = 1000,
+    chains: int = 4,
+    warmup: int = 500,
+    seed: int = 0,
+    prior: str = "uniform-admissible",
+    log_prior=None,
+    fixed: dict | None = None,
+    nuisances=("force_scale",),
+    shared=(),
+    scene=None,
+    max_tree_depth: int = 10,
+    model_rtol: float = 1e-8,
+) -> Posterior:
+    """Draws from the posterior of ``family`` (+ nuisances) given ``data`` (a Profiles, or a list fitted
+    jointly, as :func:`fabricfit.fit`): ``chains`` NUTS chains of ``warmup`` adaptation steps then ``draws``
+    draws each, from ``seed``. ``prior`` "uniform-admissible" (module docstring); ``log_prior(values)`` (a
+    JAX function of the dict name -> physical value) is added to it. Returns a :class:`Posterior`."""
+    from .api import fit  # the optimum and the Laplace covariance the chains start from
+
+    _check(family, prior, draws, chains, warmup, seed, max_tree_depth)
+    pb = prepare([data], family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
+    best = fit(data, family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, consistency=False)
+    model = _with_fit_resolution(pb.model, best)
+    c = float(pb.scales[0])
+    p_opt = np.array([best.values[n] for n in model.names], dtype=float)
+    scaled = np.array([c if n.split("[")[0] in ("force_scale", "baseline") else 1.0 for n in model.names])
+    p_opt = p_opt / scaled
+    noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
+    w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
+    grid, target, weights = pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
+    cov_w = _laplace(model, grid, target, weights, noise2, w_opt)
+    rng = np.random.default_rng(seed)
+    jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
+    w0 = w_opt + np.clip(0.1 * jitter, -0.5, 0.5)  # near the optimum, not all at it (R-hat needs spread starts)
+    keys = jax.random.split(jax.random.key(seed), chains)
+    out, step_size = run_chains(
+        model, grid, target, weights, noise2, jnp.asarray(w0), jnp.asarray(cov_w), keys,
+        warmup=int(warmup), draws=int(draws), log_prior=log_prior, max_tree_depth=int(max_tree_depth),
+    )  # fmt: skip
+    W, logp, divergent, n_steps = (np.asarray(a) for a in out)
+    P, moments, M = (np.asarray(a) for a in _derived(model, jnp.asarray(W)))
+    return Posterior.from_draws(
+        names=list(model.names),
+        family=model.family.name,
+        values=P * scaled,
+        moments=moments,
+        stiffness=M,
+        log_density=logp,
+        divergent=divergent,
+        integration_steps=n_steps,
+        step_size=np.asarray(step_size),
+        fit=best,
+        settings=dict(
+            draws=draws,
+            chains=chains,
+            warmup=warmup,
+            seed=seed,
+            prior=prior,
+            user_log_prior=log_prior is not None,
+            max_tree_depth=max_tree_depth,
+            noise_variance=float(noise2 * c**2),
+        ),  # fmt: skip
+    )
+
+
+def _laplace(model, grid, target, weights, noise2, w) -> np.ndarray:
+    """The Laplace covariance in w at w: (J_w^T J_w / s^2)^-1, J_w = d r / d w (regularised, symmetric)."""
+    J = np.asarray(
+        jax.jacfwd(lambda u: residual_physical(physical_of(model, u), model, grid, target, weights))(jnp.asarray(w))
+    )
+    H = J.T @ J / noise2
+    lam, V = np.linalg.eigh(0.5 * (H + H.T))
+    lam = np.clip(lam, 1e-8 * max(lam.max(), 1e-300), None)
+    C = (V / lam) @ V.T
+    return 0.5 * (C + C.T) + 1e-12 * np.eye(len(w))
+
+
+def _with_fit_resolution(model, r):
+    """The model at the resolution the fit's optimum needed (a layer's n_k may have been refined)."""
+    if not r.datasets:
+        return model
+    parts = [
+        dataclasses.replace(m, n_k=int(d["resolution"]["n_k"]), tail=float(d["resolution"]["tail"]))
+        if m.scene.has_base
+        else m
+        for m, d in zip(parts_of(model), r.datasets)
+    ]
+    return parts[0] if len(parts) == 1 else with_parts(model, parts)
+
+
+def _check(family, prior, draws, chains, warmup, seed, max_tree_depth):
+    name = getattr(family, "name", family)
+    if name not in ("incompressible-orthotropic", "orthotropic"):
+        raise ValueError(
+            f"sampling the {name} family is not supported: its uniform prior is not proper (general: k0 is "
+            "unbounded; rotated: phi is periodic); use the orthotropic families"
+        )
+    if prior not in PRIORS:
+        raise ValueError(f"unknown prior {prior!r}: choose one of {', '.join(PRIORS)} (and add log_prior=...)")
+    for k, v, lo in (
+        ("draws", draws, 1),
+        ("chains", chains, 1),
+        ("warmup", warmup, 0),
+        ("max_tree_depth", max_tree_depth, 1),
+    ):
+        if not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"{k} must be an integer >= {lo}, got {v!r}")
+    if not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")

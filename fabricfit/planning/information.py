@@ -1,0 +1,178 @@
+"""The Fisher information of an experiment and its D-optimal depths.
+
+For a model (scene, family, nuisances) at the prior theta0 and profiles at depths y_1..y_n with sensors x,
+
+    F = F0 + sum_j F_j(y_j),   F_j = J_j^T W_j J_j,   J_j = d sigma_model(x, y_j; theta) / d theta at theta0,
+
+W_j = diag(sigma_err^-2) with sigma_err = sqrt((rel sigma)^2 + floor^2), F0 the information already in hand.
+The criterion is log det of the Schur complement F_S|N = F_SS - F_SN F_NN^-1 F_NS of the chosen parameters S
+(the inverse of the S block of F^-1). Depths are searched in two stages: a coordinate exchange over a table
+of F_j on a grid of depths (Fedorov's exchange; host arithmetic on k x k matrices), then a gradient ascent
+through the model from the best exchange design (Adam in the coordinates of :func:`depth_coordinates`, with
+the exact slopes dF_j/dy_j by one forward-mode tangent).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+TABLE_SIZE = 48  # depths in the exchange table (about; the evenly spaced design is always on it)
+
+
+def weighted_jacobian(model, p0, x, depths, noise):
+    """J_j / sigma_err (n, m, k): the weighted Jacobian of the profile at every depth y_j at the prior p0."""
+    n, m = depths.shape[0], x.shape[0]
+    rows = (jnp.repeat(jnp.arange(n), m), jnp.tile(jnp.arange(m), n))
+    f = lambda p: (model.predict(p, (depths, x) + rows),) * 2  # noqa: E731
+    J, sigma = jax.jacfwd(f, has_aux=True)(p0)
+    return (J / jnp.sqrt((noise[0] * sigma) ** 2 + noise[1] ** 2)[:, None]).reshape(n, m, -1)
+
+
+def depth_information(model, p0, x, depths, noise):
+    """(F_j, dF_j/dy_j) for every depth j: the information of the profile at y_j and its derivative in y_j.
+    A profile depends only on its own depth, so one forward-mode tangent (all depths at once) gives every slope."""
+    Jw, dJw = jax.jvp(lambda y: weighted_jacobian(model, p0, x, y, noise), (depths,), (jnp.ones_like(depths),))
+    dF = jnp.einsum("jmk,jml->jkl", dJw, Jw)
+    return jnp.einsum("jmk,jml->jkl", Jw, Jw), dF + jnp.swapaxes(dF, 1, 2)
+
+
+def log_det_information(F, sel):
+    """log det F_S|N = log det F - log det F_NN, both by Cholesky after scaling F to unit diagonal (NaN where
+    F is singular). ``sel``: the indices S, a tuple."""
+    d = jnp.sqrt(jnp.diag(F))
+    Fn = F / (d[:, None] * d[None, :])
+    rest = jnp.asarray([i for i in range(F.shape[0]) if i not in sel], dtype=int)
+    logdet = lambda A: 2.0 * jnp.sum(jnp.log(jnp.diag(jnp.linalg.cholesky(A))))  # noqa: E731
+    out = logdet(Fn) + 2.0 * jnp.sum(jnp.log(d[jnp.asarray(sel)]))
+    return out - logdet(Fn[jnp.ix_(rest, rest)]) if rest.size else out
+
+
+SINGULAR = 1e-12  # a scaled information whose smallest eigenvalue is below this fraction of its largest
+
+
+def log_det_numpy(F, sel) -> np.ndarray:
+    """:func:`log_det_information` for a stack of matrices (..., k, k) on the host: -inf where F (scaled to
+    unit diagonal) or its nuisance block is singular (smallest eigenvalue < SINGULAR x the largest)."""
+    rest = [i for i in range(F.shape[-1]) if i not in sel]
+    d = np.sqrt(np.clip(np.diagonal(F, axis1=-2, axis2=-1), 1e-300, None))
+    Fn = F / (d[..., :, None] * d[..., None, :])
+
+    def logdet(A):
+        lam = np.linalg.eigvalsh(A)
+        ok = lam[..., 0] > SINGULAR * lam[..., -1]
+        return np.where(ok, np.sum(np.log(np.clip(lam, 1e-300, None)), axis=-1), -np.inf), ok
+
+    full, ok = logdet(Fn)
+    out = full + 2.0 * np.sum(np.log(d[..., list(sel)]), axis=-1)
+    if rest:
+        sub, ok_sub = logdet(Fn[..., rest, :][..., :, rest])
+        ok = ok & ok_sub
+        out = out - np.where(ok_sub, sub, 0.0)
+    return np.where(ok & np.isfinite(out), out, -np.inf)
+
+
+def depth_coordinates(u, lo, hi, spacing):
+    """Ordered depths lo <= y_1 < ... < y_n <= hi with gaps >= spacing, from unconstrained u (n + 1 entries):
+    y_i = lo + (i - 1) spacing + L sum_{j <= i} w_j, w = softmax(u) (the last slot is the slack below hi),
+    L = hi - lo - (n - 1) spacing."""
+    n = u.shape[-1] - 1
+    L = hi - lo - (n - 1) * spacing
+    return lo + spacing * jnp.arange(n) + L * jnp.cumsum(jax.nn.softmax(u, axis=-1), axis=-1)[..., :n]
+
+
+def coordinates_of(depths, lo, hi, spacing, floor=1e-3) -> np.ndarray:
+    """Inverse of :func:`depth_coordinates` (each slot at least ``floor`` of the free length, so a depth on a
+    bound or two depths at the least spacing start just inside)."""
+    n = depths.size
+    L = hi - lo - (n - 1) * spacing
+    gaps = np.diff(np.concatenate([[lo], depths, [hi]])) - np.r_[0.0, np.full(n - 1, spacing), 0.0]
+    w = np.maximum(gaps / L, floor) if L > 0 else np.ones(n + 1)
+    return np.log(w / w.sum())
+
+
+def table_grid(lo, hi, n) -> tuple[np.ndarray, np.ndarray]:
+    """(grid, naive): depths of the exchange table from lo to hi and the indices on it of n evenly spaced depths."""
+    if n == 1:  # an odd table: the midpoint (the one "evenly spaced" depth) is on it
+        return np.linspace(lo, hi, TABLE_SIZE + 1), np.array([TABLE_SIZE // 2])
+    q = -(-(TABLE_SIZE - 1) // (n - 1))
+    return np.linspace(lo, hi, q * (n - 1) + 1), np.arange(n) * q
+
+
+@jax.jit
+def information_table(models, p0, X, Y, noise):
+    """F_j at every depth of Y (candidates, depths) for every candidate of a group (models stacked)."""
+    Jw = jax.vmap(lambda m, x, y: weighted_jacobian(m, p0, x, y, noise))(models, X, Y)
+    return jnp.einsum("cjmk,cjml->cjkl", Jw, Jw)
+
+
+def exchange(table, grid, n, spacing, sel, F0, starts) -> tuple[np.ndarray, float]:
+    """Coordinate exchange on the table (G, k, k): from each start (indices), replace one depth at a time by
+    the best grid depth at least ``spacing`` from the others, until no replacement raises the criterion.
+    Returns the best indices (sorted) and their criterion."""
+    best, best_v = None, -np.inf
+    for idx in starts:
+        idx = list(idx)
+        value = float(log_det_numpy(F0 + table[idx].sum(0), sel))
+        for _ in range(50):
+            moved = False
+            for j in range(n):
+                others = idx[:j] + idx[j + 1 :]
+                ok = np.all(np.abs(grid[:, None] - grid[others][None, :]) >= spacing - 1e-9, axis=1)
+                vals = np.where(ok, log_det_numpy(F0 + table[others].sum(0) + table, sel), -np.inf)
+                c = int(np.argmax(vals))
+                if vals[c] > value + 1e-10:
+                    idx[j], value, moved = c, float(vals[c]), True
+            if not moved:
+                break
+        if value > best_v:
+            best, best_v = sorted(idx), value
+    return np.asarray(best if best is not None else starts[0]), best_v
+
+
+def exchange_starts(grid, naive, spacing, count, rng) -> list:
+    """The evenly spaced design's indices, then ``count - 1`` random ones that keep the spacing."""
+    out = [list(naive)]
+    for _ in range(50 * count):
+        if len(out) >= count:
+            break
+        idx = sorted(rng.choice(grid.size, naive.size, replace=False).tolist())
+        if naive.size < 2 or np.min(np.diff(grid[idx])) >= spacing - 1e-9:
+            out.append(idx)
+    return out
+
+
+@functools.partial(jax.jit, static_argnames=("sel", "learning_rate"))
+def ascend(models, p0, X, lo, hi, spacing, noise, F0, u0, steps, *, sel, learning_rate):
+    """Adam ascent of the criterion over the depth coordinates, ``steps`` (traced: not a compile key) from u0
+    (candidates, n + 1), the step size decaying from ``learning_rate`` to 0, every candidate of a group at
+    once. Returns the depths of the best coordinates seen, their criterion and their information F."""
+    decay = lambda t: learning_rate * 0.5 * (1.0 + jnp.cos(jnp.pi * jnp.minimum(t / steps, 1.0)))  # noqa: E731
+    opt = optax.adam(decay)  # cosine decay to 0 over the steps: the last ones settle on the optimum
+
+    def one(model, x, a, b, u):
+        def value_and_slope(v):  # by the chain rule: d logdet / dF (k x k), dF_j / dy_j, dy / dv
+            y, back = jax.vjp(lambda w: depth_coordinates(w, a, b, spacing), v)
+            Fj, dFj = depth_information(model, p0, x, y, noise)
+            F = jnp.sum(Fj, axis=0) + F0
+            val, gF = jax.value_and_grad(log_det_information)(F, sel)
+            return val, back(jnp.einsum("kl,jkl->j", gF, dFj))[0], F
+
+        def step(_, carry):
+            v, state, best_v, best, best_F = carry
+            val, g, F = value_and_slope(v)
+            better = jnp.isfinite(val) & (val > best)
+            best_v, best, best_F = (jnp.where(better, new, old) for new, old in ((v, best_v), (val, best), (F, best_F)))
+            upd, state = opt.update(-jnp.where(jnp.isfinite(g), g, 0.0), state)
+            return optax.apply_updates(v, upd), state, best_v, best, best_F
+
+        k = p0.shape[0]
+        init = (u, opt.init(u), u, -jnp.inf, jnp.zeros((k, k)))
+        _, _, best_v, best, best_F = jax.lax.fori_loop(0, steps + 1, step, init)  # the model appears once
+        return depth_coordinates(best_v, a, b, spacing), best, best_F
+
+    return jax.vmap(one)(models, X, lo, hi, u0)

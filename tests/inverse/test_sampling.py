@@ -1,0 +1,113 @@
+"""Posterior sampling (NUTS): the Laplace result where it holds, admissible draws at the boundary,
+reproducibility, a small simulation-based calibration, joint datasets, reports and bad input."""
+
+import functools
+import json
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+import fabricfit as ff
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+
+X, DEPTHS = np.linspace(-6, 6, 41), np.array([1.0, 2.0, 3.0, 4.0])
+
+
+def dataset(kb1, kb3, seed=0, scene=ff.HalfPlane(), scale=1.0):
+    f = ff.Fabric.incompressible(kb1=kb1, kb3=kb3)
+    y = scale * np.asarray(ff.sigma_yy(f, scene, X, DEPTHS))
+    err = 0.03 * np.abs(y) + 1e-3
+    noisy = y + err * np.random.default_rng(seed).standard_normal(y.shape)
+    return ff.Profiles.from_arrays(DEPTHS, X, noisy, err, scene=scene, name=f"d{seed}")
+
+
+@functools.cache
+def well_determined():
+    return ff.inverse.sample(dataset(0.2, -0.1), draws=1000, chains=4, warmup=400, seed=0)
+
+
+def test_posterior_equals_the_laplace_result_on_a_well_determined_dataset():
+    """Far from the boundary and with 3 % noise the likelihood is nearly Gaussian: mean within 0.1 sigma of the
+    fit, standard deviation within 10 % of its error, converged chains, no warnings."""
+    post = well_determined()
+    for n in post.names:
+        q = post.summary[n]
+        assert abs(q["mean"] - post.fit.values[n]) < 0.1 * post.fit.errors[n]
+        assert abs(q["sd"] / post.fit.errors[n] - 1) < 0.1
+        assert q["rhat"] < 1.01 and q["ess_bulk"] > 400
+        assert q["hdi95"][0] < q["hdi68"][0] < q["median"] < q["hdi68"][1] < q["hdi95"][1]
+    assert post.warnings == [] and not post.divergent.any()
+    assert post.values.shape == (4, 1000, 3) and post.draws("kb1").size == 4000
+    assert np.allclose(post.draws("k1"), 2 * post.draws("kb1"))  # the incompressible family: k = 2 kb
+
+
+def test_every_draw_is_admissible_when_the_truth_sits_on_the_boundary():
+    """kb3 on its lower face (2 kb1^2 - 1)/4: the posterior piles against the face and never crosses it."""
+    import posterior as bench
+
+    kb1 = 0.3
+    post = ff.inverse.sample(dataset(kb1, (2 * kb1**2 - 1) / 4, seed=2), draws=300, chains=2, warmup=300, seed=1)
+    assert np.all(bench.margins_of(post) >= 0)
+    kb1_d, kb3_d = post.draws("kb1"), post.draws("kb3")
+    assert np.all(kb3_d > (2 * kb1_d**2 - 1) / 4) and np.all(np.abs(kb1_d) < 1)
+    assert np.all(np.isfinite(post.stiffness))
+
+
+def test_the_same_seed_gives_the_same_draws():
+    data = dataset(0.1, 0.0, seed=4)
+    a, b = (ff.inverse.sample(data, draws=300, chains=2, warmup=300, seed=7) for _ in range(2))  # the program
+    c = ff.inverse.sample(data, draws=300, chains=2, warmup=300, seed=8)  # of the boundary test: no compile
+    assert np.array_equal(a.values, b.values) and not np.array_equal(a.values, c.values)
+
+
+def test_simulation_based_calibration_small():
+    """benchmarks/posterior.py's calibration (the README quotes its 200 datasets) on 30: ranks of the truth
+    not far from uniform, central-interval coverage within 3 binomial standard errors, every draw admissible."""
+    import posterior as bench
+
+    out = bench.calibration(30, seed=11, draws=150, chains=2, warmup=200, bins=5)
+    assert out["draws_outside_admissible"] == 0
+    for p, c in out["parameters"].items():
+        assert c["chi2_p_value"] > 0.001, (p, c)
+        assert abs(c["coverage_95"] - 0.95) < 3 * np.sqrt(0.95 * 0.05 / 30) + 1 / 30, (p, c)
+        assert abs(c["coverage_68"] - 0.68) < 3 * np.sqrt(0.68 * 0.32 / 30), (p, c)
+
+
+def test_joint_datasets_sample_one_fabric_with_a_force_scale_each():
+    a, b = dataset(0.2, -0.1, seed=5, scale=1.2), dataset(0.2, -0.1, seed=6, scene=ff.HalfPlane(angle=0.35))
+    post = ff.inverse.sample([a, b], draws=400, chains=2, warmup=300, seed=2)
+    assert post.names == ["kb1", "kb3", "force_scale[d5]", "force_scale[d6]"]
+    for n in post.names:
+        assert abs(post.summary[n]["mean"] - post.fit.values[n]) < 0.25 * post.fit.errors[n]
+    assert abs(post.summary["force_scale[d5]"]["mean"] - 1.2) < 4 * post.fit.errors["force_scale[d5]"]
+
+
+def test_report_json_and_draws_by_name():
+    post = well_determined()
+    text = post.report()
+    assert "[[Posterior]]" in text and "NUTS" in text and "R-hat" in text
+    out = json.loads(post.to_json())
+    assert out["names"] == post.names and len(out["draws"]["kb1"]) == 4 and len(out["draws"]["kb1"][0]) == 1000
+    assert out["summary"]["M[1][1]"]["sd"] > 0 and out["fit"]["family"] == "incompressible-orthotropic"
+    with pytest.raises(ValueError, match="no quantity 'kb9'"):
+        post.draws("kb9")
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(family="general"), "general family is not supported"),
+        (dict(family="rotated"), "rotated family is not supported"),
+        (dict(prior="jeffreys"), "unknown prior 'jeffreys'"),
+        (dict(draws=0), "draws must be an integer >= 1"),
+        (dict(chains=1.5), "chains must be an integer >= 1"),
+        (dict(seed="a"), "seed must be an integer"),
+    ],
+)
+def test_bad_input_is_a_one_line_error(kw, message):
+    with pytest.raises(ValueError, match=message) as e:
+        ff.inverse.sample(dataset(0.2, -0.1), **kw)
+    assert "\n" not in str(e.value)
