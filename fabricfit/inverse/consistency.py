@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import jax
 import numpy as np
-from scipy.stats import chi2 as chi2_dist
 
 from .joint import grids_of, is_joint, parts_of
 
@@ -59,6 +58,8 @@ def leave_one_out(model, grid, target, weights, z, p, J, chi2, has_err, solver, 
     """The consistency of one fit (host arrays: target and weights (m,), its optimum z and p (n,), J (m, n),
     chi2): the G refits by ``solve`` (:func:`~fabricfit.inverse.batching.solve_in_passes`), T_g, P_g and
     the verdict, as the ``consistency`` field of a FitResult."""
+    from scipy.stats import chi2 as chi2_dist  # scipy.stats takes 0.5 s to import: only when a check runs
+
     kind, labels, groups = point_groups(model, grid)
     G, nf = len(groups), len(model.free)
     w = np.repeat(np.asarray(weights)[None], G, axis=0)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 
-import blackjax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -81,6 +80,8 @@ def log_density(w, model, grid, target, weights, noise2, log_prior):
 def run_chains(model, grid, target, weights, noise2, w0, inv_mass, keys, *, warmup, draws, log_prior, max_tree_depth):
     """Window adaptation then ``draws`` NUTS steps for every chain (rows of w0, keys): positions, log density,
     divergence flags and tree sizes (chains, draws, ...), and each chain's adapted step size."""
+    import blackjax  # imported when a sampler is traced, not with fabricfit
+
     logdensity = functools.partial(
         log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, log_prior=log_prior
     )
