@@ -217,3 +217,27 @@ def corner_figure(posterior, names=None, bins: int = 40):
     fig.suptitle(f"posterior ({posterior.family}; NUTS {s['chains']} x {s['draws']}); red: the fit", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def predictive_figure(data, posterior, dataset: int = 0, n: int = 200):
+    """The data of one dataset (``data``: its Profiles) with the posterior-predictive median and its 68 % and
+    95 % bands per depth (:meth:`~fabricfit.inverse.Posterior.predictive`, ``n`` draws)."""
+    import matplotlib.pyplot as plt
+
+    depths = data.depths
+    x = np.linspace(float(data.x.min()), float(data.x.max()), 200)
+    q = posterior.predictive(x, depths, dataset=dataset, n=n)
+    fig, axes = plt.subplots(1, len(depths), figsize=(3.2 * len(depths), 3.0), squeeze=False)
+    for j, (ax, d) in enumerate(zip(axes[0], depths)):
+        xd, sd, ed = data.at(d)
+        ax.fill_between(x, q[0, j], q[4, j], color="C0", alpha=0.15, lw=0, label="95 %")
+        ax.fill_between(x, q[1, j], q[3, j], color="C0", alpha=0.35, lw=0, label="68 %")
+        ax.plot(x, q[2, j], "C0", lw=1.2, label="median")
+        ax.errorbar(xd, sd, yerr=ed, fmt=".", color="k", ms=3, lw=0.6, label="data")
+        ax.set_title(f"depth {d:g}", fontsize=9)
+        ax.set_xlabel("x")
+    axes[0, 0].set_ylabel(r"$\sigma_{yy}$")
+    axes[0, 0].legend(fontsize=7, frameon=False)
+    fig.suptitle("posterior predictive (the model; bands: the fabric's uncertainty)", fontsize=9)
+    fig.tight_layout()
+    return fig

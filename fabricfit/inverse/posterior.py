@@ -117,6 +117,21 @@ class Posterior:
             return self.moments[..., FIELDS.index(name)].reshape(-1)
         return self.stiffness[..., M_NAMES.index(name)].reshape(-1)
 
+    def predictive(self, x, depths=None, dataset: int = 0, n: int = 200, quantiles=(0.025, 0.16, 0.5, 0.84, 0.975)):
+        """Posterior-predictive quantiles of the model sigma_yy of one dataset, shape (len(quantiles),
+        len(depths), len(x)): :meth:`FitResult.predict` at ``n`` draws evenly spaced through the chains (the
+        model without the data noise)."""
+        flat = self.values.reshape(-1, len(self.names))
+        mom = self.moments.reshape(-1, len(FIELDS))
+        pick = np.linspace(0, flat.shape[0] - 1, min(n, flat.shape[0])).astype(int)
+        curves = [
+            dataclasses.replace(
+                self.fit, values=dict(zip(self.names, flat[i].tolist())), moments=dict(zip(FIELDS, mom[i].tolist()))
+            ).predict(x, depths, dataset=dataset)
+            for i in pick
+        ]
+        return np.quantile(np.stack(curves), quantiles, axis=0)
+
     def report(self) -> str:
         """A text report in the style of :meth:`FitResult.report`."""
         s = self.settings

@@ -96,6 +96,20 @@ def test_report_json_and_draws_by_name():
         post.draws("kb9")
 
 
+def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncertainty():
+    from fabricfit import plot
+
+    post = well_determined()
+    q = post.predictive(X, DEPTHS, n=100)
+    assert q.shape == (5, DEPTHS.size, X.size) and np.all(np.diff(q, axis=0) >= 0)
+    fit_curve = post.fit.predict(X, DEPTHS)
+    assert np.all((q[1] <= fit_curve + 1e-3) & (fit_curve - 1e-3 <= q[3]))
+    assert np.max(q[4] - q[0]) > 0 and np.max(np.abs(q[2] - fit_curve)) < 0.2 * np.max(q[4] - q[0])
+    fig = plot.predictive_figure(dataset(0.2, -0.1), post, n=50)
+    assert len(fig.axes) == DEPTHS.size
+    assert len(plot.corner_figure(post).axes) == 9
+
+
 @pytest.mark.parametrize(
     "kw, message",
     [
