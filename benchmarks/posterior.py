@@ -36,9 +36,11 @@ PARAMS = ("kb1", "kb3")
 
 
 def dataset(kb1, kb3, x, depths, rng, scale=1.0):
+    """Noisy data of (kb1, kb3); sigma_err from the isotropic fabric's profiles, not the truth's, so the data are
+    drawn from exactly the likelihood the sampler uses (known errors)."""
     f = ff.Fabric.incompressible(kb1=kb1, kb3=kb3)
     y = scale * np.asarray(ff.sigma_yy(f, ff.HalfPlane(), x, depths))
-    err = 0.03 * np.abs(y) + 1e-3
+    err = 0.03 * scale * np.abs(np.asarray(ff.sigma_yy(ff.Fabric.isotropic(), ff.HalfPlane(), x, depths))) + 1e-3
     return ff.Profiles.from_arrays(depths, x, y + err * rng.standard_normal(y.shape), err, scene=ff.HalfPlane())
 
 

@@ -42,14 +42,15 @@ def diagnostics(X):
     return jax.vmap(lambda x: jnp.stack([rhat(x), ess_bulk(x), ess_tail(x)]))(X)
 
 
-def summarise(X: np.ndarray) -> list[dict]:
-    """Summaries of every quantity's draws X (quantities, chains, draws); a constant quantity (a moment the
-    family holds fixed) has R-hat 1 and the number of draws as its ESS."""
+def summarise(X: np.ndarray, held=None) -> list[dict]:
+    """Summaries of every quantity's draws X (quantities, chains, draws). ``held`` marks quantities the family
+    holds fixed (a moment that never varies): R-hat 1 and the number of draws as ESS. For the others a
+    diagnostic that cannot be computed (fewer than 4 draws a chain, a chain that never moved) is NaN."""
     Q, C, D = X.shape
     flat = X.reshape(Q, -1)
-    constant = np.ptp(flat, axis=1) == 0
-    diag = np.asarray(diagnostics(jnp.asarray(X))) if D >= 4 else np.tile([1.0, C * D, C * D], (Q, 1))
-    diag = np.where(constant[:, None] | ~np.isfinite(diag), [1.0, C * D, C * D], diag)
+    held = np.zeros(Q, bool) if held is None else np.asarray(held, bool)
+    diag = np.asarray(diagnostics(jnp.asarray(X))) if D >= 4 else np.full((Q, 3), np.nan)
+    diag = np.where(held[:, None], [1.0, C * D, C * D], np.where(np.isfinite(diag), diag, np.nan))
     q = np.quantile(flat, [0.025, 0.16, 0.5, 0.84, 0.975], axis=1)
     sd = flat.std(axis=1, ddof=1) if C * D > 1 else np.zeros(Q)
     return [
@@ -94,12 +95,17 @@ class Posterior:
         qs = {n: kw["values"][..., i] for i, n in enumerate(kw["names"])}
         qs |= {n: kw["moments"][..., i] for i, n in enumerate(FIELDS) if n not in qs}
         qs |= {n: kw["stiffness"][..., i] for i, n in enumerate(M_NAMES)}
-        summary = dict(zip(qs, summarise(np.stack([np.asarray(x, dtype=float) for x in qs.values()]))))
+        X = np.stack([np.asarray(x, dtype=float) for x in qs.values()])
+        held = [n not in kw["names"] and np.ptp(x) == 0 for n, x in zip(qs, X)]  # moments the family fixes
+        summary = dict(zip(qs, summarise(X, held)))
         warnings = []
-        bad = [n for n in kw["names"] if summary[n]["rhat"] > RHAT_MAX]
+        bad = [n for n in kw["names"] if not summary[n]["rhat"] <= RHAT_MAX]  # NaN: not computable
         if bad:
-            warnings.append(f"R-hat > {RHAT_MAX} for {', '.join(bad)}: the chains disagree; run more warmup and draws")
-        low = [n for n in kw["names"] if min(summary[n]["ess_bulk"], summary[n]["ess_tail"]) < ESS_MIN]
+            warnings.append(
+                f"R-hat > {RHAT_MAX} (or not computable) for {', '.join(bad)}: the chains disagree or are too short; "
+                "run more warmup and draws"
+            )
+        low = [n for n in kw["names"] if not min(summary[n]["ess_bulk"], summary[n]["ess_tail"]) >= ESS_MIN]
         if low:
             warnings.append(f"effective sample size < {ESS_MIN} for {', '.join(low)}: run more draws")
         n_div = int(np.sum(kw["divergent"]))

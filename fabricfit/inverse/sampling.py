@@ -7,7 +7,9 @@ The posterior of the free parameters p (family parameters and nuisances) given t
 with s^2 = 1 when the data carry uncertainties, else the fit's chi^2/dof (a plug-in noise level). The
 default prior ("uniform-admissible") is uniform on the admissible set for the family parameters — a
 bounded set for the orthotropic families (|kb1| < 1, (2 kb1^2 - 1)/4 <= kb3 <= 1/4, 0 < r < 1) — and flat
-(improper; the likelihood makes the posterior proper) for the nuisances; ``log_prior`` adds a user term.
+(improper: informative data make the posterior proper, but an ``offset`` far outside the sensors leaves the
+likelihood flat, so give it a ``log_prior`` when the data do not pin it) for the nuisances; ``log_prior``
+adds a user term, a function of the physical values in the data's units.
 NUTS runs in coordinates w with p = phi(w) a bijection of R^k onto the open admissible set: the solver's
 bijection (:mod:`fabricfit.fabric.families`) with kb3's z = gd(w) (the Gudermannian, onto the open interval
 (-pi/2, pi/2) where the solver's sin map is one-to-one), so the density in w carries log|det dphi/dw| and
@@ -66,25 +68,28 @@ def physical_of(model, w):
     return model.physical(to_solver(model, w))
 
 
-def log_density(w, model, grid, target, weights, noise2, log_prior):
+def log_density(w, model, grid, target, weights, noise2, units, log_prior):
     """log pi(phi(w) | data) + log |det dphi/dw| (the prior is uniform in p: its density in w is the Jacobian)."""
     J, p = jax.jacfwd(lambda u: (physical_of(model, u),) * 2, has_aux=True)(w)
     r = residual_physical(p, model, grid, target, weights)
     out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1]
     if log_prior is not None:
-        out = out + log_prior(dict(zip(model.names, p)))
+        out = out + log_prior(dict(zip(model.names, p * units)))  # units: the data's scale on force_scale, baselines
     return jnp.where(jnp.isfinite(out), out, -jnp.inf)
 
 
 @functools.partial(jax.jit, static_argnames=("warmup", "draws", "log_prior", "max_tree_depth"))
-def run_chains(model, grid, target, weights, noise2, w0, inv_mass, keys, *, warmup, draws, log_prior, max_tree_depth):
+def run_chains(
+    model, grid, target, weights, noise2, units, w0, inv_mass, keys, *, warmup, draws, log_prior, max_tree_depth
+):
     """Window adaptation then ``draws`` NUTS steps for every chain (rows of w0, keys): positions, log density,
     divergence flags and tree sizes (chains, draws, ...), and each chain's adapted step size."""
     import blackjax  # imported when a sampler is traced, not with fabricfit
 
     logdensity = functools.partial(
-        log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, log_prior=log_prior
-    )
+        log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, units=units,
+        log_prior=log_prior,
+    )  # fmt: skip
 
     def chain(key, w):
         k_warm, k_draw = jax.random.split(key)
@@ -139,14 +144,18 @@ def sample(
     model_rtol: float = 1e-8,
 ) -> Posterior:
     """Draws from the posterior of ``family`` (+ nuisances) given ``data`` (a Profiles, or a list fitted
-    jointly, as :func:`fabricfit.fit`): ``chains`` NUTS chains of ``warmup`` adaptation steps then ``draws``
+    jointly, as :func:`fabricfit.fit`): ``chains`` NUTS chains of ``warmup`` adaptation steps (below 20 only the
+    step size is adapted: blackjax's schedule) then ``draws``
     draws each, from ``seed``. ``prior`` "uniform-admissible" (module docstring); ``log_prior(values)`` (a
     JAX function of the dict name -> physical value) is added to it. Returns a :class:`Posterior`."""
     from .api import fit  # the optimum and the Laplace covariance the chains start from
 
     _check(family, prior, draws, chains, warmup, seed, max_tree_depth)
     pb = prepare([data], family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
-    best = fit(data, family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, consistency=False)
+    best = fit(
+        data, family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol,
+        consistency=False,
+    )  # fmt: skip
     model = _with_fit_resolution(pb.model, best)
     c = float(pb.scales[0])
     p_opt = np.array([best.values[n] for n in model.names], dtype=float)
@@ -155,13 +164,22 @@ def sample(
     noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
     w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
     grid, target, weights = pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
+    units = jnp.asarray(scaled)
+    start = float(jax.jit(log_density, static_argnames="log_prior")(
+        jnp.asarray(w_opt), model, grid, target, weights, noise2, units, log_prior=log_prior
+    ))  # fmt: skip
+    if not np.isfinite(start):
+        raise ValueError(
+            "the posterior density is -inf at the fit's optimum (a parameter fixed on the admissible boundary, say "
+            "kb3 = -1/4, leaves the others no admissible range; or log_prior is -inf there)"
+        )
     cov_w = _laplace(model, grid, target, weights, noise2, w_opt)
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
     w0 = w_opt + np.clip(0.1 * jitter, -0.5, 0.5)  # near the optimum, not all at it (R-hat needs spread starts)
     keys = jax.random.split(jax.random.key(seed), chains)
     out, step_size = run_chains(
-        model, grid, target, weights, noise2, jnp.asarray(w0), jnp.asarray(cov_w), keys,
+        model, grid, target, weights, noise2, units, jnp.asarray(w0), jnp.asarray(cov_w), keys,
         warmup=int(warmup), draws=int(draws), log_prior=log_prior, max_tree_depth=int(max_tree_depth),
     )  # fmt: skip
     W, logp, divergent, n_steps = (np.asarray(a) for a in out)
@@ -227,7 +245,7 @@ def _check(family, prior, draws, chains, warmup, seed, max_tree_depth):
     for k, v, lo in (
         ("draws", draws, 1),
         ("chains", chains, 1),
-        ("warmup", warmup, 0),
+        ("warmup", warmup, 1),
         ("max_tree_depth", max_tree_depth, 1),
     ):
         if not isinstance(v, (int, np.integer)) or v < lo:

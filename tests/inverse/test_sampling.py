@@ -56,6 +56,53 @@ def test_every_draw_is_admissible_when_the_truth_sits_on_the_boundary():
     assert np.all(np.isfinite(post.stiffness))
 
 
+def flat_data(seed=9):
+    """Data whose errors are so large that the likelihood is flat: the posterior is the prior."""
+    d = dataset(0.2, -0.1, seed=seed)
+    return d.replace(sigma_err=np.full(d.n_points, 1e6))
+
+
+def test_with_flat_data_the_draws_are_the_uniform_admissible_prior():
+    """Uniform on {|kb1| < 1, (2 kb1^2 - 1)/4 <= kb3 <= 1/4}: E[kb1] = 0, E[kb1^2] = 1/5, E[kb3] = 1/20, and
+    u = (kb3 - lo(kb1))/(1/4 - lo(kb1)) uniform (mean 1/2, variance 1/12). Without the log-Jacobian of the
+    sampling coordinates these fail by far. With kb1 held at 0.6, kb3 is uniform on [-0.07, 1/4]."""
+    post = ff.inverse.sample(flat_data(), nuisances=(), draws=2000, chains=2, warmup=500, seed=3)
+    kb1, kb3 = post.draws("kb1"), post.draws("kb3")
+    ess = min(post.summary[n]["ess_bulk"] for n in post.names)
+    se = 1 / np.sqrt(ess)
+    u = (kb3 - (2 * kb1**2 - 1) / 4) / (0.25 - (2 * kb1**2 - 1) / 4)
+    assert abs(kb1.mean()) < 4 * 0.58 * se and abs(np.mean(kb1**2) - 0.2) < 4 * 0.18 * se
+    assert abs(kb3.mean() - 0.05) < 4 * 0.12 * se
+    assert abs(u.mean() - 0.5) < 4 * 0.29 * se and abs(u.var() - 1 / 12) < 0.01
+    held = ff.inverse.sample(flat_data(), nuisances=(), fixed={"kb1": 0.6}, draws=2000, chains=2, warmup=500, seed=4)
+    k = held.draws("kb3")
+    assert held.names == ["kb3"] and k.min() >= -0.07 and k.max() <= 0.25
+    assert abs(k.mean() - 0.09) < 4 * 0.0924 / np.sqrt(held.summary["kb3"]["ess_bulk"])
+    assert abs(k.std() - 0.32 / np.sqrt(12)) < 0.01
+
+
+def test_a_log_prior_is_added_in_the_data_units():
+    """Flat data and a Gaussian log_prior on kb1 (0.3, 0.05): the posterior is that Gaussian (inside the set);
+    data and errors in other units (x 2^30) give the same force-scale prior in those units."""
+    lp = lambda v: -0.5 * ((v["kb1"] - 0.3) / 0.05) ** 2  # noqa: E731
+    post = ff.inverse.sample(flat_data(), nuisances=(), log_prior=lp, draws=1000, chains=2, warmup=300, seed=5)
+    assert abs(post.summary["kb1"]["mean"] - 0.3) < 0.01 and abs(post.summary["kb1"]["sd"] / 0.05 - 1) < 0.1
+    assert post.settings["user_log_prior"]
+    d = dataset(0.2, -0.1, seed=10)
+    big = d.replace(sigma_yy=d.sigma_yy * 2.0**30, sigma_err=d.sigma_err * 2.0**30)
+    seen = lambda v: -0.5 * ((v["force_scale"] - 2.0**30) / 2.0**20) ** 2  # noqa: E731  (a prior near the truth)
+    post = ff.inverse.sample(big, log_prior=seen, draws=200, chains=2, warmup=200, seed=6)
+    assert abs(post.summary["force_scale"]["mean"] / 2.0**30 - 1) < 0.01
+
+
+def test_data_without_uncertainties_use_the_fits_noise_level():
+    d = dataset(0.2, -0.1, seed=12).replace(sigma_err=None)
+    post = ff.inverse.sample(d, draws=300, chains=2, warmup=300, seed=1)
+    assert post.settings["noise_variance"] == pytest.approx(post.fit.reduced_chi2, rel=1e-9)
+    for n in ("kb1", "kb3"):
+        assert abs(post.summary[n]["sd"] / post.fit.errors[n] - 1) < 0.2
+
+
 def test_the_same_seed_gives_the_same_draws():
     data = dataset(0.1, 0.0, seed=4)
     a, b = (ff.inverse.sample(data, draws=300, chains=2, warmup=300, seed=7) for _ in range(2))  # the program
@@ -117,6 +164,8 @@ def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncer
         (dict(family="rotated"), "rotated family is not supported"),
         (dict(prior="jeffreys"), "unknown prior 'jeffreys'"),
         (dict(draws=0), "draws must be an integer >= 1"),
+        (dict(warmup=0), "warmup must be an integer >= 1"),
+        (dict(fixed={"kb3": -0.25}), "density is -inf at the fit's optimum"),
         (dict(chains=1.5), "chains must be an integer >= 1"),
         (dict(seed="a"), "seed must be an integer"),
     ],
