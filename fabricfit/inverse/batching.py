@@ -25,7 +25,7 @@ from .analysis import analyse, fabric_derivatives
 from .consistency import leave_one_out, verdict, wants_consistency
 from .joint import dataset_chi2, dataset_info, grids_of, parts_of
 from .model import start_vectors
-from .problem import prepare
+from .problem import prepare, scale_factors
 from .result import FitResult, versions
 from .solvers import as_solver, check_solver
 
@@ -333,14 +333,13 @@ def fit_datasets(
 def unscale(r: FitResult, c: float, has_err: bool) -> None:
     """Bring a fit of data divided by ``c`` back to the data's units: the force scale and baselines
     (values, errors, intervals, covariance rows and columns) times c, chi^2 times c^2 without errors."""
-    idx = [i for i, n in enumerate(r.names) if n.split("[")[0] in ("force_scale", "baseline")]
+    f = scale_factors(r.names, c)
+    idx = np.flatnonzero(f != 1.0)
     for i in idx:
         n = r.names[i]
         r.values[n] *= c
         r.errors[n] *= c
         r.intervals[n] = [v * c for v in r.intervals[n]]
-    f = np.ones(len(r.names))
-    f[idx] = c
     with np.errstate(over="ignore"):  # a variance beyond float64 (error > 1e154) is stored as inf
         r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
     if not has_err:

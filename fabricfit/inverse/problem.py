@@ -82,3 +82,9 @@ def data_scales(targets, model, depths) -> np.ndarray:
     ratio = np.where(peak > 0, peak / ref, 1.0)
     far = (ratio > SCALE_FREE_RANGE) | (ratio < 1.0 / SCALE_FREE_RANGE)
     return np.where(far, np.exp2(np.round(np.log2(ratio))), 1.0)
+
+
+def scale_factors(names, c: float) -> np.ndarray:
+    """Per parameter, the factor that brings it from data divided by ``c`` back to the data's units: c for the
+    force scale and baselines (they carry the data's scale), 1 for the rest."""
+    return np.array([c if n.split("[")[0] in ("force_scale", "baseline") else 1.0 for n in names])

@@ -30,7 +30,7 @@ from ..fabric import stiffness
 from .joint import parts_of, with_parts
 from .model import residual_physical
 from .posterior import Posterior
-from .problem import prepare
+from .problem import prepare, scale_factors
 
 PRIORS = ("uniform-admissible",)
 EDGE = 1e-6  # a start on the boundary is moved this far (in gd) inside
@@ -159,21 +159,19 @@ def sample(
     model = _with_fit_resolution(pb.model, best)
     c = float(pb.scales[0])
     p_opt = np.array([best.values[n] for n in model.names], dtype=float)
-    scaled = np.array([c if n.split("[")[0] in ("force_scale", "baseline") else 1.0 for n in model.names])
+    scaled = scale_factors(model.names, c)
     p_opt = p_opt / scaled
     noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
     w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
     grid, target, weights = pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
     units = jnp.asarray(scaled)
-    start = float(jax.jit(log_density, static_argnames="log_prior")(
-        jnp.asarray(w_opt), model, grid, target, weights, noise2, units, log_prior=log_prior
-    ))  # fmt: skip
-    if not np.isfinite(start):
+    start, J = _at_start(model, grid, target, weights, noise2, units, jnp.asarray(w_opt), log_prior=log_prior)
+    if not np.isfinite(float(start)):
         raise ValueError(
             "the posterior density is -inf at the fit's optimum (a parameter fixed on the admissible boundary, say "
             "kb3 = -1/4, leaves the others no admissible range; or log_prior is -inf there)"
         )
-    cov_w = _laplace(model, grid, target, weights, noise2, w_opt)
+    cov_w = _laplace(np.asarray(J), noise2)
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
     w0 = w_opt + np.clip(0.1 * jitter, -0.5, 0.5)  # near the optimum, not all at it (R-hat needs spread starts)
@@ -208,16 +206,20 @@ def sample(
     )
 
 
-def _laplace(model, grid, target, weights, noise2, w) -> np.ndarray:
-    """The Laplace covariance in w at w: (J_w^T J_w / s^2)^-1, J_w = d r / d w (regularised, symmetric)."""
-    J = np.asarray(
-        jax.jacfwd(lambda u: residual_physical(physical_of(model, u), model, grid, target, weights))(jnp.asarray(w))
-    )
+@functools.partial(jax.jit, static_argnames="log_prior")
+def _at_start(model, grid, target, weights, noise2, units, w, log_prior):
+    """The log density at the start w and J_w = d r / d w there (one compiled program)."""
+    J = jax.jacfwd(lambda u: residual_physical(physical_of(model, u), model, grid, target, weights))(w)
+    return log_density(w, model, grid, target, weights, noise2, units, log_prior), J
+
+
+def _laplace(J, noise2) -> np.ndarray:
+    """The Laplace covariance in w: (J_w^T J_w / s^2)^-1 (regularised, symmetric)."""
     H = J.T @ J / noise2
     lam, V = np.linalg.eigh(0.5 * (H + H.T))
     lam = np.clip(lam, 1e-8 * max(lam.max(), 1e-300), None)
     C = (V / lam) @ V.T
-    return 0.5 * (C + C.T) + 1e-12 * np.eye(len(w))
+    return 0.5 * (C + C.T) + 1e-12 * np.eye(J.shape[1])
 
 
 def _with_fit_resolution(model, r):

@@ -22,7 +22,7 @@ from ..fabric import family as family_of
 from ..inverse.model import build_model
 from ..inverse.result import FitResult
 from ..io import Profiles
-from ..response import spectral_resolution
+from ..response import spectral_resolution, stress
 from ..scenes import Scene
 from .information import (
     ascend,
@@ -76,8 +76,6 @@ class Design:
         """Noisy virtual data of this experiment (``depths``: another set, e.g. ``naive["depths"]``): the model
         sigma_yy of ``fabric`` (default the prior) plus Gaussian noise of the design's noise model, with that
         sigma_err; one :class:`~fabricfit.Profiles`, or a list of ``n_datasets`` (seeded numpy streams)."""
-        from ..response import stress  # the one evaluation; the design's programs are compiled elsewhere
-
         depths = np.asarray(self.depths if depths is None else depths, dtype=float)
         fab = self.fabric if fabric is None else fabric
         res = dict(n_k=self.resolution["n_k"], tail=self.resolution["tail"]) if self.scene.has_base else {}
@@ -151,7 +149,7 @@ def design(
     if family is None:
         family = prior.family if isinstance(prior, FitResult) else "incompressible-orthotropic"
     fam = family_of(family)
-    values = _prior_values(prior, fam, fixed)
+    values, prior_fabric = _prior_values(prior, fam, fixed)
     scenes = [candidates] if isinstance(candidates, Scene) else list(candidates)
     if not scenes or not all(isinstance(s, Scene) for s in scenes):
         raise ValueError("candidates must be a Scene or a non-empty list of Scenes (HalfPlane, Layer)")
@@ -170,7 +168,6 @@ def design(
             raise ValueError(f"candidates[{i}]: {n} depths {min_spacing:g} apart do not fit between {lo:g} and {top:g}")
         for xg in grids:
             rows.append(dict(scene=scene, x=xg, lo=lo, hi=top, naive=np.linspace(lo, top, n)))
-    prior_fabric = fam.fabric({k: jnp.asarray(v, dtype=float) for k, v in values.items() if k in fam.params})
     groups: dict = {}
     for row in rows:
         m = build_model(_template(row["scene"], row["naive"], row["x"]), fam, fixed=fixed, nuisances=nuisances,
@@ -289,7 +286,8 @@ def _template(scene, depths, x) -> Profiles:
     return Profiles.from_arrays(depths, x, np.ones((len(depths), len(x))), scene=scene, name="design")
 
 
-def _prior_values(prior, fam, fixed) -> dict:
+def _prior_values(prior, fam, fixed) -> tuple[dict, Fabric]:
+    """The prior's family values (with the fixed ones) and its fabric, checked admissible and stable."""
     if isinstance(prior, FitResult):
         values = {k: prior.values[k] for k in fam.params if k in prior.values}
     elif isinstance(prior, Fabric):
@@ -304,11 +302,12 @@ def _prior_values(prior, fam, fixed) -> dict:
     missing = [k for k in fam.params if k not in values]
     if missing:
         raise ValueError(f"prior: no value for {', '.join(missing)} (family {fam.name})")
-    try:
-        check_fabric(fam.fabric({k: jnp.asarray(values[k], dtype=float) for k in fam.params}), where="prior")
+    try:  # the family's constructor checks admissibility too
+        fabric = fam.fabric({k: jnp.asarray(values[k], dtype=float) for k in fam.params})
+        check_fabric(fabric, where="prior")
     except ValueError as e:
         raise ValueError(f"prior {values}: {e}") from None
-    return values
+    return values, fabric
 
 
 def _sensor_grids(x) -> list[np.ndarray]:
