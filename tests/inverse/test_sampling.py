@@ -174,3 +174,35 @@ def test_bad_input_is_a_one_line_error(kw, message):
     with pytest.raises(ValueError, match=message) as e:
         ff.inverse.sample(dataset(0.2, -0.1), **kw)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "family, truth",
+    [
+        ("incompressible-orthotropic", (0.0, 0.0, None)),  # isotropy
+        ("incompressible-orthotropic", (0.3, (2 * 0.3**2 - 1) / 4 + 1e-6, None)),  # next to the admissible face
+        ("orthotropic", (0.1, -0.1, 0.02)),  # r -> 0
+    ],
+)
+def test_log_density_gradient_equals_finite_differences_at_degenerate_points(family, truth):
+    """What NUTS integrates: the gradient of the log density in the sampling coordinates (likelihood and the
+    log-Jacobian of the bijection) against central differences, at isotropy, beside the face and at small r."""
+    import jax
+    import jax.numpy as jnp
+
+    from fabricfit.inverse import sampling
+    from fabricfit.inverse.problem import prepare
+
+    kb1, kb3, r = truth
+    data = dataset(0.2, -0.1, seed=13)
+    pb = prepare([data], family, fixed=None, nuisances=("force_scale",))
+    values = {"kb1": kb1, "kb3": kb3, **({"r": r} if r is not None else {})}
+    p = jnp.asarray([values[n] for n in pb.model.free] + [1.0])
+    w = jnp.asarray(sampling.from_solver(pb.model, np.asarray(pb.model.unconstrained(p))))
+    args = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
+    f = lambda u: sampling.log_density(u, *args)  # noqa: E731
+    g = np.asarray(jax.grad(f)(w))
+    h = 1e-6
+    fd = np.array([(float(f(w + h * e)) - float(f(w - h * e))) / (2 * h) for e in np.eye(w.size)])
+    assert np.all(np.isfinite(g))
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * max(1.0, np.abs(fd).max()))

@@ -191,3 +191,35 @@ def test_bad_input_is_a_one_line_error(change, message):
     with pytest.raises(ValueError, match=message) as e:
         ff.design(kw.pop("prior"), kw.pop("candidates"), **kw)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "family, prior",
+    [
+        ("incompressible-orthotropic", {"kb1": 0.0, "kb3": 0.0}),  # isotropy: the quartic's double root
+        ("incompressible-orthotropic", {"kb1": 0.3, "kb3": (2 * 0.3**2 - 1) / 4}),  # on the admissible face
+        ("orthotropic", {"kb1": 0.1, "kb3": -0.1, "r": 0.02}),  # r -> 0: towards the rays
+    ],
+)
+def test_depth_slopes_equal_finite_differences_at_degenerate_fabrics(family, prior):
+    """The slopes dF_j/dy_j the ascent follows (one forward-mode tangent) against central differences of the
+    per-depth information, at isotropy, on the boundary and at small r."""
+    import jax.numpy as jnp
+
+    from fabricfit.inverse.model import build_model
+    from fabricfit.planning.information import depth_information
+
+    fam = ff.fabric.family(family)
+    depths, x = np.array([2.0, 3.5, 6.0]), np.arange(-8.0, 9.0)
+    data = ff.Profiles.from_arrays(depths, x, np.ones((3, x.size)), scene=OBLIQUE)
+    model = build_model(data, fam)
+    p0 = jnp.asarray([prior[k] for k in fam.params] + [1.0])
+    noise = jnp.asarray(ff.planning.NOISE)
+    F, dF = (np.asarray(a) for a in depth_information(model, p0, jnp.asarray(x), jnp.asarray(depths), noise))
+    h = 1e-5
+    up, down = (
+        np.asarray(depth_information(model, p0, jnp.asarray(x), jnp.asarray(depths + s), noise)[0]) for s in (h, -h)
+    )
+    fd = (up - down) / (2 * h)
+    assert np.all(np.isfinite(dF))
+    np.testing.assert_allclose(dF, fd, rtol=1e-5, atol=1e-7 * np.abs(F).max())
