@@ -36,7 +36,8 @@ def _figure1(args) -> int:
 
 
 DEFAULT_EXAMPLE = "square45_r0.1"
-JOINT_EXAMPLE = ("square45_r0.1", "square45_r0.1_h14")  # one packing, two layer heights (fabricfit fit --joint-example)
+# one packing, two scenes, one load cell (fabricfit fit --joint-example)
+JOINT_EXAMPLE = ("square45_r0.1_frictionless", "square45_r0.1_h70")
 
 
 def _parse_fixed(items):
@@ -222,7 +223,7 @@ def _fit(args) -> int:
     datasets, data = _datasets_from_args(args)
     nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
     fixed = _fixed_from_args(args)
-    shared = tuple(args.share or ())
+    shared = tuple(args.share or (("force_scale",) if args.joint_example else ()))  # the pair's one load cell
     if shared and len(datasets) == 1:
         raise ValueError("--share needs several datasets (a joint fit)")
 
@@ -286,7 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument(
         "--joint-example",
         action="store_true",
-        help=f"fit the bundled pair {' + '.join(JOINT_EXAMPLE)} jointly (one packing, two layer heights)",
+        help=f"fit the bundled pair {' + '.join(JOINT_EXAMPLE)} jointly (one packing on a frictionless base and as a "
+        "deep layer on a no-slip base; one force scale, the same load cell, unless --share says otherwise)",
     )
     ft.add_argument(
         "--share",

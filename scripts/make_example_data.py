@@ -16,6 +16,7 @@ platform reproduces the files byte for byte.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import pathlib
@@ -44,21 +45,39 @@ DATASETS = {
         xmax=40.0,
         description="45 deg square lattice, k_perp/k_par = 0.1, ordered: a double-peaked response",
     ),
-    "square45_r0.1_h14": dict(
+    "square45_r0.1_frictionless": dict(
         lattice="square",
         angle_deg=45.0,
         r=0.1,
         disorder={},
         realisations=1,
-        seed=20261216,
+        seed=20261217,
         width=160.0,
-        thickness=14.2,
-        depths=(2.83, 5.66, 8.49, 11.3),
-        xmax=30.0,
+        thickness=40.0,
+        base="frictionless",
+        depths=(5.0, 10.0, 20.0, 30.0),
+        xmax=40.0,
         description=(
-            "the packing of square45_r0.1 (45 deg square lattice, k_perp/k_par = 0.1, ordered) as a thinner layer, "
-            "20 rows on a no-slip base, profiles down to 3 d above the base: the second scene of the joint example "
-            "(fabricfit fit --joint-example)"
+            "the packing of square45_r0.1 (45 deg square lattice, k_perp/k_par = 0.1, ordered), the same 57-row "
+            "layer on a frictionless base: alone it leaves the kb3-r combination undetermined; the first scene of "
+            "the joint example (fabricfit fit --joint-example)"
+        ),
+    ),
+    "square45_r0.1_h70": dict(
+        lattice="square",
+        angle_deg=45.0,
+        r=0.1,
+        disorder={},
+        realisations=1,
+        seed=20261218,
+        width=300.0,
+        thickness=70.72,
+        depths=(60.8, 63.64, 66.47, 67.88),
+        xmax=40.0,
+        description=(
+            "the packing of square45_r0.1 (45 deg square lattice, k_perp/k_par = 0.1, ordered) as a deep layer, "
+            "101 rows on a no-slip base, profiles in the 10 d above the base: alone it pins kb3 and r only "
+            "poorly; the second scene of the joint example (fabricfit fit --joint-example)"
         ),
     ),
     "triangular_r0.5": dict(
@@ -117,12 +136,23 @@ def build(name):
             lattice_of(spec),
             spec["width"],
             spec["thickness"],
-            base="no-slip",
+            base=spec.get("base", "no-slip"),
             disorder=net.Disorder(**spec["disorder"]),
             seed=[spec["seed"], k],
         )
+        if p.info["base"] == "frictionless":
+            p = pin_gear(p)
         out.append((p, net.solve(p, force=1.0)))
     return out
+
+
+def pin_gear(p):
+    """Fix the rotation of the base grain whose u_x is fixed: a gauge, not a support. A bipartite lattice on a
+    frictionless wall has a gear mode (alternating rotations, no slip at any contact) that a point force does
+    no work on; pinning one rotation removes it, and the pinned grain's reaction torque is zero (checked)."""
+    fixed = p.fixed.copy()
+    fixed[np.flatnonzero(fixed[:, 0])[0], 2] = True
+    return dataclasses.replace(p, fixed=fixed)
 
 
 def contacts_of(runs):
@@ -138,6 +168,9 @@ def make(name, out: pathlib.Path):
     spec = DATASETS[name]
     runs = build(name)
     p = runs[0][0]
+    for q, res in runs:  # a gauge pin must carry no torque
+        if q.info["base"] == "frictionless":
+            assert abs(res.reaction[np.flatnonzero(q.fixed[:, 0])[0], 2]) < 1e-12
     profs = [net.row_profiles(q, res) for q, res in runs]
     rng = np.random.default_rng([spec["seed"], 1_000_000])  # noise stream, independent of the packing streams
     lines = [
@@ -173,7 +206,7 @@ def make(name, out: pathlib.Path):
         "scene": {
             "type": "layer",
             "thickness": float(p.info["thickness"]),
-            "base": "no-slip",
+            "base": p.info["base"],
             "force": 1.0,
             "angle": 0.0,
             "load_width": None,

@@ -102,3 +102,35 @@ def test_sample_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("fabricfit sample: error:") for line in err)
     assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_joint_example_determines_what_neither_dataset_does_alone(tmp_path, capsys):
+    """The bundled pair (one packing, one load cell): on a frictionless base the data leave the kb3-r
+    combination undetermined (a traction-only problem by mirror symmetry); the deep no-slip layer alone pins
+    them to no better than the admissible range (its base signal is confounded with the force scale and the
+    other two combinations); jointly they are determined, within their errors of the packing's contacts."""
+    import json
+
+    import numpy as np
+
+    import fabricfit as ff
+    from fabricfit.cli import JOINT_EXAMPLE
+    from fabricfit.fabric import family
+
+    frictionless, deep = (ff.load_example(n) for n in JOINT_EXAMPLE)
+    assert frictionless.scene.base == "frictionless" and deep.scene.base == "no-slip"
+    truth = family("orthotropic").values_of(deep.fabric)
+    assert truth == pytest.approx(family("orthotropic").values_of(frictionless.fabric), abs=1e-12)  # one packing
+    with pytest.warns(ff.IdentifiabilityWarning, match="not determined"):
+        alone = ff.fit(frictionless, "orthotropic", n_starts=1)
+    assert np.isinf(alone.errors["kb3"]) and np.isinf(alone.errors["r"])
+    with pytest.warns(ff.IdentifiabilityWarning, match="poorly determined"):
+        alone = ff.fit(deep, "orthotropic", n_starts=1)
+    assert alone.errors["r"] > 1 / np.sqrt(12) and alone.errors["kb3"] > 0.5 / np.sqrt(12)  # > a uniform prior's sd
+    out = tmp_path / "joint.json"
+    assert main(["fit", "--joint-example", "--starts", "1", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert [d["label"] for d in r["datasets"]] == list(JOINT_EXAMPLE) and "force_scale" in r["names"]  # shared
+    for k in ("kb3", "r"):
+        assert r["errors"][k] < alone.errors[k] / 3
+        assert abs(r["values"][k] - truth[k]) < 2 * r["errors"][k]

@@ -59,7 +59,7 @@ def test_bundled_examples(name):
     assert p.n_points == p.depth.size == p.x.size == p.sigma_yy.size == p.sigma_err.size > 100
     assert p.depths.size >= 4 and np.all(np.diff(p.depths) > 0)
     assert isinstance(p.scene, ff.Layer)
-    assert p.scene.thickness == side["scene"]["thickness"] and p.scene.base == "no-slip"
+    assert p.scene.thickness == side["scene"]["thickness"] and p.scene.base == side["scene"]["base"]
     assert p.scene.sensor_width == side["scene"]["sensor_width"] and p.scene.load_width is None
     assert p.depths.max() <= p.scene.thickness
     assert p.grain_diameter == 1.0 and p.units == side["units"]
