@@ -4,8 +4,9 @@ Run: python benchmarks/readme_tables.py [--check]
   Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in README.md:
   ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
   ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json
-  ``consistency`` from benchmarks/consistency.json, ``design`` from benchmarks/design.json and ``posterior``
-  from benchmarks/posterior.json; ``--check`` exits 1 if the README is out of date.
+  ``consistency`` from benchmarks/consistency.json, ``design`` from benchmarks/design.json, ``posterior``
+  from benchmarks/posterior.json and ``posterior_layer`` from benchmarks/posterior_layer.json; ``--check``
+  exits 1 if the README is out of date.
 """
 
 from __future__ import annotations
@@ -246,6 +247,40 @@ def posterior_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _iv(v) -> str:
+    """An interval; a NaN end (a profile that reaches the admissible face before its level) reads "face"."""
+    return "[" + ", ".join("face" if v_ != v_ else f"{v_:.3g}" for v_ in v) + "]"
+
+
+def posterior_layer_table(data: dict) -> str:
+    """benchmarks/posterior_layer.py: the bundled layer example's posterior, intervals and timing."""
+    lines = [
+        f"`python benchmarks/posterior_layer.py --draws {data['draws']} --warmup {data['warmup']} --chains "
+        f"{data['chains']} --json benchmarks/posterior_layer.json`: `{data['example']}`, orthotropic family and force "
+        f"scale, {data['coordinates']} coordinates (slope {data['ridge']['lam']:.3g}); "
+        f"{data['divergences']} divergences, {data['leapfrog_steps_mean']:.1f} leapfrog steps per draw, largest "
+        f"R-hat {data['rhat_max']:.3f}, smallest bulk ESS {data['min_ess']:.0f}.",
+        "",
+        "| parameter | contacts | fit ± error (cut interval) | profile 68 % / 95 % | posterior mean ± sd | "
+        "HDI 68 % / 95 % |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for n, q in data["parameters"].items():
+        prof = f"{_iv(q['profile68'])} / {_iv(q['profile95'])}" if "profile68" in q else "—"
+        lines.append(
+            f"| `{n}` | {q['contacts']:.3g} | {q['fit_value']:.3g} ± {q['fit_error']:.2g} {_iv(q['fit_interval'])} | "
+            f"{prof} | {q['mean']:.3g} ± {q['sd']:.2g} | {_iv(q['hdi68'])} / {_iv(q['hdi95'])} |"
+        )
+    lines += [
+        "",
+        f"Time: {data['seconds_total']:.0f} s in all — the fit {data['seconds_fit']:.0f} s, compilation "
+        f"{data['seconds_compile']:.0f} s, sampling {data['seconds_sampling']:.0f} s "
+        "(goal: 4 x 1000 draws in ≤ 60 s) — "
+        f"{data['ess_per_second']:.2f} effective draws per second of sampling.",
+    ]
+    return "\n".join(lines)
+
+
 def render(readme: str, name: str, table: str) -> str:
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     i, j = readme.index(begin) + len(begin), readme.index(end)
@@ -265,6 +300,8 @@ def main(argv=None) -> int:
     new = render(new, "consistency", consistency_table(json.loads((bench / "consistency.json").read_text())))
     new = render(new, "design", design_table(json.loads((bench / "design.json").read_text())))
     new = render(new, "posterior", posterior_table(json.loads((bench / "posterior.json").read_text())))
+    layer = json.loads((bench / "posterior_layer.json").read_text())
+    new = render(new, "posterior_layer", posterior_layer_table(layer))
     if args.check:
         return int(new != old)
     path.write_text(new)

@@ -200,7 +200,7 @@ def _sample(args) -> int:
 
     def work():
         post = sample(data, args.family, draws=args.draws, chains=args.chains, warmup=args.warmup, seed=args.seed,
-                      nuisances=nuisances)  # fmt: skip
+                      nuisances=nuisances, coordinates=args.coordinates)  # fmt: skip
         fig = None
         if args.plot:
             _headless()
@@ -360,6 +360,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--chains", type=int, default=4, help="chains (default 4)")
     sp.add_argument("--warmup", type=int, default=500, help="window-adaptation steps per chain (default 500)")
     sp.add_argument("--seed", type=int, default=0, help="random seed (default 0): the same seed, the same draws")
+    sp.add_argument(
+        "--coordinates",
+        choices=["auto", "box", "ridge"],
+        default="auto",
+        help="sampling coordinates: ridge aligns kb3 and r with their ridge, box maps each parameter alone, auto "
+        "(default) takes ridge where the fit correlates kb3 and r beyond 0.9",
+    )
     for flag in ("thickness", "force", "angle", "load_width", "sensor_width"):
         sp.set_defaults(**{flag: None})
     sp.set_defaults(scene=None, base=None)

@@ -201,11 +201,17 @@ def corner_figure(posterior, names=None, bins: int = 40):
             else:
                 ax.hist2d(draws[b], draws[a], bins=bins, cmap="Greys")
                 ax.plot(posterior.fit.values[b], posterior.fit.values[a], "C3+", ms=8)
-                if (b, a) == ("kb1", "kb3"):
-                    x = np.linspace(*ax.get_xlim(), 200)
-                    ax.plot(x, (2 * x**2 - 1) / 4, "C0", lw=1.2, label="admissible boundary")
+                if (b, a) == ("kb1", "kb3"):  # the faces within the draws' window (widened to show the nearest)
+                    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+                    x = np.linspace(x0, x1, 200)
+                    face = (2 * x**2 - 1) / 4
+                    pad = 0.08 * (y1 - y0)
+                    ax.plot(x, face, "C0", lw=1.2, label="admissible boundary")
                     ax.axhline(0.25, color="C0", lw=1.2)
-                    ax.set_ylim(min(ax.get_ylim()[0], float(np.min(draws[a]))), ax.get_ylim()[1])
+                    y0 = min(y0, float(face.min())) - pad if face.min() > y0 - 3 * pad else y0
+                    y1 = 0.25 + pad if 0.25 < y1 + 3 * pad else y1
+                    ax.set_xlim(x0, x1)
+                    ax.set_ylim(y0, y1)
                     ax.legend(fontsize=6, frameon=False, loc="upper right")
             if i == k - 1:
                 ax.set_xlabel(b)

@@ -99,8 +99,11 @@ def test_sample_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "post.json"
     assert main(["sample", a, "--family", "general", "--out", str(out)]) == 2
     assert main(["sample", a, "--draws", "0", "--out", str(out)]) == 2
+    ridge_without_r = ["--family", "incompressible-orthotropic", "--coordinates", "ridge"]
+    assert main(["sample", a, *ridge_without_r, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and all(line.startswith("fabricfit sample: error:") for line in err)
+    assert len(err) == 3 and all(line.startswith("fabricfit sample: error:") for line in err)
+    assert "needs kb3 and r free" in err[2]
     assert sorted(os.listdir(tmp_path)) == before
 
 

@@ -21,11 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..fabric import family as family_of
 from ..fabric import stiffness
 from .joint import parts_of, with_parts
 from .model import residual_physical
@@ -63,14 +65,95 @@ def from_solver(model, z):
     return z
 
 
-def physical_of(model, w):
-    """p = phi(w): sampling coordinates -> physical vector."""
-    return model.physical(to_solver(model, w))
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Ridge:
+    """Sampling coordinates aligned with a kb3-r ridge. With a = (kb3 - lo)/(hi - lo) in (0, 1) (kb3's place in
+    its admissible range [lo, hi] = [(2 kb1^2 - 1)/4, 1/4]) and b = r (or 1 - r where ``flip`` = 1, a ridge of
+    positive slope), the open unit square is mapped onto (s, t) in (0, 1)^2, w = logit(s, t):
+
+        L = a + lam b = (1 + lam) s,   a = a_lo(L) + t (a_hi(L) - a_lo(L)),   a_lo = max(0, L - lam), a_hi = min(1, L),
+
+    so s is the combination the data determine (the ridge is a line of constant L of slope -1/lam) and t the
+    place along the ridge's admissible segment, whose two ends, on two faces of the admissible set, are t = 0
+    and 1. In box coordinates those ends go to infinity along two different axes (an L-shaped thin band that no
+    mass matrix fits); here the band is straight. An exact bijection of the open square, smooth except on the
+    two lines L = 1 and L = lam (through the square's corners), where its Jacobian's slope jumps."""
+
+    lam: jax.Array
+    flip: jax.Array
+
+    def square(self, ws, wt):
+        """(a, b) of the coordinates (ws, wt). Every quantity and its complement to 1 are formed from the
+        sigmoids of +-w (L' = (1 + lam) - L from sigmoid(-ws)), so a and b stay inside the open square and keep
+        their relative precision next to the faces (to about 1e-6 near the corners, where L - lam or L - 1
+        cancels)."""
+        lam = self.lam
+        L, Lc = (1.0 + lam) * jax.nn.sigmoid(ws), (1.0 + lam) * jax.nn.sigmoid(-ws)
+        t, tc = jax.nn.sigmoid(wt), jax.nn.sigmoid(-wt)
+        width = jnp.minimum(jnp.minimum(L, Lc), jnp.minimum(1.0, lam))  # a_hi - a_lo
+        a, ac = jnp.maximum(0.0, L - lam) + t * width, jnp.maximum(0.0, Lc - lam) + tc * width
+        bt, btc = (jnp.maximum(0.0, L - 1.0) + tc * width) / lam, (jnp.maximum(0.0, Lc - 1.0) + t * width) / lam
+        a = jnp.where(a <= 0.5, a, 1.0 - ac)
+        bt, btc = jnp.where(bt <= 0.5, bt, 1.0 - btc), jnp.where(btc <= 0.5, btc, 1.0 - bt)
+        return a, jnp.where(self.flip > 0.5, btc, bt)
+
+    def coordinates(self, a, b, edge: float = 1e-300):
+        """Inverse of :meth:`square` (host); s and t clipped ``edge`` inside (0, 1) (a point on a face)."""
+        lam, flip = float(self.lam), float(self.flip)
+        b_tilde = b if flip == 0.0 else 1.0 - b
+        L = a + lam * b_tilde
+        lo, hi = max(0.0, L - lam), min(1.0, L)
+        s = np.clip(L / (1.0 + lam), edge, 1.0 - edge)
+        t = np.clip((a - lo) / max(hi - lo, 1e-300), edge, 1.0 - edge)
+        return float(np.log(s) - np.log1p(-s)), float(np.log(t) - np.log1p(-t))
 
 
-def log_density(w, model, grid, target, weights, noise2, units, log_prior):
+RIDGE_START = 2.0  # chains start at |logit t| <= 2 (t in [0.12, 0.88]): not in the tail of t's logistic prior
+RIDGE_CORRELATION = 0.9  # coordinates="auto" aligns the sampler with a kb3-r ridge beyond this |correlation|
+
+
+def _ridge_slots(model):
+    return model.free.index("kb3"), model.free.index("r")
+
+
+def physical_of(model, w, ridge=None):
+    """p = phi(w): sampling coordinates -> physical vector (box coordinates, or along a :class:`Ridge`)."""
+    if ridge is None:
+        return model.physical(to_solver(model, w))
+    i3, ir = _ridge_slots(model)
+    p = model.physical(w.at[i3].set(0.0).at[ir].set(0.0))  # kb1 and the nuisances; kb3 and r follow
+    rho1 = p[model.free.index("kb1")] if "kb1" in model.free else model.fixed["kb1"]
+    a, b = ridge.square(w[i3], w[ir])
+    return p.at[i3].set(0.25 * (rho1**2 + (1.0 - rho1**2) * (2.0 * a - 1.0))).at[ir].set(b)
+
+
+def ridge_of(model, values, covariance, coordinates) -> Ridge | None:
+    """The :class:`Ridge` for ``coordinates`` ("box", "ridge", or "auto": a ridge where the fit's kb3-r
+    correlation exceeds RIDGE_CORRELATION) from the fit's values and covariance (name -> index order of
+    model.names), or None (box coordinates)."""
+    if coordinates == "box" or not {"kb3", "r"} <= set(model.free):
+        if coordinates == "ridge":
+            raise ValueError("coordinates='ridge' needs kb3 and r free (the orthotropic family)")
+        return None
+    i3, ir = (model.names.index(n) for n in ("kb3", "r"))
+    C = np.asarray(covariance, dtype=float)[np.ix_([i3, ir], [i3, ir])]
+    ok = np.all(np.isfinite(C)) and C[0, 0] > 0 and C[1, 1] > 0
+    corr = C[0, 1] / np.sqrt(C[0, 0] * C[1, 1]) if ok else 0.0
+    if coordinates == "auto" and abs(corr) <= RIDGE_CORRELATION:
+        return None
+    kb1 = values["kb1"] if "kb1" in values else float(model.fixed["kb1"])
+    scale = 2.0 / (1.0 - kb1**2)  # da / dkb3
+    Ca = np.diag([scale, 1.0]) @ C @ np.diag([scale, 1.0]) if ok else np.eye(2)
+    _, V = np.linalg.eigh(0.5 * (Ca + Ca.T))
+    d = V[:, -1]  # the least determined direction in (a, b)
+    lam = float(np.clip(abs(d[0]) / max(abs(d[1]), 1e-300), 1e-2, 1e2))
+    return Ridge(lam=jnp.asarray(lam), flip=jnp.asarray(1.0 if d[0] * d[1] > 0 else 0.0))
+
+
+def log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge=None):
     """log pi(phi(w) | data) + log |det dphi/dw| (the prior is uniform in p: its density in w is the Jacobian)."""
-    J, p = jax.jacfwd(lambda u: (physical_of(model, u),) * 2, has_aux=True)(w)
+    J, p = jax.jacfwd(lambda u: (physical_of(model, u, ridge),) * 2, has_aux=True)(w)
     r = residual_physical(p, model, grid, target, weights)
     out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1]
     if log_prior is not None:
@@ -80,7 +163,7 @@ def log_density(w, model, grid, target, weights, noise2, units, log_prior):
 
 @functools.partial(jax.jit, static_argnames=("warmup", "draws", "log_prior", "max_tree_depth"))
 def run_chains(
-    model, grid, target, weights, noise2, units, w0, inv_mass, keys, *, warmup, draws, log_prior, max_tree_depth
+    model, grid, target, weights, noise2, units, w0, inv_mass, keys, ridge, *, warmup, draws, log_prior, max_tree_depth
 ):
     """Window adaptation then ``draws`` NUTS steps for every chain (rows of w0, keys): positions, log density,
     divergence flags and tree sizes (chains, draws, ...), and each chain's adapted step size."""
@@ -88,7 +171,7 @@ def run_chains(
 
     logdensity = functools.partial(
         log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, units=units,
-        log_prior=log_prior,
+        log_prior=log_prior, ridge=ridge,
     )  # fmt: skip
 
     def chain(key, w):
@@ -115,11 +198,11 @@ def run_chains(
 
 
 @jax.jit
-def _derived(model, W):
+def _derived(model, W, ridge):
     """Physical vectors, the eight moments and the entries of M of every draw (chains, draws, k)."""
 
     def one(w):
-        p = physical_of(model, w)
+        p = physical_of(model, w, ridge)
         f = model.fabric(p)
         return p, f.to_array(), stiffness(f).reshape(-1)
 
@@ -141,16 +224,22 @@ def sample(
     shared=(),
     scene=None,
     max_tree_depth: int = 10,
+    coordinates: str = "auto",
     model_rtol: float = 1e-8,
 ) -> Posterior:
     """Draws from the posterior of ``family`` (+ nuisances) given ``data`` (a Profiles, or a list fitted
     jointly, as :func:`fabricfit.fit`): ``chains`` NUTS chains of ``warmup`` adaptation steps (below 20 only the
     step size is adapted: blackjax's schedule) then ``draws``
     draws each, from ``seed``. ``prior`` "uniform-admissible" (module docstring); ``log_prior(values)`` (a
-    JAX function of the dict name -> physical value) is added to it. Returns a :class:`Posterior`."""
+    JAX function of the dict name -> physical value) is added to it. ``coordinates``: "box" (each parameter
+    mapped on its own), "ridge" (kb3 and r along their ridge, :class:`Ridge`) or "auto" (a ridge where the fit
+    correlates kb3 and r beyond 0.9). Returns a :class:`Posterior`."""
     from .api import fit  # the optimum and the Laplace covariance the chains start from
 
-    _check(family, prior, draws, chains, warmup, seed, max_tree_depth)
+    _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinates)
+    if coordinates == "ridge" and not {"kb3", "r"} <= set(family_of(family).params) - set(fixed or {}):
+        raise ValueError("coordinates='ridge' needs kb3 and r free (the orthotropic family)")
+    t_start = time.perf_counter()
     pb = prepare([data], family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
     best = fit(
         data, family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol,
@@ -163,25 +252,33 @@ def sample(
     p_opt = p_opt / scaled
     noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
     w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
+    ridge = ridge_of(model, best.values, best.covariance, coordinates)
+    if ridge is not None:
+        w_opt = _ridge_start(model, ridge, best.values, w_opt)
     grid, target, weights = pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
     units = jnp.asarray(scaled)
-    start, J = _at_start(model, grid, target, weights, noise2, units, jnp.asarray(w_opt), log_prior=log_prior)
+    start, J = _at_start(model, grid, target, weights, noise2, units, jnp.asarray(w_opt), ridge, log_prior=log_prior)
     if not np.isfinite(float(start)):
         raise ValueError(
             "the posterior density is -inf at the fit's optimum (a parameter fixed on the admissible boundary, say "
             "kb3 = -1/4, leaves the others no admissible range; or log_prior is -inf there)"
         )
-    cov_w = _laplace(np.asarray(J), noise2)
+    prior_precision = np.zeros(w_opt.size)
+    if ridge is not None:  # logit t, the place along the ridge: its scale is about its logistic prior's (variance
+        prior_precision[_ridge_slots(model)[1]] = 0.25  # pi^2/3, curvature 1/2 at t = 1/2), not the data's (~0)
+    cov_w = _laplace(np.asarray(J), noise2, prior_precision)
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
     w0 = w_opt + np.clip(0.1 * jitter, -0.5, 0.5)  # near the optimum, not all at it (R-hat needs spread starts)
     keys = jax.random.split(jax.random.key(seed), chains)
+    t_chains = time.perf_counter()
     out, step_size = run_chains(
-        model, grid, target, weights, noise2, units, jnp.asarray(w0), jnp.asarray(cov_w), keys,
+        model, grid, target, weights, noise2, units, jnp.asarray(w0), jnp.asarray(cov_w), keys, ridge,
         warmup=int(warmup), draws=int(draws), log_prior=log_prior, max_tree_depth=int(max_tree_depth),
     )  # fmt: skip
     W, logp, divergent, n_steps = (np.asarray(a) for a in out)
-    P, moments, M = (np.asarray(a) for a in _derived(model, jnp.asarray(W)))
+    seconds = dict(fit=t_chains - t_start, chains=time.perf_counter() - t_chains)  # chains: with a first compile
+    P, moments, M = (np.asarray(a) for a in _derived(model, jnp.asarray(W), ridge))
     return Posterior.from_draws(
         names=list(model.names),
         family=model.family.name,
@@ -201,21 +298,35 @@ def sample(
             prior=prior,
             user_log_prior=log_prior is not None,
             max_tree_depth=max_tree_depth,
+            coordinates="box" if ridge is None else "ridge",
+            ridge=None if ridge is None else dict(lam=float(ridge.lam), flip=bool(float(ridge.flip))),
             noise_variance=float(noise2 * c**2),
+            seconds=seconds,
         ),  # fmt: skip
     )
 
 
 @functools.partial(jax.jit, static_argnames="log_prior")
-def _at_start(model, grid, target, weights, noise2, units, w, log_prior):
+def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
     """The log density at the start w and J_w = d r / d w there (one compiled program)."""
-    J = jax.jacfwd(lambda u: residual_physical(physical_of(model, u), model, grid, target, weights))(w)
-    return log_density(w, model, grid, target, weights, noise2, units, log_prior), J
+    J = jax.jacfwd(lambda u: residual_physical(physical_of(model, u, ridge), model, grid, target, weights))(w)
+    return log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge), J
 
 
-def _laplace(J, noise2) -> np.ndarray:
-    """The Laplace covariance in w: (J_w^T J_w / s^2)^-1 (regularised, symmetric)."""
-    H = J.T @ J / noise2
+def _ridge_start(model, ridge, values, w):
+    """The box start ``w`` with its kb3 and r entries replaced by their ridge coordinates."""
+    kb1 = values["kb1"] if "kb1" in values else float(model.fixed["kb1"])
+    a = np.clip((values["kb3"] - (2.0 * kb1**2 - 1.0) / 4.0) * 2.0 / (1.0 - kb1**2), 0.0, 1.0)
+    i3, ir = _ridge_slots(model)
+    w = np.array(w, dtype=float)
+    w[i3], w[ir] = ridge.coordinates(float(a), float(np.clip(values["r"], 0.0, 1.0)), edge=EDGE)
+    w[ir] = np.clip(w[ir], -RIDGE_START, RIDGE_START)  # an optimum at an end of the segment: start inside it
+    return w
+
+
+def _laplace(J, noise2, prior_precision) -> np.ndarray:
+    """The Laplace covariance in w: (J_w^T J_w / s^2 + diag(prior_precision))^-1 (regularised, symmetric)."""
+    H = J.T @ J / noise2 + np.diag(prior_precision)
     lam, V = np.linalg.eigh(0.5 * (H + H.T))
     lam = np.clip(lam, 1e-8 * max(lam.max(), 1e-300), None)
     C = (V / lam) @ V.T
@@ -235,7 +346,9 @@ def _with_fit_resolution(model, r):
     return parts[0] if len(parts) == 1 else with_parts(model, parts)
 
 
-def _check(family, prior, draws, chains, warmup, seed, max_tree_depth):
+def _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinates):
+    if coordinates not in ("auto", "box", "ridge"):
+        raise ValueError(f"coordinates must be 'auto', 'box' or 'ridge', got {coordinates!r}")
     name = getattr(family, "name", family)
     if name not in ("incompressible-orthotropic", "orthotropic"):
         raise ValueError(

@@ -168,6 +168,8 @@ def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncer
         (dict(fixed={"kb3": -0.25}), "density is -inf at the fit's optimum"),
         (dict(chains=1.5), "chains must be an integer >= 1"),
         (dict(seed="a"), "seed must be an integer"),
+        (dict(coordinates="polar"), "coordinates must be 'auto', 'box' or 'ridge'"),
+        (dict(coordinates="ridge"), "coordinates='ridge' needs kb3 and r free"),  # incompressible: no r
     ],
 )
 def test_bad_input_is_a_one_line_error(kw, message):
@@ -177,14 +179,16 @@ def test_bad_input_is_a_one_line_error(kw, message):
 
 
 @pytest.mark.parametrize(
-    "family, truth",
+    "family, truth, ridge",
     [
-        ("incompressible-orthotropic", (0.0, 0.0, None)),  # isotropy
-        ("incompressible-orthotropic", (0.3, (2 * 0.3**2 - 1) / 4 + 1e-6, None)),  # next to the admissible face
-        ("orthotropic", (0.1, -0.1, 0.02)),  # r -> 0
+        ("incompressible-orthotropic", (0.0, 0.0, None), None),  # isotropy
+        ("incompressible-orthotropic", (0.3, (2 * 0.3**2 - 1) / 4 + 1e-6, None), None),  # next to the face
+        ("orthotropic", (0.1, -0.1, 0.02), None),  # r -> 0
+        ("orthotropic", (0.1, (2 * 0.1**2 - 1) / 4 + 1e-6, 0.02), (0.7, 0.0)),  # a ridge's corner of two faces
+        ("orthotropic", (0.2, 0.05, 0.3), (1.0, 1.0)),  # a ridge of positive slope (flip), off its kink lines
     ],
 )
-def test_log_density_gradient_equals_finite_differences_at_degenerate_points(family, truth):
+def test_log_density_gradient_equals_finite_differences_at_degenerate_points(family, truth, ridge):
     """What NUTS integrates: the gradient of the log density in the sampling coordinates (likelihood and the
     log-Jacobian of the bijection) against central differences, at isotropy, beside the face and at small r."""
     import jax
@@ -198,11 +202,99 @@ def test_log_density_gradient_equals_finite_differences_at_degenerate_points(fam
     pb = prepare([data], family, fixed=None, nuisances=("force_scale",))
     values = {"kb1": kb1, "kb3": kb3, **({"r": r} if r is not None else {})}
     p = jnp.asarray([values[n] for n in pb.model.free] + [1.0])
-    w = jnp.asarray(sampling.from_solver(pb.model, np.asarray(pb.model.unconstrained(p))))
+    w = sampling.from_solver(pb.model, np.asarray(pb.model.unconstrained(p)))
+    if ridge is not None:
+        ridge = sampling.Ridge(jnp.asarray(ridge[0]), jnp.asarray(ridge[1]))
+        a = (kb3 - (2 * kb1**2 - 1) / 4) / (0.25 - (2 * kb1**2 - 1) / 4)
+        w[pb.model.free.index("kb3")], w[pb.model.free.index("r")] = ridge.coordinates(a, r)
+        np.testing.assert_allclose(np.asarray(sampling.physical_of(pb.model, jnp.asarray(w), ridge)), p, atol=1e-12)
+    w = jnp.asarray(w)
     args = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
-    f = lambda u: sampling.log_density(u, *args)  # noqa: E731
+    f = lambda u: sampling.log_density(u, *args, ridge)  # noqa: E731
     g = np.asarray(jax.grad(f)(w))
     h = 1e-6
     fd = np.array([(float(f(w + h * e)) - float(f(w - h * e))) / (2 * h) for e in np.eye(w.size)])
     assert np.all(np.isfinite(g))
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * max(1.0, np.abs(fd).max()))
+
+
+# ----------------------------------------------------------------------------- ridge coordinates
+@pytest.mark.parametrize("lam, flip", [(0.01, 0.0), (1.0, 1.0), (3.0, 0.0), (100.0, 1.0)])
+def test_ridge_coordinates_are_an_exact_bijection_of_the_unit_square(lam, flip):
+    """(a, b) -> w -> (a, b) to 1e-13, near the faces too; every w lands in the open square (in the closed one where
+    float64 cannot hold 1 - w's sigmoid);
+    the Jacobian never vanishes; s = logit^-1(w_s) is the combination (a + lam b~)/(1 + lam), constant along the
+    ridge."""
+    import jax
+    import jax.numpy as jnp
+
+    from fabricfit.inverse.sampling import Ridge
+
+    R = Ridge(lam=jnp.asarray(lam), flip=jnp.asarray(flip))
+    rng = np.random.default_rng(0)
+    pts = np.r_[rng.uniform(0, 1, (300, 2)), [[1e-9, 0.3], [0.4, 1e-9], [1 - 1e-9, 0.5], [0.5, 1 - 1e-9]]]
+    for a, b in pts:
+        w = R.coordinates(a, b)
+        np.testing.assert_allclose(np.asarray(R.square(*w), dtype=float), [a, b], rtol=0, atol=1e-13)
+    square = jax.jit(jax.vmap(lambda w: jnp.stack(R.square(w[0], w[1]))))
+    ab = np.asarray(square(jnp.asarray(rng.uniform(-12, 12, (2000, 2)))))
+    assert np.all((ab > 0) & (ab < 1))
+    far = np.asarray(square(jnp.asarray(rng.uniform(-40, 40, (2000, 2)))))  # 1 - 1e-17 rounds to 1: closed
+    assert np.all((far >= 0) & (far <= 1))
+    W = jnp.asarray(rng.uniform(-4, 4, (500, 2)))
+    det = np.asarray(jax.vmap(lambda w: jnp.linalg.det(jax.jacfwd(lambda u: jnp.stack(R.square(u[0], u[1])))(w)))(W))
+    assert np.all(det * np.sign(det[0]) > 0)  # never singular, one orientation throughout
+    for ws in (-3.0, 0.2, 2.5):  # along the ridge (w_t varies) the combination stays logit^-1(w_s)
+        a, b = np.asarray(square(jnp.asarray(np.c_[np.full(50, ws), np.linspace(-8, 8, 50)]))).T
+        bt = b if flip == 0.0 else 1 - b
+        np.testing.assert_allclose((a + lam * bt) / (1 + lam), 1 / (1 + np.exp(-ws)), rtol=1e-12)
+        L = (1 + lam) / (1 + np.exp(-ws))  # ... while t sweeps the segment: a over its width min(L, L', 1, lam)
+        span = (1 / (1 + np.exp(-8.0)) - 1 / (1 + np.exp(8.0))) * min(L, 1 + lam - L, 1.0, lam)
+        np.testing.assert_allclose([np.ptp(a), np.ptp(bt)], [span, span / lam], rtol=1e-9)
+
+
+def test_ridge_is_chosen_for_a_strong_kb3_r_correlation_with_its_slope_and_orientation():
+    from fabricfit.inverse.problem import prepare
+    from fabricfit.inverse.sampling import ridge_of
+
+    model = prepare([dataset(0.2, -0.1)], "orthotropic", fixed=None, nuisances=("force_scale",)).model
+    values = {"kb1": 0.6, "kb3": -0.1, "r": 0.1, "force_scale": 1.0}
+
+    def cov(corr, sa=0.1, sr=0.3125):
+        C = np.diag([1e-4, sa**2, sr**2, 1e-4])
+        C[1, 2] = C[2, 1] = corr * sa * sr
+        return C
+
+    assert ridge_of(model, values, cov(-0.5), "auto") is None and ridge_of(model, values, cov(-0.99), "box") is None
+    for corr, flip in ((-0.999, 0.0), (0.999, 1.0)):
+        R = ridge_of(model, values, cov(corr), "auto")
+        assert float(R.flip) == flip
+        # the ridge's direction in (a, b): da/dkb3 = 2 / (1 - kb1^2) = 3.125, so |da/db| = 3.125 sa / sr = 1
+        assert float(R.lam) == pytest.approx(1.0, rel=0.02)
+    assert ridge_of(model, values, cov(-0.3), "ridge") is not None
+    assert ridge_of(model, values, np.full((4, 4), np.inf), "auto") is None  # undetermined: box coordinates
+    inc = prepare([dataset(0.2, -0.1)], "incompressible-orthotropic", fixed=None, nuisances=()).model
+    assert ridge_of(inc, {"kb1": 0.0, "kb3": 0.0}, np.eye(2), "auto") is None
+    with pytest.raises(ValueError, match="coordinates='ridge' needs kb3 and r free"):
+        ridge_of(inc, {"kb1": 0.0, "kb3": 0.0}, np.eye(2), "ridge")
+
+
+@pytest.mark.parametrize("lam, flip", [(0.01, 0.0), (1.0, 1.0)])
+def test_with_flat_data_the_ridge_coordinates_give_the_uniform_admissible_prior(monkeypatch, lam, flip):
+    """The orthotropic family sampled along a ridge (slopes 0.01 and 1, both orientations): on flat data the draws
+    are uniform on the admissible set, r uniform on (0, 1) independently of u, the place of kb3 in its range.
+    The log-Jacobian of the ridge map carries this; without it the draws pile where the map is steep."""
+    import jax.numpy as jnp
+
+    from fabricfit.inverse import sampling
+
+    monkeypatch.setattr(sampling, "ridge_of", lambda *a: sampling.Ridge(jnp.asarray(lam), jnp.asarray(flip)))
+    post = ff.inverse.sample(flat_data(), "orthotropic", nuisances=(), draws=1500, chains=2, warmup=400, seed=7)
+    assert post.settings["coordinates"] == "ridge" and post.settings["ridge"]["lam"] == lam
+    kb1, kb3, r = (post.draws(n) for n in ("kb1", "kb3", "r"))
+    se = 1 / np.sqrt(min(post.summary[n]["ess_bulk"] for n in post.names))
+    u = (kb3 - (2 * kb1**2 - 1) / 4) / (0.25 - (2 * kb1**2 - 1) / 4)
+    assert abs(r.mean() - 0.5) < 4 * 0.29 * se and abs(r.var() - 1 / 12) < 0.012
+    assert abs(u.mean() - 0.5) < 4 * 0.29 * se and abs(u.var() - 1 / 12) < 0.012
+    assert abs(np.corrcoef(u, r)[0, 1]) < 4 * se
+    assert abs(np.mean(kb1**2) - 0.2) < 4 * 0.18 * se

@@ -1,0 +1,134 @@
+"""Posterior sampling of the bundled layer example (the main job, square45_r0.1: a 40 d layer on a no-slip base,
+orthotropic family, force scale): the fit's optimum on the admissible boundary, kb3 and r correlated at -1.
+
+1. NUTS (ff.inverse.sample, coordinates "auto", which aligns the sampler with the kb3-r ridge here): chains x
+   draws after warmup, seconds (fit; compilation, from JAX's compile events; sampling), divergences, mean
+   leapfrog steps per draw, R-hat, bulk ESS and ESS per second of sampling.
+2. The posterior's intervals of kb3 and r against the fit's cut Laplace intervals and the profile likelihood's
+   (ff.profile, delta chi^2 <= 1 and <= 4).
+3. A corner plot of the draws: docs/posterior_corner.png.
+
+Run: python benchmarks/posterior_layer.py [--draws N] [--warmup N] [--chains C] [--json FILE] [--plot FILE]
+(defaults 1000, 500, 4; about 15 min on 2 cores)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+
+import jax
+import numpy as np
+
+import fabricfit as ff
+
+sys.path.insert(0, os.path.dirname(__file__))
+from _report import emit  # noqa: E402
+
+EXAMPLE = "square45_r0.1"
+PROFILE_VALUES = {  # dense where the ridge's admissible segment ends (kb3 -> -1/4 and r -> 0 are the faces)
+    "kb3": np.r_[-0.2499, np.linspace(-0.245, -0.18, 14), -0.16, -0.13],
+    "r": np.r_[np.linspace(1e-3, 0.14, 15), 0.17, 0.2, 0.25],
+}
+COMPILE_EVENTS = ("/jax/core/compile/backend_compile_duration", "/jax/core/compile/jaxpr_trace_duration")
+
+
+def compile_seconds():
+    """A running total of JAX's tracing and XLA compilation seconds (jax.monitoring duration events)."""
+    total = {"s": 0.0}
+
+    def listen(event, duration, **_):
+        if event in COMPILE_EVENTS:
+            total["s"] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    return total
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--draws", type=int, default=1000)
+    ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--chains", type=int, default=4)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--plot", default=os.path.join(os.path.dirname(__file__), "..", "docs", "posterior_corner.png"))
+    a = ap.parse_args(argv)
+    data = ff.load_example(EXAMPLE)
+    truth = ff.fabric.family("orthotropic").values_of(data.fabric)
+    compiled = compile_seconds()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
+        t = time.perf_counter()
+        post = ff.inverse.sample(data, "orthotropic", draws=a.draws, chains=a.chains, warmup=a.warmup, seed=0)
+        total = time.perf_counter() - t
+        c0 = compiled["s"]
+        profiles = {n: ff.profile(data, n, v, family="orthotropic") for n, v in PROFILE_VALUES.items()}
+    fit = post.fit
+    sec = post.settings["seconds"]
+    ess = min(post.summary[n]["ess_bulk"] for n in post.names)
+    sampling = max(sec["chains"] - c0, 1e-9)  # the chains' time less every compilation in the call
+    out = dict(
+        example=EXAMPLE,
+        draws=a.draws,
+        warmup=a.warmup,
+        chains=a.chains,
+        coordinates=post.settings["coordinates"],
+        ridge=post.settings["ridge"],
+        seconds_total=total,
+        seconds_fit=sec["fit"],
+        seconds_compile=c0,
+        seconds_sampling=sampling,
+        divergences=int(np.sum(post.divergent)),
+        leapfrog_steps_mean=float(np.mean(post.integration_steps)),
+        rhat_max=max(post.summary[n]["rhat"] for n in post.names),
+        min_ess=ess,
+        ess_per_second=ess / sampling,
+        parameters={},
+    )
+    print(f"{EXAMPLE}: {a.chains} chains x {a.draws} draws ({a.warmup} warmup), coordinates {out['coordinates']}")
+    print(
+        f"  {total:.0f} s in all: fit {sec['fit']:.0f} s, compile {c0:.0f} s, sampling {sampling:.0f} s; "
+        f"{out['divergences']} divergences, {out['leapfrog_steps_mean']:.1f} leapfrog steps per draw, "
+        f"R-hat <= {out['rhat_max']:.3f}, min ESS {ess:.0f} ({ess / sampling:.1f}/s)"
+    )
+    for n in ("kb1", "kb3", "r", "force_scale"):
+        q = post.summary[n]
+        row = dict(
+            contacts=truth.get(n, 1.0),
+            mean=q["mean"],
+            sd=q["sd"],
+            hdi68=q["hdi68"],
+            hdi95=q["hdi95"],
+            fit_value=fit.values[n],
+            fit_error=fit.errors[n],
+            fit_interval=fit.intervals[n],
+            rhat=q["rhat"],
+            ess_bulk=q["ess_bulk"],
+        )
+        if n in profiles:
+            row["profile68"] = list(profiles[n].interval(1.0))
+            row["profile95"] = list(profiles[n].interval(4.0))
+        out["parameters"][n] = row
+        print(
+            f"  {n:12s} posterior {q['mean']:.4g} +/- {q['sd']:.2g}, HDI68 [{q['hdi68'][0]:.4g}, {q['hdi68'][1]:.4g}], "
+            f"HDI95 [{q['hdi95'][0]:.4g}, {q['hdi95'][1]:.4g}];  fit {fit.values[n]:.4g} +/- {fit.errors[n]:.2g} "
+            f"cut to [{fit.intervals[n][0]:.4g}, {fit.intervals[n][1]:.4g}]"
+            + (f";  profile 68 % [{row['profile68'][0]:.4g}, {row['profile68'][1]:.4g}], "
+               f"95 % [{row['profile95'][0]:.4g}, {row['profile95'][1]:.4g}]" if n in profiles else "")
+        )  # fmt: skip
+    if a.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from fabricfit.plot import corner_figure
+
+        corner_figure(post).savefig(a.plot, dpi=110)
+        print(f"  wrote {a.plot}")
+    emit(out, a.json)
+
+
+if __name__ == "__main__":
+    main()
