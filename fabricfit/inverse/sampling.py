@@ -142,8 +142,8 @@ def ridge_of(model, values, covariance, coordinates) -> Ridge | None:
     corr = C[0, 1] / np.sqrt(C[0, 0] * C[1, 1]) if ok else 0.0
     if coordinates == "auto" and abs(corr) <= RIDGE_CORRELATION:
         return None
-    kb1 = values["kb1"] if "kb1" in values else float(model.fixed["kb1"])
-    scale = 2.0 / (1.0 - kb1**2)  # da / dkb3
+    lo, hi = _kb3_range(model, values)
+    scale = 1.0 / (hi - lo)  # da / dkb3
     Ca = np.diag([scale, 1.0]) @ C @ np.diag([scale, 1.0]) if ok else np.eye(2)
     _, V = np.linalg.eigh(0.5 * (Ca + Ca.T))
     d = V[:, -1]  # the least determined direction in (a, b)
@@ -313,10 +313,17 @@ def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
     return log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge), J
 
 
+def _kb3_range(model, values) -> tuple[float, float]:
+    """kb3's admissible [lo, hi] at the values' kb1 (or the held one): the family's range, whose place a is."""
+    kb1 = values["kb1"] if "kb1" in values else float(model.fixed["kb1"])
+    lo, hi, _ = model.family.admissible_range("kb3", {"kb1": kb1})
+    return float(lo), float(hi)
+
+
 def _ridge_start(model, ridge, values, w):
     """The box start ``w`` with its kb3 and r entries replaced by their ridge coordinates."""
-    kb1 = values["kb1"] if "kb1" in values else float(model.fixed["kb1"])
-    a = np.clip((values["kb3"] - (2.0 * kb1**2 - 1.0) / 4.0) * 2.0 / (1.0 - kb1**2), 0.0, 1.0)
+    lo, hi = _kb3_range(model, values)
+    a = np.clip((values["kb3"] - lo) / (hi - lo), 0.0, 1.0)
     i3, ir = _ridge_slots(model)
     w = np.array(w, dtype=float)
     w[i3], w[ir] = ridge.coordinates(float(a), float(np.clip(values["r"], 0.0, 1.0)), edge=EDGE)
