@@ -8,8 +8,9 @@ orthotropic family, force scale): the fit's optimum on the admissible boundary, 
    (ff.profile, delta chi^2 <= 1 and <= 4).
 3. A corner plot of the draws: docs/posterior_corner.png.
 
-Run: python benchmarks/posterior_layer.py [--draws N] [--warmup N] [--chains C] [--json FILE] [--plot FILE]
-(defaults 1000, 500, 4; about 15 min on 2 cores)
+Run: python benchmarks/posterior_layer.py [--draws N] [--warmup N] [--chains C] [--chain-method M] [--json FILE]
+[--plot FILE]
+(defaults 1000, 500, 4; about 20 min on 2 cores)
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def main(argv=None):
     ap.add_argument("--draws", type=int, default=1000)
     ap.add_argument("--warmup", type=int, default=500)
     ap.add_argument("--chains", type=int, default=4)
+    ap.add_argument("--chain-method", default="auto", choices=["auto", "vectorized", "sequential"])
     ap.add_argument("--json", default=None)
     ap.add_argument("--plot", default=os.path.join(os.path.dirname(__file__), "..", "docs", "posterior_corner.png"))
     a = ap.parse_args(argv)
@@ -62,7 +64,9 @@ def main(argv=None):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
         t = time.perf_counter()
-        post = ff.inverse.sample(data, "orthotropic", draws=a.draws, chains=a.chains, warmup=a.warmup, seed=0)
+        post = ff.inverse.sample(
+            data, "orthotropic", draws=a.draws, chains=a.chains, warmup=a.warmup, seed=0, chain_method=a.chain_method
+        )
         total = time.perf_counter() - t
         c0 = compiled["s"]
         profiles = {n: ff.profile(data, n, v, family="orthotropic") for n, v in PROFILE_VALUES.items()}
@@ -75,6 +79,7 @@ def main(argv=None):
         draws=a.draws,
         warmup=a.warmup,
         chains=a.chains,
+        chain_method=post.settings["chain_method"],
         coordinates=post.settings["coordinates"],
         ridge=post.settings["ridge"],
         seconds_total=total,
@@ -83,6 +88,9 @@ def main(argv=None):
         seconds_sampling=sampling,
         divergences=int(np.sum(post.divergent)),
         leapfrog_steps_mean=float(np.mean(post.integration_steps)),
+        # the sampling time per leapfrog step (one gradient of the log density), the warmup's trees taken as
+        # large as the draws' (sequential chains: the sum over chains)
+        ms_per_leapfrog_step=1e3 * sampling / (a.chains * (a.draws + a.warmup) * np.mean(post.integration_steps)),
         rhat_max=max(post.summary[n]["rhat"] for n in post.names),
         min_ess=ess,
         ess_per_second=ess / sampling,
@@ -92,7 +100,8 @@ def main(argv=None):
     print(
         f"  {total:.0f} s in all: fit {sec['fit']:.0f} s, compile {c0:.0f} s, sampling {sampling:.0f} s; "
         f"{out['divergences']} divergences, {out['leapfrog_steps_mean']:.1f} leapfrog steps per draw, "
-        f"R-hat <= {out['rhat_max']:.3f}, min ESS {ess:.0f} ({ess / sampling:.1f}/s)"
+        f"R-hat <= {out['rhat_max']:.3f}, min ESS {ess:.0f} ({ess / sampling:.1f}/s), "
+        f"{out['ms_per_leapfrog_step']:.1f} ms per leapfrog step ({out['chain_method']} chains)"
     )
     for n in ("kb1", "kb3", "r", "force_scale"):
         q = post.summary[n]

@@ -257,7 +257,8 @@ def posterior_layer_table(data: dict) -> str:
     lines = [
         f"`python benchmarks/posterior_layer.py --draws {data['draws']} --warmup {data['warmup']} --chains "
         f"{data['chains']} --json benchmarks/posterior_layer.json`: `{data['example']}`, orthotropic family and force "
-        f"scale, {data['coordinates']} coordinates (slope {data['ridge']['lam']:.3g}); "
+        f"scale, {data['coordinates']} coordinates (slope {data['ridge']['lam']:.3g}, valley drift "
+        f"{data['ridge']['valley_drift']:.2g} in logit s), {data['chain_method']} chains; "
         f"{data['divergences']} divergences, {data['leapfrog_steps_mean']:.1f} leapfrog steps per draw, largest "
         f"R-hat {data['rhat_max']:.3f}, smallest bulk ESS {data['min_ess']:.0f}.",
         "",
@@ -276,7 +277,8 @@ def posterior_layer_table(data: dict) -> str:
         f"Time: {data['seconds_total']:.0f} s in all — the fit {data['seconds_fit']:.0f} s, compilation "
         f"{data['seconds_compile']:.0f} s, sampling {data['seconds_sampling']:.0f} s "
         "(goal: 4 x 1000 draws in ≤ 60 s) — "
-        f"{data['ess_per_second']:.2f} effective draws per second of sampling.",
+        f"{data['ess_per_second']:.2f} effective draws per second of sampling, "
+        f"{data['ms_per_leapfrog_step']:.1f} ms per leapfrog step (one gradient of the layer model's log density).",
     ]
     return "\n".join(lines)
 

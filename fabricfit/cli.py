@@ -200,7 +200,7 @@ def _sample(args) -> int:
 
     def work():
         post = sample(data, args.family, draws=args.draws, chains=args.chains, warmup=args.warmup, seed=args.seed,
-                      nuisances=nuisances, coordinates=args.coordinates)  # fmt: skip
+                      nuisances=nuisances, coordinates=args.coordinates, chain_method=args.chain_method)  # fmt: skip
         fig = None
         if args.plot:
             _headless()
@@ -367,6 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="sampling coordinates: ridge aligns kb3 and r with their ridge, box maps each parameter alone, auto "
         "(default) takes ridge where the fit correlates kb3 and r beyond 0.9",
     )
+    sp.add_argument("--chain-method", choices=["auto", "vectorized", "sequential"], default="auto",
+                    help="chains vmapped or one after another; auto (default): one after another on a CPU")  # fmt: skip
     for flag in ("thickness", "force", "angle", "load_width", "sensor_width"):
         sp.set_defaults(**{flag: None})
     sp.set_defaults(scene=None, base=None)

@@ -84,11 +84,12 @@ def test_sample_writes_the_posterior_and_a_corner_plot(tmp_path, capsys):
     (a,) = _halfplane_files(tmp_path, angles=(0.0,))
     out, plot = tmp_path / "post.json", tmp_path / "corner.png"
     argv = ["sample", a, "--family", "incompressible-orthotropic", "--draws", "100", "--chains", "2", "--warmup", "100"]
-    assert main(argv + ["--out", str(out), "--plot", str(plot)]) == 0
+    assert main(argv + ["--chain-method", "vectorized", "--out", str(out), "--plot", str(plot)]) == 0
     text = capsys.readouterr().out
     assert "[[Posterior]]" in text and f"wrote {out}" in text
     post = json.loads(out.read_text())
     assert post["settings"]["chains"] == 2 and len(post["draws"]["kb1"][0]) == 100
+    assert post["settings"]["chain_method"] == "vectorized"
     with open(plot, "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
 

@@ -3,7 +3,8 @@
 ``model`` (what is fitted, the residuals) -> ``solvers`` (objects) -> ``batching`` (vmapped batch
 solves, passes, sharding) -> ``analysis`` (covariance, delta method, identifiability) -> ``result``
 (:class:`FitResult`); ``api`` holds :func:`fit` and :func:`fit_many`, ``profile`` the profile
-likelihood, ``sampling`` the posterior sampler :func:`sample` (NUTS) and ``posterior`` its :class:`Posterior`;
+likelihood, ``sampling`` the posterior sampler :func:`sample` (NUTS) in the ``coordinates`` where the
+admissible set is the whole space, and ``posterior`` its :class:`Posterior`;
 ``problem`` builds the model and data arrays a fit or a sampler solves.
 """
 

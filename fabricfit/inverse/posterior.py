@@ -141,12 +141,16 @@ class Posterior:
     def report(self) -> str:
         """A text report in the style of :meth:`FitResult.report`."""
         s = self.settings
+        ridge = s.get("ridge")
+        along = f" (slope {ridge['lam']:.3g}, valley drift {ridge['valley_drift']:.2g} in logit s)" if ridge else ""
+        chains = f", {s['chain_method']} chains" if "chain_method" in s else ""
         lines = [
             "[[Posterior]]",
             f"    family             = {self.family}",
             f"    sampler            = NUTS (blackjax), {s['chains']} chains x {s['draws']} draws after "
-            f"{s['warmup']} warmup, seed {s['seed']}",
+            f"{s['warmup']} warmup, seed {s['seed']}{chains}",
             f"    prior              = {s['prior']}{' + user log_prior' if s['user_log_prior'] else ''}",
+            f"    coordinates        = {s.get('coordinates', 'box')}{along}",
             f"    divergences        = {int(np.sum(self.divergent))}",
             f"    step size          = {', '.join(f'{v:.3g}' for v in np.ravel(self.step_size))}",
             "[[Parameters]]  mean +/- sd   [68 % HDI]   [95 % HDI]   R-hat   ESS bulk/tail   (fit: value +/- error)",

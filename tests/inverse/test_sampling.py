@@ -132,15 +132,50 @@ def test_joint_datasets_sample_one_fabric_with_a_force_scale_each():
     assert abs(post.summary["force_scale[d5]"]["mean"] - 1.2) < 4 * post.fit.errors["force_scale[d5]"]
 
 
+def test_vectorized_chains_sample_the_posterior_that_sequential_chains_do():
+    """chain_method: chains stepped together (jax.vmap) or one after another (jax.lax.map, what "auto" takes on a
+    CPU) run the same NUTS steps in another floating-point order: the same posterior, means within 4 Monte Carlo
+    standard errors of the difference and standard deviations within 10 %."""
+    import jax
+
+    seq = well_determined()
+    assert seq.settings["chain_method"] == ("sequential" if jax.default_backend() == "cpu" else "vectorized")
+    vec = ff.inverse.sample(dataset(0.2, -0.1), draws=1000, chains=4, warmup=400, seed=1, chain_method="vectorized")
+    assert vec.settings["chain_method"] == "vectorized" and vec.values.shape == seq.values.shape
+    for n in seq.names:
+        a, b = seq.summary[n], vec.summary[n]
+        mcse = np.hypot(a["sd"] / np.sqrt(a["ess_bulk"]), b["sd"] / np.sqrt(b["ess_bulk"]))
+        assert abs(a["mean"] - b["mean"]) < 4 * mcse and abs(a["sd"] / b["sd"] - 1) < 0.1
+
+
 def test_report_json_and_draws_by_name():
     post = well_determined()
     text = post.report()
-    assert "[[Posterior]]" in text and "NUTS" in text and "R-hat" in text
+    assert "[[Posterior]]" in text and "NUTS" in text and "R-hat" in text and "coordinates        = box" in text
     out = json.loads(post.to_json())
     assert out["names"] == post.names and len(out["draws"]["kb1"]) == 4 and len(out["draws"]["kb1"][0]) == 1000
     assert out["summary"]["M[1][1]"]["sd"] > 0 and out["fit"]["family"] == "incompressible-orthotropic"
     with pytest.raises(ValueError, match="no quantity 'kb9'"):
         post.draws("kb9")
+
+
+def test_to_arviz_holds_the_draws_and_arviz_agrees_with_the_diagnostics():
+    """The ArviZ export (arviz is in the test extra): every parameter and moment as (chain, draw), the sampler's
+    statistics; ArviZ's own rank-normalised split R-hat and bulk/tail ESS (an independent implementation) agree
+    with the ones the Posterior reports from blackjax."""
+    import arviz as az
+
+    post = well_determined()
+    idata = post.to_arviz()
+    assert idata.posterior["kb1"].shape == (4, 1000) and idata.sample_stats["diverging"].shape == (4, 1000)
+    np.testing.assert_array_equal(idata.posterior["kb3"].values.ravel(), post.draws("kb3"))
+    np.testing.assert_allclose(idata.posterior["kb1"].values * 2, idata.posterior["k1"].values, rtol=1e-15)
+    rhat, bulk, tail = (az.rhat(idata), az.ess(idata, method="bulk"), az.ess(idata, method="tail"))
+    for n in post.names:
+        q = post.summary[n]
+        assert float(rhat[n]) == pytest.approx(q["rhat"], abs=2e-3)
+        assert float(bulk[n]) == pytest.approx(q["ess_bulk"], rel=0.02)
+        assert float(tail[n]) == pytest.approx(q["ess_tail"], rel=0.02)
 
 
 def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncertainty():
@@ -170,6 +205,7 @@ def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncer
         (dict(seed="a"), "seed must be an integer"),
         (dict(coordinates="polar"), "coordinates must be 'auto', 'box' or 'ridge'"),
         (dict(coordinates="ridge"), "coordinates='ridge' needs kb3 and r free"),  # incompressible: no r
+        (dict(chain_method="parallel"), "chain_method must be 'auto', 'vectorized' or 'sequential'"),
     ],
 )
 def test_bad_input_is_a_one_line_error(kw, message):
@@ -186,6 +222,7 @@ def test_bad_input_is_a_one_line_error(kw, message):
         ("orthotropic", (0.1, -0.1, 0.02), None),  # r -> 0
         ("orthotropic", (0.1, (2 * 0.1**2 - 1) / 4 + 1e-6, 0.02), (0.7, 0.0)),  # a ridge's corner of two faces
         ("orthotropic", (0.2, 0.05, 0.3), (1.0, 1.0)),  # a ridge of positive slope (flip), off its kink lines
+        ("orthotropic", (0.2, -0.1, 0.2), (0.5, 0.0, "bent")),  # a ridge bent along a (made-up) valley
     ],
 )
 def test_log_density_gradient_equals_finite_differences_at_degenerate_points(family, truth, ridge):
@@ -194,7 +231,7 @@ def test_log_density_gradient_equals_finite_differences_at_degenerate_points(fam
     import jax
     import jax.numpy as jnp
 
-    from fabricfit.inverse import sampling
+    from fabricfit.inverse import coordinates, sampling
     from fabricfit.inverse.problem import prepare
 
     kb1, kb3, r = truth
@@ -202,12 +239,18 @@ def test_log_density_gradient_equals_finite_differences_at_degenerate_points(fam
     pb = prepare([data], family, fixed=None, nuisances=("force_scale",))
     values = {"kb1": kb1, "kb3": kb3, **({"r": r} if r is not None else {})}
     p = jnp.asarray([values[n] for n in pb.model.free] + [1.0])
-    w = sampling.from_solver(pb.model, np.asarray(pb.model.unconstrained(p)))
+    w = coordinates.from_solver(pb.model, np.asarray(pb.model.unconstrained(p)))
     if ridge is not None:
-        ridge = sampling.Ridge(jnp.asarray(ridge[0]), jnp.asarray(ridge[1]))
+        bend = None
+        if len(ridge) == 3:  # the shear u -> u + c(t): its Chebyshev coefficients, zero in the t slot
+            bend = 0.3 * np.random.default_rng(1).standard_normal((coordinates.VALLEY_NODES, w.size))
+            bend[:, pb.model.free.index("r")] = 0.0
+            bend = jnp.asarray(bend)
+        ridge = coordinates.Ridge(jnp.asarray(ridge[0]), jnp.asarray(ridge[1]), bend)
         a = (kb3 - (2 * kb1**2 - 1) / 4) / (0.25 - (2 * kb1**2 - 1) / 4)
         w[pb.model.free.index("kb3")], w[pb.model.free.index("r")] = ridge.coordinates(a, r)
-        np.testing.assert_allclose(np.asarray(sampling.physical_of(pb.model, jnp.asarray(w), ridge)), p, atol=1e-12)
+        w = w - np.asarray(ridge.shift(w[pb.model.free.index("r")]))  # the bend's exact inverse
+        np.testing.assert_allclose(np.asarray(coordinates.physical_of(pb.model, jnp.asarray(w), ridge)), p, atol=1e-12)
     w = jnp.asarray(w)
     args = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
     f = lambda u: sampling.log_density(u, *args, ridge)  # noqa: E731
@@ -228,7 +271,7 @@ def test_ridge_coordinates_are_an_exact_bijection_of_the_unit_square(lam, flip):
     import jax
     import jax.numpy as jnp
 
-    from fabricfit.inverse.sampling import Ridge
+    from fabricfit.inverse.coordinates import Ridge
 
     R = Ridge(lam=jnp.asarray(lam), flip=jnp.asarray(flip))
     rng = np.random.default_rng(0)
@@ -254,8 +297,8 @@ def test_ridge_coordinates_are_an_exact_bijection_of_the_unit_square(lam, flip):
 
 
 def test_ridge_is_chosen_for_a_strong_kb3_r_correlation_with_its_slope_and_orientation():
+    from fabricfit.inverse.coordinates import ridge_of
     from fabricfit.inverse.problem import prepare
-    from fabricfit.inverse.sampling import ridge_of
 
     model = prepare([dataset(0.2, -0.1)], "orthotropic", fixed=None, nuisances=("force_scale",)).model
     values = {"kb1": 0.6, "kb3": -0.1, "r": 0.1, "force_scale": 1.0}
@@ -279,6 +322,41 @@ def test_ridge_is_chosen_for_a_strong_kb3_r_correlation_with_its_slope_and_orien
         ridge_of(inc, {"kb1": 0.0, "kb3": 0.0}, np.eye(2), "ridge")
 
 
+def test_bent_ridge_coordinates_follow_a_curved_valley_and_change_no_density():
+    """A valley in closed form: residuals (kb3 - f(r)) / 1e-3 with f a parabola from the face kb3 = lo (r = 0.1) to
+    the face r = 0 that bulges 30 widths off the straight line between its ends, kb1 held near 0.3 and the force
+    scale near 1.1. follow_valley bends the ridge so that its points u = (0, ..., u_t, ..., 0) lie on the valley
+    within 0.1 of its width for every u_t (the straight ridge leaves it by > 10 widths); the start is mapped to the
+    same physical point; and the shear's Jacobian determinant is 1 (log|det| as the straight ridge's there)."""
+    import jax
+    import jax.numpy as jnp
+
+    from fabricfit.inverse import coordinates as C
+    from fabricfit.inverse.problem import prepare
+
+    model = prepare([dataset(0.2, -0.1)], "orthotropic", fixed=None, nuisances=("force_scale",)).model
+    lo, width = (2 * 0.3**2 - 1) / 4, 1e-3
+    f = lambda r: lo + 0.04 * (1 - r / 0.1) + 0.06 * (r / 0.1) * (1 - r / 0.1)  # noqa: E731
+    residual = lambda p: jnp.stack([(p[1] - f(p[2])) / width, (p[0] - 0.3) / 0.01, (p[3] - 1.1) / 0.01])  # noqa: E731
+    ridge = C.Ridge(jnp.asarray(0.04 / (0.25 - lo) / 0.1), jnp.asarray(0.0))  # the chord's slope in (a, b)
+    values = {"kb1": 0.3, "kb3": f(0.05), "r": 0.05, "force_scale": 1.1}
+    p0 = jnp.asarray([values[n] for n in model.names])
+    w = C.ridge_start(model, ridge, values, C.from_solver(model, np.asarray(model.unconstrained(p0))))
+    bent, u0 = jax.jit(lambda w: C.follow_valley(model, residual, 1.0, ridge, w))(jnp.asarray(w))
+    np.testing.assert_allclose(np.asarray(C.physical_of(model, u0, bent)), p0, rtol=1e-9)
+    ir = model.free.index("r")
+    along = jnp.zeros((41, 4)).at[:, ir].set(jnp.linspace(-5, 5, 41))
+    for R, u, off in ((bent, along, 0.1), (ridge, along + jnp.asarray(w).at[ir].set(0.0), None)):
+        P = np.asarray(jax.vmap(lambda v: C.physical_of(model, v, R))(u))
+        miss = np.abs(P[:, 1] - f(P[:, 2])) / width
+        assert (miss.max() < off and np.abs(P[:, 0] - 0.3).max() < 1e-3) if off else miss.max() > 10
+    assert np.ptp(P[:, 2]) > 0.09  # the chord's end points: the valley's two faces
+    logdet = lambda R, v: jnp.linalg.slogdet(jax.jacfwd(lambda x: C.physical_of(model, x, R))(v))[1]  # noqa: E731
+    for v in np.random.default_rng(2).uniform(-2, 2, (5, 4)):
+        v = jnp.asarray(v)
+        assert float(logdet(bent, v)) == pytest.approx(float(logdet(ridge, v + bent.shift(v[ir]))), abs=1e-9)
+
+
 @pytest.mark.parametrize("lam, flip", [(0.01, 0.0), (1.0, 1.0)])
 def test_with_flat_data_the_ridge_coordinates_give_the_uniform_admissible_prior(monkeypatch, lam, flip):
     """The orthotropic family sampled along a ridge (slopes 0.01 and 1, both orientations): on flat data the draws
@@ -286,9 +364,9 @@ def test_with_flat_data_the_ridge_coordinates_give_the_uniform_admissible_prior(
     The log-Jacobian of the ridge map carries this; without it the draws pile where the map is steep."""
     import jax.numpy as jnp
 
-    from fabricfit.inverse import sampling
+    from fabricfit.inverse import coordinates, sampling
 
-    monkeypatch.setattr(sampling, "ridge_of", lambda *a: sampling.Ridge(jnp.asarray(lam), jnp.asarray(flip)))
+    monkeypatch.setattr(sampling, "ridge_of", lambda *a: coordinates.Ridge(jnp.asarray(lam), jnp.asarray(flip)))
     post = ff.inverse.sample(flat_data(), "orthotropic", nuisances=(), draws=1500, chains=2, warmup=400, seed=7)
     assert post.settings["coordinates"] == "ridge" and post.settings["ridge"]["lam"] == lam
     kb1, kb3, r = (post.draws(n) for n in ("kb1", "kb3", "r"))

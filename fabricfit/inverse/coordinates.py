@@ -1,0 +1,212 @@
+"""Sampling coordinates: bijections p = phi(w) of R^k onto the open admissible set, in which NUTS runs.
+
+Box coordinates map each parameter on its own: the solver's bijection (:mod:`fabricfit.fabric.families`) with
+kb3's z = gd(w) (the Gudermannian, onto the open interval (-pi/2, pi/2) where the solver's sin map is one-to-one).
+Ridge coordinates (:class:`Ridge`) map kb3 and r together along the ridge the data leave between them, bent to
+follow the data's valley. The sampler's density in w carries log |det dphi/dw|, so the prior is what it says in p.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+EDGE = 1e-6  # a start on the boundary is moved this far (in gd, and in s and t) inside
+RIDGE_START = 2.0  # chains start at |logit t| <= 2 (t in [0.12, 0.88]): not in the tail of t's logistic prior
+RIDGE_CORRELATION = 0.9  # coordinates="auto" aligns the sampler with a kb3-r ridge beyond this |correlation|
+VALLEY_NODES = 7  # Chebyshev nodes in t at which the ridge's valley is found (a degree-6 curve)
+VALLEY_STEPS = 12  # Levenberg-Marquardt steps from the start to the valley at each node
+VALLEY_PRECISION = 0.25  # the weak pull (1/2^2 in w) that keeps the valley finite where the data are flat
+
+
+def gd(w):
+    """The Gudermannian gd(w) = 2 arctan(tanh(w/2)): a bijection of R onto (-pi/2, pi/2)."""
+    return 2.0 * jnp.arctan(jnp.tanh(0.5 * w))
+
+
+def gd_inverse(z):
+    return 2.0 * jnp.arctanh(jnp.tan(0.5 * z))
+
+
+def _bounded(model) -> tuple[int, ...]:
+    """Positions in the vector of the parameters whose solver coordinate goes through gd (kb3 of the
+    orthotropic families: its sin map is periodic)."""
+    return tuple(i for i, n in enumerate(model.free) if n == "kb3")
+
+
+def to_solver(model, w):
+    idx = _bounded(model)
+    return w.at[jnp.asarray(idx, dtype=int)].set(gd(w[jnp.asarray(idx, dtype=int)])) if idx else w
+
+
+def from_solver(model, z):
+    idx = list(_bounded(model))
+    z = np.asarray(z, dtype=float).copy()
+    z[idx] = np.asarray(gd_inverse(jnp.clip(z[idx], -np.pi / 2 + EDGE, np.pi / 2 - EDGE)))
+    return z
+
+
+def chebyshev(x, n: int):
+    """T_0(x) ... T_{n-1}(x) (last axis), by the recurrence T_{j+1} = 2 x T_j - T_{j-1}: smooth for every x."""
+    T = [jnp.ones_like(x), x]
+    for _ in range(n - 2):
+        T.append(2.0 * x * T[-1] - T[-2])
+    return jnp.stack(T[:n], axis=-1)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Ridge:
+    """Sampling coordinates aligned with a kb3-r ridge. With a = (kb3 - lo)/(hi - lo) in (0, 1) (kb3's place in
+    its admissible range [lo, hi] = [(2 kb1^2 - 1)/4, 1/4]) and b = r (or 1 - r where ``flip`` = 1, a ridge of
+    positive slope), the open unit square is mapped onto (s, t) in (0, 1)^2, w = logit(s, t):
+
+        L = a + lam b = (1 + lam) s,   a = a_lo(L) + t (a_hi(L) - a_lo(L)),   a_lo = max(0, L - lam), a_hi = min(1, L),
+
+    so s is the combination the data determine (the ridge is a line of constant L of slope -1/lam) and t the
+    place along the ridge's admissible segment, whose two ends, on two faces of the admissible set, are t = 0
+    and 1. In box coordinates those ends go to infinity along two different axes (an L-shaped thin band that no
+    mass matrix fits); here the band is straight. An exact bijection of the open square, smooth except on the
+    two lines L = 1 and L = lam (through the square's corners), where its Jacobian's slope jumps.
+
+    ``bend`` (Chebyshev coefficients, (VALLEY_NODES, k)) shears the sampler's coordinates u onto w:
+
+        w = u + c(t),  c_j(t) = sum_n bend[n, j] T_n(2 t - 1),  t = sigmoid(u_t),  c_t = 0,
+
+    with c(t) the valley of the data's chi^2 at each t (:func:`follow_valley`): a real valley is curved (s drifts
+    along it by many of its widths), and a straight line of constant s would leave NUTS a banana. The shear is
+    triangular with unit diagonal: its Jacobian determinant is 1, so it changes no density. None: no shear."""
+
+    lam: jax.Array
+    flip: jax.Array
+    bend: jax.Array | None = None
+
+    def square(self, ws, wt):
+        """(a, b) of the coordinates (ws, wt). Every quantity and its complement to 1 are formed from the
+        sigmoids of +-w (L' = (1 + lam) - L from sigmoid(-ws)), so a and b stay inside the open square and keep
+        their relative precision next to the faces (to about 1e-6 near the corners, where L - lam or L - 1
+        cancels)."""
+        lam = self.lam
+        L, Lc = (1.0 + lam) * jax.nn.sigmoid(ws), (1.0 + lam) * jax.nn.sigmoid(-ws)
+        t, tc = jax.nn.sigmoid(wt), jax.nn.sigmoid(-wt)
+        width = jnp.minimum(jnp.minimum(L, Lc), jnp.minimum(1.0, lam))  # a_hi - a_lo
+        a, ac = jnp.maximum(0.0, L - lam) + t * width, jnp.maximum(0.0, Lc - lam) + tc * width
+        bt, btc = (jnp.maximum(0.0, L - 1.0) + tc * width) / lam, (jnp.maximum(0.0, Lc - 1.0) + t * width) / lam
+        a = jnp.where(a <= 0.5, a, 1.0 - ac)
+        bt, btc = jnp.where(bt <= 0.5, bt, 1.0 - btc), jnp.where(btc <= 0.5, btc, 1.0 - bt)
+        return a, jnp.where(self.flip > 0.5, btc, bt)
+
+    def coordinates(self, a, b, edge: float = 1e-300):
+        """Inverse of :meth:`square` (host); s and t clipped ``edge`` inside (0, 1) (a point on a face)."""
+        lam, flip = float(self.lam), float(self.flip)
+        b_tilde = b if flip == 0.0 else 1.0 - b
+        L = a + lam * b_tilde
+        lo, hi = max(0.0, L - lam), min(1.0, L)
+        s = np.clip(L / (1.0 + lam), edge, 1.0 - edge)
+        t = np.clip((a - lo) / max(hi - lo, 1e-300), edge, 1.0 - edge)
+        return float(np.log(s) - np.log1p(-s)), float(np.log(t) - np.log1p(-t))
+
+    def shift(self, wt):
+        """c(t) of the shear (zero without a bend) at t = sigmoid(wt)."""
+        if self.bend is None:
+            return 0.0
+        return chebyshev(2.0 * jax.nn.sigmoid(wt) - 1.0, self.bend.shape[0]) @ self.bend
+
+
+def _ridge_slots(model):
+    return model.free.index("kb3"), model.free.index("r")
+
+
+def physical_of(model, w, ridge=None):
+    """p = phi(w): sampling coordinates -> physical vector (box coordinates, or along a :class:`Ridge`)."""
+    if ridge is None:
+        return model.physical(to_solver(model, w))
+    i3, ir = _ridge_slots(model)
+    w = w + ridge.shift(w[ir])  # the bend (c_t = 0: w_t is u_t)
+    p = model.physical(w.at[i3].set(0.0).at[ir].set(0.0))  # kb1 and the nuisances; kb3 and r follow
+    rho1 = p[model.free.index("kb1")] if "kb1" in model.free else model.fixed["kb1"]
+    a, b = ridge.square(w[i3], w[ir])
+    return p.at[i3].set(0.25 * (rho1**2 + (1.0 - rho1**2) * (2.0 * a - 1.0))).at[ir].set(b)
+
+
+def ridge_of(model, values, covariance, coordinates) -> Ridge | None:
+    """The :class:`Ridge` (unbent) for ``coordinates`` ("box", "ridge", or "auto": a ridge where the fit's kb3-r
+    correlation exceeds RIDGE_CORRELATION) from the fit's values and covariance (name -> index order of
+    model.names), or None (box coordinates)."""
+    if coordinates == "box" or not {"kb3", "r"} <= set(model.free):
+        if coordinates == "ridge":
+            raise ValueError("coordinates='ridge' needs kb3 and r free (the orthotropic family)")
+        return None
+    i3, ir = (model.names.index(n) for n in ("kb3", "r"))
+    C = np.asarray(covariance, dtype=float)[np.ix_([i3, ir], [i3, ir])]
+    ok = np.all(np.isfinite(C)) and C[0, 0] > 0 and C[1, 1] > 0
+    corr = C[0, 1] / np.sqrt(C[0, 0] * C[1, 1]) if ok else 0.0
+    if coordinates == "auto" and abs(corr) <= RIDGE_CORRELATION:
+        return None
+    lo, hi = kb3_range(model, values)
+    scale = 1.0 / (hi - lo)  # da / dkb3
+    Ca = np.diag([scale, 1.0]) @ C @ np.diag([scale, 1.0]) if ok else np.eye(2)
+    _, V = np.linalg.eigh(0.5 * (Ca + Ca.T))
+    d = V[:, -1]  # the least determined direction in (a, b)
+    lam = float(np.clip(abs(d[0]) / max(abs(d[1]), 1e-300), 1e-2, 1e2))
+    return Ridge(lam=jnp.asarray(lam), flip=jnp.asarray(1.0 if d[0] * d[1] > 0 else 0.0))
+
+
+def kb3_range(model, values) -> tuple[float, float]:
+    """kb3's admissible [lo, hi] at the values' kb1 (or the held one): the family's range, whose place a is."""
+    kb1 = values["kb1"] if "kb1" in values else float(model.fixed["kb1"])
+    lo, hi, _ = model.family.admissible_range("kb3", {"kb1": kb1})
+    return float(lo), float(hi)
+
+
+def ridge_start(model, ridge, values, w):
+    """The box start ``w`` with its kb3 and r entries replaced by their (unbent) ridge coordinates."""
+    lo, hi = kb3_range(model, values)
+    a = np.clip((values["kb3"] - lo) / (hi - lo), 0.0, 1.0)
+    i3, ir = _ridge_slots(model)
+    w = np.array(w, dtype=float)
+    w[i3], w[ir] = ridge.coordinates(float(a), float(np.clip(values["r"], 0.0, 1.0)), edge=EDGE)
+    return w
+
+
+def follow_valley(model, residual, noise2, ridge, w):
+    """The ridge bent along the data's valley, and the start ``w`` (unbent ridge coordinates) in the bent ones.
+
+    At the Chebyshev nodes t_n = (1 + cos(pi (2n + 1) / 2N)) / 2 (N = VALLEY_NODES) the other coordinates are
+    moved (VALLEY_STEPS Levenberg-Marquardt steps from w, t held) to the minimum of
+    |residual(phi(w))|^2 / noise2 + VALLEY_PRECISION |w - w_start|^2; the valley c(t) interpolates these points
+    (Chebyshev series in 2t - 1). The pull is negligible where the data determine a coordinate and keeps c
+    bounded where they do not. The start keeps its place off the valley, with |logit t| <= RIDGE_START."""
+    _, ir = _ridge_slots(model)
+    k = w.size
+    free = jnp.ones(k).at[ir].set(0.0)  # t is held at its node
+    x = jnp.cos(jnp.pi * (2.0 * jnp.arange(VALLEY_NODES) + 1.0) / (2.0 * VALLEY_NODES))
+    unbent = dataclasses.replace(ridge, bend=None)
+
+    def stacked(u):
+        r = residual(physical_of(model, u, unbent)) / jnp.sqrt(noise2)
+        return jnp.concatenate([r, jnp.sqrt(VALLEY_PRECISION) * (u - w) * free])
+
+    def descend(wt):
+        def step(carry, _):
+            u, mu = carry
+            J, r = jax.jacfwd(lambda v: (stacked(v),) * 2, has_aux=True)(u)
+            J = J * free
+            H = J.T @ J
+            A = H + mu * jnp.diag(jnp.diag(H)) + jnp.diag(1.0 - free)
+            trial = u - jnp.linalg.solve(A, J.T @ r) * free
+            better = jnp.sum(stacked(trial) ** 2) < jnp.sum(r**2)
+            return (jnp.where(better, trial, u), jnp.where(better, mu / 3.0, mu * 4.0)), None
+
+        (u, _), _ = jax.lax.scan(step, (w.at[ir].set(wt), jnp.asarray(1e-3)), None, length=VALLEY_STEPS)
+        return u
+
+    t = 0.5 * (1.0 + x)
+    valley = jax.vmap(descend)(jnp.log(t) - jnp.log1p(-t))  # (nodes, k)
+    bend = jnp.linalg.solve(chebyshev(x, VALLEY_NODES), valley * free)
+    bent = dataclasses.replace(ridge, bend=bend)
+    u = w - bent.shift(w[ir])
+    return bent, u.at[ir].set(jnp.clip(u[ir], -RIDGE_START, RIDGE_START))
