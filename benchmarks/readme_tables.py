@@ -241,7 +241,10 @@ def posterior_table(data: dict) -> str:
     lines += [
         "",
         f"Speed (half-plane, 4 chains x 1000 draws after 500 warmup): {sp['seconds_4x1000']:.1f} s after "
-        f"compilation (goal ≤ 10 s), compile {sp['seconds_compile']:.0f} s; smallest ESS {sp['min_ess']:.0f}, "
+        f"compilation (goal ≤ 10 s; {sp['chain_method']} chains, the default here; vectorized "
+        f"{sp['seconds_4x1000_by_chain_method']['vectorized']:.2f} s, sequential "
+        f"{sp['seconds_4x1000_by_chain_method']['sequential']:.2f} s in the same run), compile "
+        f"{sp['seconds_compile']:.0f} s; smallest ESS {sp['min_ess']:.0f}, "
         f"{sp['ess_per_second']:.0f} effective draws per second.",
     ]
     return "\n".join(lines)
