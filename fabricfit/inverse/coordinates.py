@@ -20,6 +20,7 @@ RIDGE_CORRELATION = 0.9  # coordinates="auto" aligns the sampler with a kb3-r ri
 VALLEY_NODES = 7  # Chebyshev nodes in t at which the ridge's valley is found (a degree-6 curve)
 VALLEY_STEPS = 12  # Levenberg-Marquardt steps from the start to the valley at each node
 VALLEY_PRECISION = 0.25  # the weak pull (1/2^2 in w) that keeps the valley finite where the data are flat
+VALLEY_OFF = 25.0  # a node whose chi^2 / s^2 minimum is this far (5 sigma) above the lowest node's is off the valley
 
 
 def gd(w):
@@ -110,7 +111,8 @@ class Ridge:
         return float(np.log(s) - np.log1p(-s)), float(np.log(t) - np.log1p(-t))
 
     def shift(self, wt):
-        """c(t) of the shear (zero without a bend) at t = sigmoid(wt)."""
+        """c(t) of the shear (zero without a bend) at t = sigmoid(wt); its t entry is set to 0 where it is used
+        (:func:`physical_of`), which keeps the shear triangular for any ``bend``."""
         if self.bend is None:
             return 0.0
         return chebyshev(2.0 * jax.nn.sigmoid(wt) - 1.0, self.bend.shape[0]) @ self.bend
@@ -125,7 +127,8 @@ def physical_of(model, w, ridge=None):
     if ridge is None:
         return model.physical(to_solver(model, w))
     i3, ir = _ridge_slots(model)
-    w = w + ridge.shift(w[ir])  # the bend (c_t = 0: w_t is u_t)
+    if ridge.bend is not None:  # the bend, with c_t = 0 (w_t is u_t)
+        w = w + ridge.shift(w[ir]).at[ir].set(0.0)
     p = model.physical(w.at[i3].set(0.0).at[ir].set(0.0))  # kb1 and the nuisances; kb3 and r follow
     rho1 = p[model.free.index("kb1")] if "kb1" in model.free else model.fixed["kb1"]
     a, b = ridge.square(w[i3], w[ir])
@@ -179,7 +182,10 @@ def follow_valley(model, residual, noise2, ridge, w):
     moved (VALLEY_STEPS Levenberg-Marquardt steps from w, t held) to the minimum of
     |residual(phi(w))|^2 / noise2 + VALLEY_PRECISION |w - w_start|^2; the valley c(t) interpolates these points
     (Chebyshev series in 2t - 1). The pull is negligible where the data determine a coordinate and keeps c
-    bounded where they do not. The start keeps its place off the valley, with |logit t| <= RIDGE_START."""
+    bounded where they do not. A node whose minimum lies more than VALLEY_OFF above the lowest node's (where the
+    valley ends against a face, say, and LM wanders off to another branch: no posterior mass there) takes the
+    point of the nearest node in the valley, so it does not bend the curve where the mass is. The start keeps
+    its place off the valley, with |logit t| <= RIDGE_START."""
     _, ir = _ridge_slots(model)
     k = w.size
     free = jnp.ones(k).at[ir].set(0.0)  # t is held at its node
@@ -190,7 +196,7 @@ def follow_valley(model, residual, noise2, ridge, w):
         r = residual(physical_of(model, u, unbent)) / jnp.sqrt(noise2)
         return jnp.concatenate([r, jnp.sqrt(VALLEY_PRECISION) * (u - w) * free])
 
-    def descend(wt):
+    def descend(wt):  # -> the node's point and its objective
         def step(carry, _):
             u, mu = carry
             J, r = jax.jacfwd(lambda v: (stacked(v),) * 2, has_aux=True)(u)
@@ -202,10 +208,13 @@ def follow_valley(model, residual, noise2, ridge, w):
             return (jnp.where(better, trial, u), jnp.where(better, mu / 3.0, mu * 4.0)), None
 
         (u, _), _ = jax.lax.scan(step, (w.at[ir].set(wt), jnp.asarray(1e-3)), None, length=VALLEY_STEPS)
-        return u
+        return u, jnp.sum(stacked(u) ** 2)
 
     t = 0.5 * (1.0 + x)
-    valley = jax.vmap(descend)(jnp.log(t) - jnp.log1p(-t))  # (nodes, k)
+    valley, level = jax.vmap(descend)(jnp.log(t) - jnp.log1p(-t))  # (nodes, k), (nodes,)
+    inside = level <= jnp.nanmin(level) + VALLEY_OFF  # NaN: outside
+    gap = jnp.where(inside[None, :], jnp.abs(x[:, None] - x[None, :]), jnp.inf)
+    valley = valley[jnp.argmin(gap, axis=1)]  # each node's nearest node in the valley (itself when inside)
     bend = jnp.linalg.solve(chebyshev(x, VALLEY_NODES), valley * free)
     bent = dataclasses.replace(ridge, bend=bend)
     u = w - bent.shift(w[ir])

@@ -224,7 +224,7 @@ def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
 def _ridge_settings(model, ridge) -> dict:
     """What the settings record of a ridge: its slope, orientation, and how far its valley drifts in logit s."""
     i3 = model.free.index("kb3")
-    drift = np.ptp(np.asarray(jax.vmap(ridge.shift)(jnp.linspace(-6.0, 6.0, 49)))[:, i3])
+    drift = 0.0 if ridge.bend is None else np.ptp(np.asarray(jax.vmap(ridge.shift)(jnp.linspace(-6.0, 6.0, 49)))[:, i3])
     return dict(lam=float(ridge.lam), flip=bool(float(ridge.flip)), valley_drift=float(drift))
 
 

@@ -132,20 +132,35 @@ def test_joint_datasets_sample_one_fabric_with_a_force_scale_each():
     assert abs(post.summary["force_scale[d5]"]["mean"] - 1.2) < 4 * post.fit.errors["force_scale[d5]"]
 
 
-def test_vectorized_chains_sample_the_posterior_that_sequential_chains_do():
+def test_sequential_and_vectorized_chains_take_the_same_steps():
     """chain_method: chains stepped together (jax.vmap) or one after another (jax.lax.map, what "auto" takes on a
-    CPU) run the same NUTS steps in another floating-point order: the same posterior, means within 4 Monte Carlo
-    standard errors of the difference and standard deviations within 10 %."""
+    CPU) run the same NUTS steps from the same keys and starts, in another floating-point order: the same
+    positions (to 1e-8), tree sizes and step sizes (to 1e-7: dual averaging sums the rounding); and a chain run
+    alone is the same chain (no key or start is swapped between chains)."""
     import jax
+    import jax.numpy as jnp
 
-    seq = well_determined()
-    assert seq.settings["chain_method"] == ("sequential" if jax.default_backend() == "cpu" else "vectorized")
-    vec = ff.inverse.sample(dataset(0.2, -0.1), draws=1000, chains=4, warmup=400, seed=1, chain_method="vectorized")
-    assert vec.settings["chain_method"] == "vectorized" and vec.values.shape == seq.values.shape
-    for n in seq.names:
-        a, b = seq.summary[n], vec.summary[n]
-        mcse = np.hypot(a["sd"] / np.sqrt(a["ess_bulk"]), b["sd"] / np.sqrt(b["ess_bulk"]))
-        assert abs(a["mean"] - b["mean"]) < 4 * mcse and abs(a["sd"] / b["sd"] - 1) < 0.1
+    from fabricfit.inverse import coordinates, sampling
+    from fabricfit.inverse.problem import prepare
+
+    auto = "sequential" if jax.default_backend() == "cpu" else "vectorized"
+    assert well_determined().settings["chain_method"] == auto
+    pb = prepare([dataset(0.2, -0.1, seed=13)], "incompressible-orthotropic", fixed=None, nuisances=("force_scale",))
+    w = coordinates.from_solver(pb.model, np.asarray(pb.model.unconstrained(jnp.asarray([0.2, -0.1, 1.0]))))
+    W0 = jnp.asarray(w + 0.01 * np.random.default_rng(0).standard_normal((3, w.size)))
+    keys = jax.random.split(jax.random.key(0), 3)
+    data = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size))
+    run = lambda W, K, method: sampling.run_chains(  # noqa: E731
+        *data, W, 1e-4 * jnp.eye(w.size), K, None, warmup=15, draws=6, log_prior=None, max_tree_depth=10,
+        chain_method=method,
+    )  # fmt: skip
+    (pos_v, lp_v, _, n_v), step_v = run(W0, keys, "vectorized")
+    (pos_s, lp_s, _, n_s), step_s = run(W0, keys, "sequential")
+    np.testing.assert_allclose(np.asarray(pos_s), np.asarray(pos_v), rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(np.asarray(n_s), np.asarray(n_v))
+    np.testing.assert_allclose(np.asarray(step_s), np.asarray(step_v), rtol=1e-7)
+    (pos_1, _, _, _), _ = run(W0[2:], keys[2:], "sequential")
+    np.testing.assert_allclose(np.asarray(pos_1[0]), np.asarray(pos_s[2]), rtol=0, atol=1e-8)
 
 
 def test_report_json_and_draws_by_name():
@@ -322,12 +337,16 @@ def test_ridge_is_chosen_for_a_strong_kb3_r_correlation_with_its_slope_and_orien
         ridge_of(inc, {"kb1": 0.0, "kb3": 0.0}, np.eye(2), "ridge")
 
 
-def test_bent_ridge_coordinates_follow_a_curved_valley_and_change_no_density():
+@pytest.mark.parametrize("wall", [0.0, 0.03])
+def test_bent_ridge_coordinates_follow_a_curved_valley_and_change_no_density(wall):
     """A valley in closed form: residuals (kb3 - f(r)) / 1e-3 with f a parabola from the face kb3 = lo (r = 0.1) to
     the face r = 0 that bulges 30 widths off the straight line between its ends, kb1 held near 0.3 and the force
     scale near 1.1. follow_valley bends the ridge so that its points u = (0, ..., u_t, ..., 0) lie on the valley
     within 0.1 of its width for every u_t (the straight ridge leaves it by > 10 widths); the start is mapped to the
-    same physical point; and the shear's Jacobian determinant is 1 (log|det| as the straight ridge's there)."""
+    same physical point; and the shear's Jacobian determinant is 1 (log|det| as the straight ridge's there).
+    With a wall that ends the valley at r = 0.03 (a steep penalty below it: the nodes beyond it find their minima
+    far above the valley's, on another branch) the bent ridge stays within one width of the valley up to 0.01 from
+    the wall; without the rule that such nodes take their nearest valley node's point, it misses by hundreds."""
     import jax
     import jax.numpy as jnp
 
@@ -337,7 +356,11 @@ def test_bent_ridge_coordinates_follow_a_curved_valley_and_change_no_density():
     model = prepare([dataset(0.2, -0.1)], "orthotropic", fixed=None, nuisances=("force_scale",)).model
     lo, width = (2 * 0.3**2 - 1) / 4, 1e-3
     f = lambda r: lo + 0.04 * (1 - r / 0.1) + 0.06 * (r / 0.1) * (1 - r / 0.1)  # noqa: E731
-    residual = lambda p: jnp.stack([(p[1] - f(p[2])) / width, (p[0] - 0.3) / 0.01, (p[3] - 1.1) / 0.01])  # noqa: E731
+
+    def residual(p):
+        valley = [(p[1] - f(p[2])) / width, (p[0] - 0.3) / 0.01, (p[3] - 1.1) / 0.01]
+        return jnp.stack(valley + [1e5 * jnp.maximum(0.0, wall - p[2])])
+
     ridge = C.Ridge(jnp.asarray(0.04 / (0.25 - lo) / 0.1), jnp.asarray(0.0))  # the chord's slope in (a, b)
     values = {"kb1": 0.3, "kb3": f(0.05), "r": 0.05, "force_scale": 1.1}
     p0 = jnp.asarray([values[n] for n in model.names])
@@ -345,12 +368,16 @@ def test_bent_ridge_coordinates_follow_a_curved_valley_and_change_no_density():
     bent, u0 = jax.jit(lambda w: C.follow_valley(model, residual, 1.0, ridge, w))(jnp.asarray(w))
     np.testing.assert_allclose(np.asarray(C.physical_of(model, u0, bent)), p0, rtol=1e-9)
     ir = model.free.index("r")
-    along = jnp.zeros((41, 4)).at[:, ir].set(jnp.linspace(-5, 5, 41))
-    for R, u, off in ((bent, along, 0.1), (ridge, along + jnp.asarray(w).at[ir].set(0.0), None)):
-        P = np.asarray(jax.vmap(lambda v: C.physical_of(model, v, R))(u))
-        miss = np.abs(P[:, 1] - f(P[:, 2])) / width
-        assert (miss.max() < off and np.abs(P[:, 0] - 0.3).max() < 1e-3) if off else miss.max() > 10
+    along = jnp.zeros((81, 4)).at[:, ir].set(jnp.linspace(-6, 6, 81))
+    P = np.asarray(jax.vmap(lambda v: C.physical_of(model, v, bent))(along))
+    miss, valley = np.abs(P[:, 1] - f(P[:, 2])) / width, P[:, 2] >= wall + 0.01
+    assert miss[valley].max() < (1.0 if wall else 0.1) and np.abs(P[valley, 0] - 0.3).max() < 1e-3
     assert np.ptp(P[:, 2]) > 0.09  # the chord's end points: the valley's two faces
+    if wall:
+        return
+    straight = along + jnp.asarray(w).at[ir].set(0.0)
+    P = np.asarray(jax.vmap(lambda v: C.physical_of(model, v, ridge))(straight))
+    assert np.max(np.abs(P[:, 1] - f(P[:, 2]))) / width > 10
     logdet = lambda R, v: jnp.linalg.slogdet(jax.jacfwd(lambda x: C.physical_of(model, x, R))(v))[1]  # noqa: E731
     for v in np.random.default_rng(2).uniform(-2, 2, (5, 4)):
         v = jnp.asarray(v)
