@@ -185,7 +185,9 @@ def test_to_arviz_holds_the_draws_and_arviz_agrees_with_the_diagnostics():
     assert idata.posterior["kb1"].shape == (4, 1000) and idata.sample_stats["diverging"].shape == (4, 1000)
     np.testing.assert_array_equal(idata.posterior["kb3"].values.ravel(), post.draws("kb3"))
     np.testing.assert_allclose(idata.posterior["kb1"].values * 2, idata.posterior["k1"].values, rtol=1e-15)
-    rhat, bulk, tail = (az.rhat(idata), az.ess(idata, method="bulk"), az.ess(idata, method="tail"))
+    names = dict(var_names=post.names)  # not the moments held constant by the family (0 / 0 in R-hat)
+    rhat = az.rhat(idata, **names)
+    bulk, tail = az.ess(idata, method="bulk", **names), az.ess(idata, method="tail", **names)
     for n in post.names:
         q = post.summary[n]
         assert float(rhat[n]) == pytest.approx(q["rhat"], abs=2e-3)
