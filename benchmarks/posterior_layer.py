@@ -54,7 +54,7 @@ def main(argv=None):
     ap.add_argument("--draws", type=int, default=1000)
     ap.add_argument("--warmup", type=int, default=500)
     ap.add_argument("--chains", type=int, default=4)
-    ap.add_argument("--chain-method", default="auto", choices=["auto", "vectorized", "sequential"])
+    ap.add_argument("--chain-method", default="auto", choices=ff.inverse.sampling.CHAIN_METHODS)
     ap.add_argument("--json", default=None)
     ap.add_argument("--plot", default=os.path.join(os.path.dirname(__file__), "..", "docs", "posterior_corner.png"))
     a = ap.parse_args(argv)

@@ -10,6 +10,7 @@ import sys
 import threading
 
 from .inverse import SOLVERS
+from .inverse.sampling import CHAIN_METHODS, COORDINATES
 
 
 def _headless() -> None:
@@ -362,12 +363,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="random seed (default 0): the same seed, the same draws")
     sp.add_argument(
         "--coordinates",
-        choices=["auto", "box", "ridge"],
+        choices=COORDINATES,
         default="auto",
         help="sampling coordinates: ridge aligns kb3 and r with their ridge, box maps each parameter alone, auto "
         "(default) takes ridge where the fit correlates kb3 and r beyond 0.9",
     )
-    sp.add_argument("--chain-method", choices=["auto", "vectorized", "sequential"], default="auto",
+    sp.add_argument("--chain-method", choices=CHAIN_METHODS, default="auto",
                     help="chains vmapped or one after another; auto (default): one after another on a CPU")  # fmt: skip
     for flag in ("thickness", "force", "angle", "load_width", "sensor_width"):
         sp.set_defaults(**{flag: None})

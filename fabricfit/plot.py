@@ -204,10 +204,10 @@ def corner_figure(posterior, names=None, bins: int = 40):
                 if (b, a) == ("kb1", "kb3"):  # the faces within the draws' window (widened to show the nearest)
                     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
                     x = np.linspace(x0, x1, 200)
-                    face = (2 * x**2 - 1) / 4
+                    face, top = (v / 4 for v in orthotropic_rho2_range(x))  # rho2 = 4 kb3 (kb0 = 1)
                     pad = 0.08 * (y1 - y0)
                     ax.plot(x, face, "C0", lw=1.2, label="admissible boundary")
-                    ax.axhline(0.25, color="C0", lw=1.2)
+                    ax.axhline(top[0], color="C0", lw=1.2)
                     y0 = min(y0, float(face.min())) - pad if face.min() > y0 - 3 * pad else y0
                     y1 = 0.25 + pad if 0.25 < y1 + 3 * pad else y1
                     ax.set_xlim(x0, x1)

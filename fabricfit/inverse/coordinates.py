@@ -118,7 +118,8 @@ class Ridge:
         return chebyshev(2.0 * jax.nn.sigmoid(wt) - 1.0, self.bend.shape[0]) @ self.bend
 
 
-def _ridge_slots(model):
+def ridge_slots(model):
+    """The places in the vector of the ridge's two coordinates: s (in kb3's slot) and t (in r's)."""
     return model.free.index("kb3"), model.free.index("r")
 
 
@@ -126,7 +127,7 @@ def physical_of(model, w, ridge=None):
     """p = phi(w): sampling coordinates -> physical vector (box coordinates, or along a :class:`Ridge`)."""
     if ridge is None:
         return model.physical(to_solver(model, w))
-    i3, ir = _ridge_slots(model)
+    i3, ir = ridge_slots(model)
     if ridge.bend is not None:  # the bend, with c_t = 0 (w_t is u_t)
         w = w + ridge.shift(w[ir]).at[ir].set(0.0)
     p = model.physical(w.at[i3].set(0.0).at[ir].set(0.0))  # kb1 and the nuisances; kb3 and r follow
@@ -169,7 +170,7 @@ def ridge_start(model, ridge, values, w):
     """The box start ``w`` with its kb3 and r entries replaced by their (unbent) ridge coordinates."""
     lo, hi = kb3_range(model, values)
     a = np.clip((values["kb3"] - lo) / (hi - lo), 0.0, 1.0)
-    i3, ir = _ridge_slots(model)
+    i3, ir = ridge_slots(model)
     w = np.array(w, dtype=float)
     w[i3], w[ir] = ridge.coordinates(float(a), float(np.clip(values["r"], 0.0, 1.0)), edge=EDGE)
     return w
@@ -186,7 +187,7 @@ def follow_valley(model, residual, noise2, ridge, w):
     valley ends against a face, say, and LM wanders off to another branch: no posterior mass there) takes the
     point of the nearest node in the valley, so it does not bend the curve where the mass is. The start keeps
     its place off the valley, with |logit t| <= RIDGE_START."""
-    _, ir = _ridge_slots(model)
+    _, ir = ridge_slots(model)
     k = w.size
     free = jnp.ones(k).at[ir].set(0.0)  # t is held at its node
     x = jnp.cos(jnp.pi * (2.0 * jnp.arange(VALLEY_NODES) + 1.0) / (2.0 * VALLEY_NODES))

@@ -29,13 +29,14 @@ import numpy as np
 
 from ..fabric import family as family_of
 from ..fabric import stiffness
-from .coordinates import follow_valley, from_solver, physical_of, ridge_of, ridge_start
+from .coordinates import follow_valley, from_solver, physical_of, ridge_of, ridge_slots, ridge_start
 from .joint import parts_of, with_parts
 from .model import residual_physical
 from .posterior import Posterior
 from .problem import prepare, scale_factors
 
 PRIORS = ("uniform-admissible",)
+COORDINATES = ("auto", "box", "ridge")
 CHAIN_METHODS = ("auto", "vectorized", "sequential")
 
 
@@ -167,7 +168,7 @@ def sample(
         )
     prior_precision = np.zeros(w_opt.size)
     if ridge is not None:  # logit t, the place along the ridge: its scale is about its logistic prior's (variance
-        prior_precision[model.free.index("r")] = 0.25  # pi^2/3, curvature 1/2 at t = 1/2), not the data's (~0)
+        prior_precision[ridge_slots(model)[1]] = 0.25  # pi^2/3, curvature 1/2 at t = 1/2), not the data's (~0)
     cov_w = _laplace(np.asarray(J), noise2, prior_precision)
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
@@ -223,8 +224,11 @@ def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
 
 def _ridge_settings(model, ridge) -> dict:
     """What the settings record of a ridge: its slope, orientation, and how far its valley drifts in logit s."""
-    i3 = model.free.index("kb3")
-    drift = 0.0 if ridge.bend is None else np.ptp(np.asarray(jax.vmap(ridge.shift)(jnp.linspace(-6.0, 6.0, 49)))[:, i3])
+    if ridge.bend is None:
+        drift = 0.0
+    else:  # c_s over t in [sigmoid(-6), sigmoid(6)], on the host
+        t = 1.0 / (1.0 + np.exp(-np.linspace(-6.0, 6.0, 49)))
+        drift = np.ptp(np.polynomial.chebyshev.chebval(2.0 * t - 1.0, np.asarray(ridge.bend)[:, ridge_slots(model)[0]]))
     return dict(lam=float(ridge.lam), flip=bool(float(ridge.flip)), valley_drift=float(drift))
 
 
@@ -251,7 +255,7 @@ def _with_fit_resolution(model, r):
 
 
 def _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinates, chain_method):
-    if coordinates not in ("auto", "box", "ridge"):
+    if coordinates not in COORDINATES:
         raise ValueError(f"coordinates must be 'auto', 'box' or 'ridge', got {coordinates!r}")
     if chain_method not in CHAIN_METHODS:
         raise ValueError(f"chain_method must be 'auto', 'vectorized' or 'sequential', got {chain_method!r}")
