@@ -201,7 +201,9 @@ def corner_figure(posterior, names=None, bins: int = 40):
             else:
                 ax.hist2d(draws[b], draws[a], bins=bins, cmap="Greys")
                 ax.plot(posterior.fit.values[b], posterior.fit.values[a], "C3+", ms=8)
-                if (b, a) == ("kb1", "kb3"):  # the faces within the draws' window (widened to show the nearest)
+                if (
+                    (b, a) == ("kb1", "kb3") and "kb2" not in names
+                ):  # the orthotropic faces within the draws' window (widened to show the nearest)
                     (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
                     x = np.linspace(x0, x1, 200)
                     face, top = (v / 4 for v in orthotropic_rho2_range(x))  # rho2 = 4 kb3 (kb0 = 1)

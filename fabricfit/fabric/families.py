@@ -93,6 +93,17 @@ class Family:
     def project(self, q: dict, fixed: dict | None = None) -> dict:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def log_prior(self, p: dict):
+        """log density, up to a constant, of the family's uniform-admissible prior at the values ``p``: 0, uniform
+        on the admissible set (bounded for the orthotropic families; the rotated family's phi uniform over its
+        period)."""
+        return 0.0
+
+    def canonical(self, p: dict, center: dict) -> dict:
+        """The values of the same fabrics in the representation nearest ``center``, where several values of the
+        parameters make one fabric (numpy arrays, elementwise): as they are."""
+        return p
+
     def check_fixed(self, fixed: dict) -> None:
         """One-line ValueError unless ``fixed`` names parameters of this family at admissible values."""
         for n in fixed:
@@ -170,6 +181,20 @@ class OrthotropicFamily(Family):
         if "phi" in self.params:
             p["phi"] = z["phi"]
         return p
+
+    def canonical(self, p: dict, center: dict) -> dict:
+        """The rotated family's fabric (kb1, phi) is that of (-kb1, phi + pi/2) (the 2-fold harmonics turn by
+        e^{i pi} = -1, the 4-fold ones by 1): each value is moved by n pi/2 (kb1 times (-1)^n) into
+        [phi_c - pi/4, phi_c + pi/4], phi_c = center["phi"]; with kb1 held, by n pi into [phi_c - pi/2,
+        phi_c + pi/2]. The others: as they are."""
+        if "phi" not in self.params or "phi" not in p:
+            return p
+        period = 0.5 * np.pi if "kb1" in p else np.pi
+        n = np.round((np.asarray(p["phi"], dtype=float) - float(center["phi"])) / period)
+        out = {**p, "phi": p["phi"] - period * n}
+        if "kb1" in p:
+            out["kb1"] = p["kb1"] * (1.0 - 2.0 * np.mod(n, 2.0))
+        return out
 
     def from_physical(self, p: dict, fixed: dict | None = None) -> dict:
         """Inverse of :meth:`to_physical` for values strictly inside the admissible range."""
@@ -256,6 +281,13 @@ class GeneralFamily(Family):
     def to_physical(self, z: dict, fixed: dict | None = None) -> dict:
         f = from_unconstrained(jnp.stack([jnp.asarray(_KB0_ONE)] + [z[n] for n in _GENERAL]))
         return {n: getattr(f, n) for n in self.params}
+
+    def log_prior(self, p: dict):
+        """The uniform-admissible prior of the general family, whose k0 is unbounded (kb0 = 1): uniform in
+        r = k0/(1 + k0) (the orthotropic families' r, where k = r/(1 - r) kb), (k1, k2) uniform on the disc
+        k1^2 + k2^2 < k0^2, (kb1 ... kb4) uniform on the Toeplitz set (a bounded set): proper, with density
+        (1 + k0)^-2 (pi k0^2)^-1 x const, i.e. log prior = -2 log(1 + k0) - 2 log k0."""
+        return -2.0 * jnp.log1p(p["k0"]) - 2.0 * jnp.log(p["k0"])
 
     def from_physical(self, p: dict, fixed: dict | None = None) -> dict:
         zz = to_unconstrained(self.fabric({n: jnp.asarray(p[n], dtype=float) for n in self.params}))

@@ -1,7 +1,11 @@
 """Sampling coordinates: bijections p = phi(w) of R^k onto the open admissible set, in which NUTS runs.
 
 Box coordinates map each parameter on its own: the solver's bijection (:mod:`fabricfit.fabric.families`) with
-kb3's z = gd(w) (the Gudermannian, onto the open interval (-pi/2, pi/2) where the solver's sin map is one-to-one).
+kb3's z = gd(w) (the Gudermannian, onto the open interval (-pi/2, pi/2) where the solver's sin map is one-to-one);
+the rotated family's phi = w (its prior, uniform over a period, is periodic in w). The general family's solver map
+has polynomial prior tails (a uniform disc through v/sqrt(1 + |v|^2) has density (1 + |v|^2)^-2 in v), which NUTS
+explores slowly: its box coordinates are k0 = e^w (r = k0/(1 + k0) = sigmoid(w): logistic tails) and, for each
+disc pair, the point u tanh|u|/|u| (:func:`disc_pair`; exponential tails).
 Ridge coordinates (:class:`Ridge`) map kb3 and r together along the ridge the data leave between them, bent to
 follow the data's valley. The sampler's density in w carries log |det dphi/dw|, so the prior is what it says in p.
 """
@@ -14,6 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..fabric import GeneralFamily, OrthotropicFamily
+
 EDGE = 1e-6  # a start on the boundary is moved this far (in gd, and in s and t) inside
 RIDGE_START = 2.0  # chains start at |logit t| <= 2 (t in [0.12, 0.88]): not in the tail of t's logistic prior
 RIDGE_CORRELATION = 0.9  # coordinates="auto" aligns the sampler with a kb3-r ridge beyond this |correlation|
@@ -21,6 +27,8 @@ VALLEY_NODES = 7  # Chebyshev nodes in t at which the ridge's valley is found (a
 VALLEY_STEPS = 12  # Levenberg-Marquardt steps from the start to the valley at each node
 VALLEY_PRECISION = 0.25  # the weak pull (1/2^2 in w) that keeps the valley finite where the data are flat
 VALLEY_OFF = 25.0  # a node whose chi^2 / s^2 minimum is this far (5 sigma) above the lowest node's is off the valley
+PRIOR_PRECISION = 0.25  # a logistic prior's curvature at its mode: the mass matrix's seed where the data may not reach
+_SINHC_TERMS = 10  # sinh(x)/x = sum x^2n/(2n+1)! for x^2 < 1: 1/21! < 1e-19
 
 
 def gd(w):
@@ -32,22 +40,72 @@ def gd_inverse(z):
     return 2.0 * jnp.arctanh(jnp.tan(0.5 * z))
 
 
+def disc_pair(u1, u2):
+    """The solver's disc coordinates v = u sinh|u|/|u| of the sampling pair u = (u1, u2): the solver's point
+    v/sqrt(1 + |v|^2) is then u tanh|u|/|u| (a bijection of R^2 onto the open disc, smooth at u = 0: sinh(x)/x
+    by its series in x^2 below x^2 = 1)."""
+    r2 = u1 * u1 + u2 * u2
+    small = r2 < 1.0
+    x2 = jnp.where(small, r2, 0.0)
+    series = jnp.zeros_like(r2)
+    for n in range(_SINHC_TERMS, 0, -1):
+        series = (series + 1.0) * x2 / ((2 * n) * (2 * n + 1))
+    x = jnp.sqrt(jnp.where(small, 1.0, r2))  # double where: no sqrt at u = 0
+    f = jnp.where(small, series + 1.0, jnp.sinh(x) / x)
+    return u1 * f, u2 * f
+
+
+def _disc_pair_inverse(v1, v2):
+    """Inverse of :func:`disc_pair` (host): u = v asinh|v|/|v|."""
+    r = np.hypot(v1, v2)
+    f = np.arcsinh(r) / r if r > 0 else 1.0
+    return v1 * f, v2 * f
+
+
 def _bounded(model) -> tuple[int, ...]:
     """Positions in the vector of the parameters whose solver coordinate goes through gd (kb3 of the
     orthotropic families: its sin map is periodic)."""
+    if not isinstance(model.family, OrthotropicFamily):
+        return ()
     return tuple(i for i, n in enumerate(model.free) if n == "kb3")
 
 
 def to_solver(model, w):
+    """The solver's unconstrained vector z of the box coordinates w (module docstring)."""
+    if isinstance(model.family, GeneralFamily):  # (k0, k1, k2, kb1, kb2, kb3, kb4) in the family's order
+        k0 = jnp.exp(w[0])
+        pairs = [disc_pair(w[i], w[i + 1]) for i in (1, 3, 5)]
+        z = [k0 + jnp.log(-jnp.expm1(-k0))] + [c for pair in pairs for c in pair]  # k0 = softplus(z) (kb0 = 1)
+        return jnp.concatenate([jnp.stack(z), w[7:]])
     idx = _bounded(model)
     return w.at[jnp.asarray(idx, dtype=int)].set(gd(w[jnp.asarray(idx, dtype=int)])) if idx else w
 
 
 def from_solver(model, z):
-    idx = list(_bounded(model))
+    """Inverse of :func:`to_solver` (host); kb3's angle clipped EDGE inside (-pi/2, pi/2)."""
     z = np.asarray(z, dtype=float).copy()
+    if isinstance(model.family, GeneralFamily):
+        z[0] = np.log(np.logaddexp(0.0, z[0]))
+        for i in (1, 3, 5):
+            z[i], z[i + 1] = _disc_pair_inverse(z[i], z[i + 1])
+        return z
+    idx = list(_bounded(model))
     z[idx] = np.asarray(gd_inverse(jnp.clip(z[idx], -np.pi / 2 + EDGE, np.pi / 2 - EDGE)))
     return z
+
+
+def prior_precision(model, ridge=None) -> np.ndarray:
+    """Per coordinate, the precision added to the data's in the Laplace covariance that seeds the mass matrix
+    (never in the density): PRIOR_PRECISION where the data may leave a coordinate to its prior — a ridge's t,
+    the rotated family's phi, every coordinate of the general family — and 0 elsewhere."""
+    out = np.zeros(len(model.names))
+    if isinstance(model.family, GeneralFamily):
+        out[: len(model.free)] = PRIOR_PRECISION
+    if "phi" in model.free:
+        out[model.free.index("phi")] = PRIOR_PRECISION
+    if ridge is not None:
+        out[ridge_slots(model)[1]] = PRIOR_PRECISION
+    return out
 
 
 def chebyshev(x, n: int):

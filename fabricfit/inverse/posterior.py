@@ -34,6 +34,16 @@ def hdi(x: np.ndarray, mass: float) -> list[float]:
     return [float(s[i]), float(s[i + k - 1])]
 
 
+def moment_names(names, values, moments) -> list[str]:
+    """The summary's name of each of the eight moments: its own, or "kb1 (moment)" where a free parameter of that
+    name has other draws (the rotated family's kb1 and kb3 are those of the fabric before its rotation)."""
+    out = []
+    for i, n in enumerate(FIELDS):
+        clash = n in names and not np.allclose(values[..., list(names).index(n)], moments[..., i], rtol=0, atol=1e-12)
+        out.append(f"{n} (moment)" if clash else n)
+    return out
+
+
 @jax.jit
 def diagnostics(X):
     """(R-hat, bulk ESS, tail ESS) of every quantity of X (quantities, chains, draws): one compiled program."""
@@ -93,7 +103,8 @@ class Posterior:
     @classmethod
     def from_draws(cls, **kw) -> "Posterior":
         qs = {n: kw["values"][..., i] for i, n in enumerate(kw["names"])}
-        qs |= {n: kw["moments"][..., i] for i, n in enumerate(FIELDS) if n not in qs}
+        keys = moment_names(kw["names"], kw["values"], kw["moments"])
+        qs |= {n: kw["moments"][..., i] for i, n in enumerate(keys) if n not in qs}
         qs |= {n: kw["stiffness"][..., i] for i, n in enumerate(M_NAMES)}
         X = np.stack([np.asarray(x, dtype=float) for x in qs.values()])
         held = [n not in kw["names"] and np.ptp(x) == 0 for n, x in zip(qs, X)]  # moments the family fixes
@@ -119,8 +130,9 @@ class Posterior:
             raise ValueError(f"no quantity {name!r}: choose from {', '.join(self.summary)}")
         if name in self.names:
             return self.values[..., self.names.index(name)].reshape(-1)
-        if name in FIELDS:
-            return self.moments[..., FIELDS.index(name)].reshape(-1)
+        keys = moment_names(self.names, self.values, self.moments)
+        if name in keys:
+            return self.moments[..., keys.index(name)].reshape(-1)
         return self.stiffness[..., M_NAMES.index(name)].reshape(-1)
 
     def predictive(self, x, depths=None, dataset: int = 0, n: int = 200, quantiles=(0.025, 0.16, 0.5, 0.84, 0.975)):
@@ -151,6 +163,14 @@ class Posterior:
             f"{s['warmup']} warmup, seed {s['seed']}{chains}",
             f"    prior              = {s['prior']}{' + user log_prior' if s['user_log_prior'] else ''}",
             f"    coordinates        = {s.get('coordinates', 'box')}{along}",
+        ]
+        if s.get("phi_window"):
+            lo, hi = s["phi_window"]
+            lines.append(
+                f"    phi                = in [{lo:.4g}, {hi:.4g}] (each draw's fabric as the values nearest the fit: "
+                "phi + pi/2 with -kb1 is the same fabric)"
+            )
+        lines += [
             f"    divergences        = {int(np.sum(self.divergent))}",
             f"    step size          = {', '.join(f'{v:.3g}' for v in np.ravel(self.step_size))}",
             "[[Parameters]]  mean +/- sd   [68 % HDI]   [95 % HDI]   R-hat   ESS bulk/tail   (fit: value +/- error)",
@@ -164,7 +184,8 @@ class Posterior:
                 f"   (fit: {self.fit.values[n]:.5g} +/- {self.fit.errors[n]:.2g})"
             )
         lines.append("[[Moments]]  mean +/- sd")
-        lines += [f"    {n:<18} = {self.summary[n]['mean']:.5g} +/- {self.summary[n]['sd']:.2g}" for n in FIELDS]
+        keys = moment_names(self.names, self.values, self.moments)
+        lines += [f"    {n:<18} = {self.summary[n]['mean']:.5g} +/- {self.summary[n]['sd']:.2g}" for n in keys]
         if self.warnings:
             lines.append("[[Warnings]]")
             lines += [f"    {w}" for w in self.warnings]
@@ -191,6 +212,7 @@ class Posterior:
         except ImportError:
             raise ImportError("Posterior.to_arviz needs arviz: pip install arviz") from None
         post = {n: self.values[..., i] for i, n in enumerate(self.names)}
-        post |= {n: self.moments[..., i] for i, n in enumerate(FIELDS) if n not in post}
+        keys = moment_names(self.names, self.values, self.moments)
+        post |= {n: self.moments[..., i] for i, n in enumerate(keys) if n not in post}
         stats = dict(diverging=self.divergent, lp=self.log_density, n_steps=self.integration_steps)
         return arviz.from_dict(posterior=post, sample_stats=stats)

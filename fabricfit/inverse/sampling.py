@@ -5,11 +5,15 @@ The posterior of the free parameters p (family parameters and nuisances) given t
     log pi(p | data) = -chi^2(p) / (2 s^2) + log prior(p) + const,
 
 with s^2 = 1 when the data carry uncertainties, else the fit's chi^2/dof (a plug-in noise level). The
-default prior ("uniform-admissible") is uniform on the admissible set for the family parameters — a
-bounded set for the orthotropic families (|kb1| < 1, (2 kb1^2 - 1)/4 <= kb3 <= 1/4, 0 < r < 1) — and flat
-(improper: informative data make the posterior proper, but an ``offset`` far outside the sensors leaves the
-likelihood flat, so give it a ``log_prior`` when the data do not pin it) for the nuisances; ``log_prior``
-adds a user term, a function of the physical values in the data's units.
+default prior ("uniform-admissible", :meth:`Family.log_prior <fabricfit.fabric.Family.log_prior>`) is uniform on
+the admissible set for the family parameters — a bounded set for the orthotropic families (|kb1| < 1,
+(2 kb1^2 - 1)/4 <= kb3 <= 1/4, 0 < r < 1; the rotated family's phi uniform over its period), and uniform in
+r = k0/(1 + k0) for the general family's unbounded k0 — and flat (improper: informative data make the posterior
+proper, but an ``offset`` far outside the sensors leaves the likelihood flat, so give it a ``log_prior`` when the
+data do not pin it) for the nuisances; ``log_prior`` adds a user term, a function of the physical values in the
+data's units. The rotated family's (kb1, phi) and (-kb1, phi + pi/2) are one fabric: a ``log_prior`` should be a
+function of the fabric, and the draws are reported in the representation nearest the fit
+(:meth:`Family.canonical <fabricfit.fabric.Family.canonical>`).
 NUTS runs in coordinates w with p = phi(w) a bijection of R^k onto the open admissible set
 (:mod:`fabricfit.inverse.coordinates`: each parameter on its own, or kb3 and r along their ridge), so the density
 in w carries log|det dphi/dw| and every draw is admissible. Chains start near the fit's optimum, their window
@@ -29,7 +33,16 @@ import numpy as np
 
 from ..fabric import family as family_of
 from ..fabric import stiffness
-from .coordinates import follow_valley, from_solver, physical_of, ridge_of, ridge_slots, ridge_start
+from .coordinates import (
+    EDGE,
+    follow_valley,
+    from_solver,
+    physical_of,
+    prior_precision,
+    ridge_of,
+    ridge_slots,
+    ridge_start,
+)
 from .joint import parts_of, with_parts
 from .model import residual_physical
 from .posterior import Posterior
@@ -41,10 +54,12 @@ CHAIN_METHODS = ("auto", "vectorized", "sequential")
 
 
 def log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge=None):
-    """log pi(phi(w) | data) + log |det dphi/dw| (the prior is uniform in p: its density in w is the Jacobian)."""
+    """log pi(phi(w) | data) + log |det dphi/dw|: the likelihood, the family's prior in p (uniform:
+    :meth:`~fabricfit.fabric.Family.log_prior`) carried into w by the Jacobian, and ``log_prior``."""
     J, p = jax.jacfwd(lambda u: (physical_of(model, u, ridge),) * 2, has_aux=True)(w)
     r = residual_physical(p, model, grid, target, weights)
-    out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1]
+    family_values = {**model.fixed, **dict(zip(model.free, p))}
+    out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1] + model.family.log_prior(family_values)
     if log_prior is not None:
         out = out + log_prior(dict(zip(model.names, p * units)))  # units: the data's scale on force_scale, baselines
     return jnp.where(jnp.isfinite(out), out, -jnp.inf)
@@ -152,6 +167,9 @@ def sample(
     p_opt = p_opt / scaled
     noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
     w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
+    if not np.all(np.isfinite(w_opt)):  # an optimum on the boundary (the general family's): a step inside,
+        p_in = model.neutral_vector() + (1.0 - EDGE) * (p_opt - model.neutral_vector())  # toward the isotropic
+        w_opt = from_solver(model, np.asarray(model.unconstrained(p_in)))  # fabric (the set is convex)
     ridge = ridge_of(model, best.values, best.covariance, coordinates)
     if ridge is not None:
         w_opt = ridge_start(model, ridge, best.values, w_opt)
@@ -166,10 +184,7 @@ def sample(
             "the posterior density is -inf at the fit's optimum (a parameter fixed on the admissible boundary, say "
             "kb3 = -1/4, leaves the others no admissible range; or log_prior is -inf there)"
         )
-    prior_precision = np.zeros(w_opt.size)
-    if ridge is not None:  # logit t, the place along the ridge: its scale is about its logistic prior's (variance
-        prior_precision[ridge_slots(model)[1]] = 0.25  # pi^2/3, curvature 1/2 at t = 1/2), not the data's (~0)
-    cov_w = _laplace(np.asarray(J), noise2, prior_precision)
+    cov_w = _laplace(np.asarray(J), noise2, prior_precision(model, ridge))
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
     w0 = w_opt + np.clip(0.1 * jitter, -0.5, 0.5)  # near the optimum, not all at it (R-hat needs spread starts)
@@ -183,6 +198,7 @@ def sample(
     W, logp, divergent, n_steps = (np.asarray(a) for a in out)
     seconds = dict(fit=t_chains - t_start, chains=time.perf_counter() - t_chains)  # chains: with a first compile
     P, moments, M = (np.asarray(a) for a in _derived(model, jnp.asarray(W), ridge))
+    P, window = _canonical(model, P, best.values)
     return Posterior.from_draws(
         names=list(model.names),
         family=model.family.name,
@@ -205,6 +221,7 @@ def sample(
             coordinates="box" if ridge is None else "ridge",
             ridge=None if ridge is None else _ridge_settings(model, ridge),
             chain_method=chain_method,
+            phi_window=window,
             noise_variance=float(noise2 * c**2),
             seconds=seconds,
         ),  # fmt: skip
@@ -220,6 +237,18 @@ def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
         ridge, w = follow_valley(model, residual, noise2, ridge, w)
     J = jax.jacfwd(lambda u: residual(physical_of(model, u, ridge)))(w)
     return ridge, w, log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge), J
+
+
+def _canonical(model, P, center):
+    """The draws P (chains, draws, k) in the family's representation nearest the fit's values (the rotated
+    family: phi within pi/4 of the fit's), and that window of phi (None for the other families)."""
+    nf = len(model.free)
+    vals = model.family.canonical({n: P[..., i] for i, n in enumerate(model.free)}, center)
+    P = np.concatenate([np.stack([vals[n] for n in model.free], -1), P[..., nf:]], -1)
+    if "phi" not in model.free:
+        return P, None
+    half = 0.25 * np.pi if "kb1" in model.free else 0.5 * np.pi
+    return P, [center["phi"] - half, center["phi"] + half]
 
 
 def _ridge_settings(model, ridge) -> dict:
@@ -259,12 +288,7 @@ def _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinat
         raise ValueError(f"coordinates must be 'auto', 'box' or 'ridge', got {coordinates!r}")
     if chain_method not in CHAIN_METHODS:
         raise ValueError(f"chain_method must be 'auto', 'vectorized' or 'sequential', got {chain_method!r}")
-    name = getattr(family, "name", family)
-    if name not in ("incompressible-orthotropic", "orthotropic"):
-        raise ValueError(
-            f"sampling the {name} family is not supported: its uniform prior is not proper (general: k0 is "
-            "unbounded; rotated: phi is periodic); use the orthotropic families"
-        )
+    family_of(family)  # a one-line error for an unknown family
     if prior not in PRIORS:
         raise ValueError(f"unknown prior {prior!r}: choose one of {', '.join(PRIORS)} (and add log_prior=...)")
     for k, v, lo in (

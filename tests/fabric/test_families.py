@@ -101,3 +101,37 @@ def test_values_of_refuses_a_fabric_outside_the_family():
         family("orthotropic").values_of(ff.Fabric(0.3, 0.0, 0.05, 1.0, 0.1, 0.02, -0.1, 0.0))
     with pytest.raises(ValueError, match="rotated family cannot read its parameters"):
         family("rotated").values_of(ff.Fabric.with_ratio(0.1, kb0=1.0, kb1=0.0, kb3=-0.2))
+
+
+def test_canonical_rotated_values_are_the_same_fabric_nearest_the_center():
+    """(kb1, phi) and (-kb1, phi + pi/2) are one rotated fabric: canonical() moves phi by n pi/2 (kb1 by (-1)^n)
+    into [c - pi/4, c + pi/4] and keeps every moment; with kb1 held the period is pi. Other families: unchanged."""
+    fam = FAMILIES["rotated"]
+    rng = np.random.default_rng(5)
+    p = {"kb1": rng.uniform(-0.9, 0.9, 200), "kb3": rng.uniform(0.17, 0.25, 200), "r": rng.uniform(0, 1, 200)}
+    p["phi"] = rng.uniform(-20, 20, 200)
+    for c in (0.0, 1.3, -7.0):
+        q = fam.canonical(p, {"phi": c})
+        assert np.all(np.abs(q["phi"] - c) <= np.pi / 4 + 1e-12) and np.array_equal(q["r"], p["r"])
+        moments = lambda v: np.asarray(fam.fabric({k: jnp.asarray(x) for k, x in v.items()}).to_array())  # noqa: E731
+        np.testing.assert_allclose(moments(q), moments(p), rtol=0, atol=1e-12)
+        assert np.any(q["kb1"] != p["kb1"])  # some draws did change representation
+    held = fam.canonical({k: p[k] for k in ("kb3", "phi")}, {"phi": 0.5})
+    assert np.all(np.abs(held["phi"] - 0.5) <= np.pi / 2 + 1e-12) and np.allclose(
+        np.cos(2 * held["phi"]), np.cos(2 * p["phi"])
+    )
+    assert FAMILIES["orthotropic"].canonical(p, {"phi": 0.0}) is p
+
+
+def test_log_priors_are_uniform_admissible_and_the_general_one_is_proper():
+    """Orthotropic families: uniform (0). General: proportional to (1 + k0)^-2 (pi k0^2)^-1 (log prior -2 log(1 + k0)
+    - 2 log k0, the constant 1/pi dropped), so over the disc k1^2 + k2^2 < k0^2 (area pi k0^2) and k0 in (0, inf)
+    it integrates to pi, and r = k0/(1 + k0) is uniform."""
+    from scipy.integrate import quad
+
+    assert FAMILIES["orthotropic"].log_prior({"kb1": 0.1, "kb3": 0.0, "r": 0.3}) == 0.0
+    lp = lambda k0: float(FAMILIES["general"].log_prior({"k0": jnp.asarray(k0)}))  # noqa: E731
+    total = quad(lambda k0: np.exp(lp(k0)) * np.pi * k0**2, 0, np.inf)[0]
+    assert total == pytest.approx(np.pi, rel=1e-8)
+    r_density = lambda r: np.exp(lp(r / (1 - r))) * np.pi * (r / (1 - r)) ** 2 / (1 - r) ** 2  # noqa: E731
+    assert [r_density(r) for r in (0.01, 0.5, 0.99)] == pytest.approx([np.pi] * 3, rel=1e-9)

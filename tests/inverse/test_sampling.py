@@ -209,11 +209,96 @@ def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncer
     assert len(plot.corner_figure(post).axes) == 9
 
 
+def test_with_flat_data_the_general_family_draws_its_proper_uniform_admissible_prior():
+    """The general family's prior (Family.log_prior): r = k0/(1 + k0) uniform, (k1, k2)/k0 uniform on the unit disc
+    (|.|^2 uniform), mu_P uniform on the Toeplitz set: |rho1|^2 with density 3 (1 - u)^2 (mean 1/4, variance
+    3/80) and a1 = (rho2 - rho1^2)/(1 - |rho1|^2) uniform on the disc. Each fails by far without the log-Jacobian
+    of the box coordinates or without the prior's k0 terms."""
+    with pytest.warns(ff.IdentifiabilityWarning):
+        post = ff.inverse.sample(flat_data(), "general", nuisances=(), draws=1000, chains=2, warmup=300, seed=3)
+    se = 1 / np.sqrt(min(post.summary[n]["ess_bulk"] for n in post.names))
+    k0 = post.draws("k0")
+    rho1 = post.draws("kb1") + 1j * post.draws("kb2")
+    rho2 = 4 * (post.draws("kb3") + 1j * post.draws("kb4"))
+    u1 = np.abs(rho1) ** 2
+    for x, mean, var in (
+        (k0 / (1 + k0), 0.5, 1 / 12),
+        ((post.draws("k1") ** 2 + post.draws("k2") ** 2) / k0**2, 0.5, 1 / 12),
+        (u1, 0.25, 3 / 80),
+        (np.abs((rho2 - rho1**2) / (1 - u1)) ** 2, 0.5, 1 / 12),
+    ):
+        assert abs(x.mean() - mean) < 4 * np.sqrt(var) * se and abs(x.var() - var) < 0.15 * var
+    assert np.all(np.asarray(ff.is_admissible(ff.Fabric.from_array(post.moments.reshape(-1, 8)))))
+
+
+def rotated_data(seed=0):
+    """A tilted lattice's profiles (the rotated family's kb1 = 0.25, kb3 = -0.1, phi = 0.3, r = 2/3), 3 % noise."""
+    truth = ff.Fabric.incompressible(kb1=0.25, kb3=-0.1).rotate(0.3)
+    y = np.asarray(ff.sigma_yy(truth, ff.HalfPlane(), X, DEPTHS))
+    err = 0.03 * np.abs(y) + 1e-3
+    noisy = y + err * np.random.default_rng(seed).standard_normal(y.shape)
+    return truth, ff.Profiles.from_arrays(DEPTHS, X, noisy, err, scene=ff.HalfPlane())
+
+
+def test_the_rotated_family_reports_each_fabric_once_and_agrees_with_the_laplace_result():
+    """phi is periodic and (kb1, phi) is the fabric of (-kb1, phi + pi/2): every draw is reported within pi/4 of the
+    fit's phi, the moments drawn are the family's fabric of the values reported, and on these well-determined data
+    the posterior's mean and sd agree with the fit's (0.15 sigma, 15 %), the truth's moments inside it."""
+    truth, data = rotated_data()
+    post = ff.inverse.sample(data, "rotated", fixed={"r": 2 / 3}, draws=500, chains=2, warmup=300, seed=0)
+    lo, hi = post.settings["phi_window"]
+    assert hi - lo == pytest.approx(np.pi / 2) and lo + np.pi / 4 == pytest.approx(post.fit.values["phi"])
+    phi = post.draws("phi")
+    assert np.all((phi >= lo) & (phi <= hi))
+    fam = ff.fabric.family("rotated")
+    vals = {n: post.values[..., i] for i, n in enumerate(post.names) if n in fam.params}
+    made = fam.fabric({"r": 2 / 3, **vals})
+    np.testing.assert_allclose(np.asarray(made.to_array()), post.moments, rtol=0, atol=1e-12)
+    for n in post.names:
+        q = post.summary[n]
+        assert abs(q["mean"] - post.fit.values[n]) < 0.15 * post.fit.errors[n], n
+        assert abs(q["sd"] / post.fit.errors[n] - 1) < 0.15, n
+    for n in ("kb2", "kb4", "kb1 (moment)", "kb3 (moment)"):
+        q = post.summary[n]
+        assert abs(q["mean"] - float(getattr(truth, n.split()[0]))) < 4 * q["sd"], n
+    assert "phi                = in [" in post.report() and "kb1 (moment)" in post.report()
+
+
+@pytest.mark.parametrize(
+    "family, w",
+    [
+        ("general", np.zeros(7)),  # k0 = 1, every disc pair at its centre (the series branch of sinh(x)/x)
+        ("general", np.array([0.4, 0.3, -0.2, 0.5, 0.1, -0.6, 0.9])),  # beside and beyond |u| = 1 (both branches)
+        ("rotated", np.array([0.3, 0.2, 0.5, 0.4])),
+    ],
+)
+def test_log_density_gradient_of_the_general_and_rotated_families_equals_finite_differences(family, w):
+    """The general family's box coordinates (k0 = e^w, disc pairs u tanh|u|/|u|) and the rotated family's:
+    round trip through the solver's coordinates, and the log density's gradient (prior terms included) against
+    central differences."""
+    import jax
+    import jax.numpy as jnp
+
+    from fabricfit.inverse import coordinates, sampling
+    from fabricfit.inverse.problem import prepare
+
+    pb = prepare([dataset(0.2, -0.1, seed=13)], family, fixed=None, nuisances=("force_scale",))
+    w = jnp.asarray(np.r_[w, 1.0])
+    z = coordinates.to_solver(pb.model, w)
+    np.testing.assert_allclose(coordinates.from_solver(pb.model, np.asarray(z)), np.asarray(w), atol=1e-12)
+    args = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
+    f = jax.jit(lambda u: sampling.log_density(u, *args))
+    g = np.asarray(jax.jit(jax.grad(f))(w))
+    h = 1e-6
+    fd = np.array([(float(f(w + h * e)) - float(f(w - h * e))) / (2 * h) for e in np.eye(w.size)])
+    assert np.all(np.isfinite(g))
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * max(1.0, np.abs(fd).max()))
+
+
 @pytest.mark.parametrize(
     "kw, message",
     [
-        (dict(family="general"), "general family is not supported"),
-        (dict(family="rotated"), "rotated family is not supported"),
+        (dict(family="cubic"), "unknown family 'cubic'"),
         (dict(prior="jeffreys"), "unknown prior 'jeffreys'"),
         (dict(draws=0), "draws must be an integer >= 1"),
         (dict(warmup=0), "warmup must be an integer >= 1"),
