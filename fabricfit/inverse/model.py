@@ -185,7 +185,7 @@ def forward_jacobian(f):
     @g.defjvp
     def _jvp(primals, tangents):
         v, *args = primals
-        J, out = jax.jacfwd(lambda u: (f(u, *args), f(u, *args)), has_aux=True)(v)
+        J, out = jax.jacfwd(lambda u: (f(u, *args),) * 2, has_aux=True)(v)  # one evaluation: output and aux
         return out, J @ tangents[0]
 
     return g

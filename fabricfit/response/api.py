@@ -80,11 +80,11 @@ class Stress(NamedTuple):
     xy: jax.Array
 
 
-@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "n_window"))
-def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window):
+@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "n_window", "n_transfer"))
+def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window, n_transfer=0):
     widths = scene.widths
     if scene.has_base:
-        out = layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window)
+        out = layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer)
     elif method == "radial":
         out = halfplane.stress_radial(fabric, scene.force, scene.angle, x, depth, n_theta)
     elif method == "orthotropic":
@@ -178,8 +178,10 @@ def stress(
         check_radial(fabric, int(n_theta))
     else:  # n_theta is the radial route's only: one compile key for every other value
         n_theta = DEFAULT_N_THETA
+    n_transfer = 0
     if uses_spectral(scene, method):
         n_k, tail = resolve_spectral(fabric, scene, x, depth, int(n_k), float(tail), rtol)
+        n_transfer = layer.transfer_nodes(n_k, tail) if scene.has_base else 0
     else:  # n_k and tail do not enter the closed and radial routes: any value may be passed
         n_k, tail = DEFAULT_N_K, DEFAULT_TAIL
     dt = _dtype(fabric)
@@ -188,15 +190,16 @@ def stress(
     if not is_concrete(fabric, scene, x, depth, tail):  # inside the caller's jit/vmap/grad: the caller's shapes
         xa, da = jnp.asarray(x, dtype=dt), jnp.asarray(depth, dtype=dt)
         out = _stress(
-            fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), int(n_k), tail, int(n_window)
-        )
+            fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), int(n_k), tail, int(n_window),
+            n_transfer,
+        )  # fmt: skip
         return Stress(*(v.reshape(da.shape + xa.shape) for v in out))
     # eager: pad points and depths to bucket sizes (repeating the last value), so a new grid of a
     # similar size reuses a compiled program; the padding is cut off again on the host
     xn, dn = np.asarray(x, dtype=dt), np.asarray(depth, dtype=dt)
     x1, d1 = np.atleast_1d(xn), np.atleast_1d(dn)
     xp, dp = pad_to_bucket(x1), pad_to_bucket(d1)
-    out = _stress(fabric, scene, xp, dp, method, int(n_theta), int(n_k), tail, int(n_window))
+    out = _stress(fabric, scene, xp, dp, method, int(n_theta), int(n_k), tail, int(n_window), n_transfer)
     cut = lambda v: jax.device_put(
         np.ascontiguousarray(np.asarray(v)[: d1.size, : x1.size]).reshape(dn.shape + xn.shape)
     )

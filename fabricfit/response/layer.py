@@ -11,7 +11,8 @@ singularity is left in the quadrature. Per wavenumber two solvers, chosen by k h
   Unknowns are the *corrections* to the half-plane coefficients, so R is computed directly,
   with full relative accuracy even when it is e^{-700} small.
 * **transfer** (k h max|p| < 1): the state v = (k u_x, k u_y, s_xy, s_yy) obeys dv/dy = k N v,
-  v(y) = expm(k y N) v(0); well conditioned as k h -> 0, where the modal basis degenerates.
+  v(y) = expm(k y N) v(0); well conditioned as k h -> 0, where the modal basis degenerates. It runs on the
+  leading nodes that can need it only (:func:`transfer_nodes`: about a tenth of them at tail >= 32).
 
 Boundary conditions: free surface with the applied traction at y = 0; at y = h either
 ``no-slip`` (u = 0) or ``frictionless`` (u_y = 0, s_xy = 0).
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..fabric import compliance
 from .modes import halfplane_amplitudes, mode_fields, pair_sums, pair_sums_at_surface
@@ -102,21 +104,26 @@ def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0):
     return sxx - hxx, syy - hyy, sxy - hxy
 
 
-def reflected_amplitudes(S, s, q, pmax, k, h, y, base, tx0, ty0):
-    """R(k, y) for one k: transfer matrix below k h max|p| = 1, modes above (double-where)."""
-    small = k * h * pmax < 1.0
-    kt = jnp.where(small, k, 0.5 / (h * pmax))
-    km = jnp.where(small, 2.0 / (h * pmax), k)
-    rt = transfer_reflected(S, s, q, kt, h, y, base, tx0, ty0)
-    rm = modal_reflected(S, s, q, km, h, y, base, tx0, ty0)
-    return tuple(jnp.where(small, a, b) for a, b in zip(rt, rm))
+TRANSFER_TIERS = (32.0, 8.0)  # tails from which the transfer solver runs on the nodes x < 1/tier only
+
+
+def transfer_nodes(n_k: int, tail: float) -> int:
+    """How many leading wavenumber nodes can need the transfer solver (k h max|p| < 1). u = k h runs over
+    [0, U], U = tail / min Im p, and min Im p <= max |p|, so such a node has x = u / U < 1 / tail: counted
+    below 1 / tier for the largest tier <= tail (TRANSFER_TIERS: one compile key per tier), else all n_k."""
+    tier = next((t for t in TRANSFER_TIERS if tail >= t), None)
+    if tier is None:
+        return int(n_k)
+    return int(np.count_nonzero(gauss_legendre01(int(n_k))[0] < 1.0 / tier))
 
 
 K_CHUNK = 2048  # wavenumbers per vmapped chunk
 
 
-def layer_stress(fabric, scene, x, depth, n_k, tail, n_window):
-    """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x."""
+def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
+    """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x; ``n_transfer`` (static):
+    the leading nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
+    n_transfer = int(n_k) if n_transfer is None else int(n_transfer)
     S = compliance(fabric)
     s, q = upper_factor(S)
     beta, _, pmax = slowest_decay(S)
@@ -130,12 +137,16 @@ def layer_stress(fabric, scene, x, depth, n_k, tail, n_window):
     u = umax * jnp.asarray(xg, dtype=umax.dtype)
     wu = umax * jnp.asarray(wg, dtype=umax.dtype)
     k = u / h
-    # vmapped in chunks: XLA:CPU stalls on one batch of > ~8000 pairs of small batched solves
-    refl = jax.lax.map(
-        lambda kk: jnp.stack(reflected_amplitudes(S, s, q, pmax, kk, h, depth, scene.base, -fx, -fy)),
-        k,
-        batch_size=min(int(n_k), K_CHUNK),
-    )
+    # per wavenumber the transfer matrix below k h max|p| = 1, the modes above (each guarded: double where);
+    # vmapped in chunks (XLA:CPU stalls on one batch of > ~8000 pairs of small batched solves)
+    small = k * h * pmax < 1.0
+    chunks = lambda f, kk: jax.lax.map(lambda v: jnp.stack(f(v)), kk, batch_size=min(kk.size, K_CHUNK))  # noqa: E731
+    km = jnp.where(small, 2.0 / (h * pmax), k)
+    refl = chunks(lambda v: modal_reflected(S, s, q, v, h, depth, scene.base, -fx, -fy), km)
+    if n_transfer:  # only the leading nodes can be small (transfer_nodes)
+        kt = jnp.where(small[:n_transfer], k[:n_transfer], 0.5 / (h * pmax))
+        rt = chunks(lambda v: transfer_reflected(S, s, q, v, h, depth, scene.base, -fx, -fy), kt)
+        refl = refl.at[:n_transfer].set(jnp.where(small[:n_transfer, None, None], rt, refl[:n_transfer]))
     kern = window_factor(k, widths) * wu / (jnp.pi * h)  # (nk,)
     phase = jnp.exp(1j * k[:, None] * x[None, :])  # (nk, nx)
     r = jnp.real(jnp.einsum("kcd,kx->cdx", refl * kern[:, None, None], phase))  # the x-synthesis: one product
