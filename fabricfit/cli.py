@@ -39,6 +39,7 @@ def _figure1(args) -> int:
 DEFAULT_EXAMPLE = "square45_r0.1"
 # one packing, two scenes, one load cell (fabricfit fit --joint-example)
 JOINT_EXAMPLE = ("square45_r0.1_frictionless", "square45_r0.1_h70")
+FAMILY_HELP = "incompressible-orthotropic, orthotropic (default), rotated or general"
 
 
 def _parse_fixed(items):
@@ -297,9 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["force_scale", "offset"],
         help="in a joint fit, one parameter for every dataset instead of one each (repeatable)",
     )
-    ft.add_argument(
-        "--family", default="orthotropic", help="incompressible-orthotropic, orthotropic (default), rotated or general"
-    )
+    ft.add_argument("--family", default="orthotropic", help=FAMILY_HELP)
     ft.add_argument(
         "--free",
         default=None,
@@ -350,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"example {DEFAULT_EXAMPLE!r}.",
     )
     sp.add_argument("data", nargs="*", default=None, help="CSV file(s) with their JSON sidecars (default: the example)")
-    sp.add_argument("--family", default="orthotropic", help="incompressible-orthotropic or orthotropic (default)")
+    sp.add_argument("--family", default="orthotropic", help=FAMILY_HELP)
     sp.add_argument(
         "--nuisance",
         action="append",
