@@ -40,6 +40,13 @@ def _disc_inv(d):
     return d / jnp.sqrt(1.0 - d * d)
 
 
+def phi_period(values: dict, fixed: dict | None = None) -> float:
+    """The period of the rotated family's phi modulo its symmetry: pi/2 with kb1 free (phi + pi/2 with -kb1 is
+    the same fabric) or held at 0 (in ``fixed``), else pi."""
+    held = (fixed or {}).get("kb1")
+    return 0.5 * np.pi if "kb1" in values or (held is not None and float(held) == 0.0) else np.pi
+
+
 @dataclasses.dataclass(frozen=True)
 class Family:
     """A fabric family: ``params`` (names) with ``neutral_values`` (the neutral start), ``fabric(p)``
@@ -99,9 +106,9 @@ class Family:
         period)."""
         return 0.0
 
-    def canonical(self, p: dict, center: dict) -> dict:
+    def canonical(self, p: dict, center: dict, fixed: dict | None = None) -> dict:
         """The values of the same fabrics in the representation nearest ``center``, where several values of the
-        parameters make one fabric (numpy arrays, elementwise): as they are."""
+        parameters make one fabric (numpy arrays, elementwise; ``fixed``: the held values): as they are."""
         return p
 
     def check_fixed(self, fixed: dict) -> None:
@@ -182,14 +189,14 @@ class OrthotropicFamily(Family):
             p["phi"] = z["phi"]
         return p
 
-    def canonical(self, p: dict, center: dict) -> dict:
+    def canonical(self, p: dict, center: dict, fixed: dict | None = None) -> dict:
         """The rotated family's fabric (kb1, phi) is that of (-kb1, phi + pi/2) (the 2-fold harmonics turn by
         e^{i pi} = -1, the 4-fold ones by 1): each value is moved by n pi/2 (kb1 times (-1)^n) into
-        [phi_c - pi/4, phi_c + pi/4], phi_c = center["phi"]; with kb1 held, by n pi into [phi_c - pi/2,
-        phi_c + pi/2]. The others: as they are."""
+        [phi_c - pi/4, phi_c + pi/4], phi_c = center["phi"]; with kb1 held (in ``fixed``), by n pi into
+        [phi_c - pi/2, phi_c + pi/2] (by n pi/2 where it is held at 0). The others: as they are."""
         if "phi" not in self.params or "phi" not in p:
             return p
-        period = 0.5 * np.pi if "kb1" in p else np.pi
+        period = phi_period(p, fixed)
         n = np.round((np.asarray(p["phi"], dtype=float) - float(center["phi"])) / period)
         out = {**p, "phi": p["phi"] - period * n}
         if "kb1" in p:

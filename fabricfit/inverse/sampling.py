@@ -33,6 +33,7 @@ import numpy as np
 
 from ..fabric import family as family_of
 from ..fabric import stiffness
+from ..fabric.families import phi_period
 from .coordinates import (
     EDGE,
     follow_valley,
@@ -168,8 +169,9 @@ def sample(
     noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
     w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
     if not np.all(np.isfinite(w_opt)):  # an optimum on the boundary (the general family's): a step inside,
-        p_in = model.neutral_vector() + (1.0 - EDGE) * (p_opt - model.neutral_vector())  # toward the isotropic
-        w_opt = from_solver(model, np.asarray(model.unconstrained(p_in)))  # fabric (the set is convex)
+        p_in, nf = p_opt.copy(), len(model.free)  # the family part toward the isotropic fabric (a convex set)
+        p_in[:nf] += EDGE * (np.asarray(model.neutral_vector())[:nf] - p_opt[:nf])
+        w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_in))))
     ridge = ridge_of(model, best.values, best.covariance, coordinates)
     if ridge is not None:
         w_opt = ridge_start(model, ridge, best.values, w_opt)
@@ -243,11 +245,12 @@ def _canonical(model, P, center):
     """The draws P (chains, draws, k) in the family's representation nearest the fit's values (the rotated
     family: phi within pi/4 of the fit's), and that window of phi (None for the other families)."""
     nf = len(model.free)
-    vals = model.family.canonical({n: P[..., i] for i, n in enumerate(model.free)}, center)
+    vals = {n: P[..., i] for i, n in enumerate(model.free)}
+    vals = model.family.canonical(vals, center, model.fixed)
     P = np.concatenate([np.stack([vals[n] for n in model.free], -1), P[..., nf:]], -1)
     if "phi" not in model.free:
         return P, None
-    half = 0.25 * np.pi if "kb1" in model.free else 0.5 * np.pi
+    half = 0.5 * phi_period(vals, model.fixed)
     return P, [center["phi"] - half, center["phi"] + half]
 
 

@@ -81,7 +81,7 @@ class Stress(NamedTuple):
 
 
 @functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "n_window", "n_transfer"))
-def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window, n_transfer=0):
+def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window, n_transfer=None):
     widths = scene.widths
     if scene.has_base:
         out = layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer)
@@ -178,10 +178,10 @@ def stress(
         check_radial(fabric, int(n_theta))
     else:  # n_theta is the radial route's only: one compile key for every other value
         n_theta = DEFAULT_N_THETA
-    n_transfer = 0
+    n_transfer = None  # a layer's transfer solver on every node (the half-plane routes have none)
     if uses_spectral(scene, method):
         n_k, tail = resolve_spectral(fabric, scene, x, depth, int(n_k), float(tail), rtol)
-        n_transfer = layer.transfer_nodes(n_k, tail) if scene.has_base else 0
+        n_transfer = layer.transfer_nodes(n_k, tail) if scene.has_base else None
     else:  # n_k and tail do not enter the closed and radial routes: any value may be passed
         n_k, tail = DEFAULT_N_K, DEFAULT_TAIL
     dt = _dtype(fabric)

@@ -107,14 +107,17 @@ def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0):
 TRANSFER_TIERS = (32.0, 8.0)  # tails from which the transfer solver runs on the nodes x < 1/tier only
 
 
+TRANSFER_MARGIN = 1.001  # covers the rounding of k h max|p| at a node on the bound (composite rules put one there)
+
+
 def transfer_nodes(n_k: int, tail: float) -> int:
     """How many leading wavenumber nodes can need the transfer solver (k h max|p| < 1). u = k h runs over
     [0, U], U = tail / min Im p, and min Im p <= max |p|, so such a node has x = u / U < 1 / tail: counted
-    below 1 / tier for the largest tier <= tail (TRANSFER_TIERS: one compile key per tier), else all n_k."""
+    below TRANSFER_MARGIN / tier for the largest tier <= tail (TRANSFER_TIERS: one compile key per tier), else
+    every node of the rule."""
+    x = gauss_legendre01(int(n_k))[0]
     tier = next((t for t in TRANSFER_TIERS if tail >= t), None)
-    if tier is None:
-        return int(n_k)
-    return int(np.count_nonzero(gauss_legendre01(int(n_k))[0] < 1.0 / tier))
+    return int(x.size) if tier is None else int(np.count_nonzero(x < TRANSFER_MARGIN / tier))
 
 
 K_CHUNK = 2048  # wavenumbers per vmapped chunk
@@ -123,7 +126,6 @@ K_CHUNK = 2048  # wavenumbers per vmapped chunk
 def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
     """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x; ``n_transfer`` (static):
     the leading nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
-    n_transfer = int(n_k) if n_transfer is None else int(n_transfer)
     S = compliance(fabric)
     s, q = upper_factor(S)
     beta, _, pmax = slowest_decay(S)
@@ -137,6 +139,7 @@ def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
     u = umax * jnp.asarray(xg, dtype=umax.dtype)
     wu = umax * jnp.asarray(wg, dtype=umax.dtype)
     k = u / h
+    n_transfer = k.size if n_transfer is None else int(n_transfer)
     # per wavenumber the transfer matrix below k h max|p| = 1, the modes above (each guarded: double where);
     # vmapped in chunks (XLA:CPU stalls on one batch of > ~8000 pairs of small batched solves)
     small = k * h * pmax < 1.0

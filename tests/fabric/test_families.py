@@ -105,7 +105,8 @@ def test_values_of_refuses_a_fabric_outside_the_family():
 
 def test_canonical_rotated_values_are_the_same_fabric_nearest_the_center():
     """(kb1, phi) and (-kb1, phi + pi/2) are one rotated fabric: canonical() moves phi by n pi/2 (kb1 by (-1)^n)
-    into [c - pi/4, c + pi/4] and keeps every moment; with kb1 held the period is pi. Other families: unchanged."""
+    into [c - pi/4, c + pi/4] and keeps every moment; with kb1 held the period is pi (pi/2 when held at 0).
+    Other families: unchanged."""
     fam = FAMILIES["rotated"]
     rng = np.random.default_rng(5)
     p = {"kb1": rng.uniform(-0.9, 0.9, 200), "kb3": rng.uniform(0.17, 0.25, 200), "r": rng.uniform(0, 1, 200)}
@@ -116,10 +117,12 @@ def test_canonical_rotated_values_are_the_same_fabric_nearest_the_center():
         moments = lambda v: np.asarray(fam.fabric({k: jnp.asarray(x) for k, x in v.items()}).to_array())  # noqa: E731
         np.testing.assert_allclose(moments(q), moments(p), rtol=0, atol=1e-12)
         assert np.any(q["kb1"] != p["kb1"])  # some draws did change representation
-    held = fam.canonical({k: p[k] for k in ("kb3", "phi")}, {"phi": 0.5})
+    held = fam.canonical({k: p[k] for k in ("kb3", "phi")}, {"phi": 0.5}, {"kb1": 0.3})
     assert np.all(np.abs(held["phi"] - 0.5) <= np.pi / 2 + 1e-12) and np.allclose(
         np.cos(2 * held["phi"]), np.cos(2 * p["phi"])
     )
+    at_zero = fam.canonical({k: p[k] for k in ("kb3", "phi")}, {"phi": 0.5}, {"kb1": 0.0})  # kb1 held at 0: pi/2
+    assert np.all(np.abs(at_zero["phi"] - 0.5) <= np.pi / 4 + 1e-12)
     assert FAMILIES["orthotropic"].canonical(p, {"phi": 0.0}) is p
 
 

@@ -199,29 +199,33 @@ def test_under_resolved_layer_warns_and_rtol_resolves():
 
 
 def test_the_transfer_solver_runs_on_every_node_that_needs_it_and_nowhere_else_matters():
-    """transfer_nodes: the nodes with k h max|p| < 1 (the transfer solver's) lie in its leading count for every
-    fabric (isotropic, anisotropic, near the low-friction rays) and tail; below the lowest tier every node; and the
-    stress on that prefix equals the stress with the transfer solver run on every node (to rounding)."""
+    """transfer_nodes: the nodes with k h max|p| < 1 (the transfer solver's; k = u / h, u = x tail / min Im p, in
+    floating point as layer_stress forms it) lie in its leading count for every fabric (isotropic, anisotropic,
+    near the low-friction rays), thickness and tail, composite rules included (n_k = 3073 puts a node exactly on
+    x = 1/8); below the lowest tier every node of the rule; and the stress on that prefix equals the stress with the
+    transfer solver on every node (to rounding), also where a node sits on the bound."""
     from fabricfit.response.quadrature import gauss_legendre01
     from fabricfit.response.roots import slowest_decay
 
     fabs = fabrics() + [ff.Fabric.with_ratio(0.002, kb0=1.0, kb1=0.1, kb3=-0.2)]
-    for n_k in (256, 1024, 4096):
+    for n_k in (256, 1024, 3073, 4096):
         x = gauss_legendre01(n_k)[0]
-        assert layer.transfer_nodes(n_k, 7.9) == n_k
+        assert layer.transfer_nodes(n_k, 7.9) == x.size
         for tail in (8.0, 20.0, 32.0, 40.0):
             n = layer.transfer_nodes(n_k, tail)
-            assert n < n_k / 2
+            assert n < x.size / 2
             for f in fabs:
                 beta, _, pmax = (float(v) for v in slowest_decay(ff.fabric.compliance(f)))
-                small = x * (tail / beta) * pmax < 1.0  # k h max|p| with k = u / h, u = x tail / beta
-                assert small.any() and not small[n:].any(), (n_k, tail, f)
-    scene = ff.Layer(thickness=1.0, base="no-slip", angle=0.3, sensor_width=0.1)
-    xs, depth = np.linspace(-3, 3, 41), np.array([0.05, 0.5, 1.0])
-    for f in fabs:
-        part = layer.layer_stress(
-            f, scene, jnp.asarray(xs), jnp.asarray(depth), 512, 36.0, 8, layer.transfer_nodes(512, 36.0)
-        )
-        every = layer.layer_stress(f, scene, jnp.asarray(xs), jnp.asarray(depth), 512, 36.0, 8)
+                for h in (1.0, 49.0, 1e-3):
+                    k = (tail / beta) * x / h
+                    small = k * h * pmax < 1.0
+                    assert small.any() and not small[n:].any(), (n_k, tail, h, f)
+    xs, depth = jnp.linspace(-3, 3, 41), jnp.asarray([0.05, 0.5, 1.0])
+    cases = [(f, ff.Layer(thickness=1.0, base="no-slip", angle=0.3, sensor_width=0.1), 512, 36.0) for f in fabs]
+    cases.append((ff.Fabric.isotropic(), ff.Layer(thickness=49.0, base="no-slip"), 3073, 8.0))  # a node on the bound
+    for f, scene, n_k, tail in cases:
+        d = depth * float(scene.thickness)
+        part = layer.layer_stress(f, scene, xs, d, n_k, tail, 8, layer.transfer_nodes(n_k, tail))
+        every = layer.layer_stress(f, scene, xs, d, n_k, tail, 8)
         for a, b in zip(part, every):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-13 * float(np.max(np.abs(b))))
