@@ -129,7 +129,7 @@ def _from_disc(a):
     return jnp.real(v), jnp.imag(v)
 
 
-def _softplus_inv(v):
+def softplus_inverse(v):
     """Inverse of softplus, stable for small and large v > 0."""
     return v + jnp.log(-jnp.expm1(-v))
 
@@ -158,8 +158,8 @@ def from_unconstrained(z) -> Fabric:
 def to_unconstrained(fabric: Fabric):
     """Inverse of :func:`from_unconstrained` for a fabric strictly inside the admissible set."""
     f = fabric
-    z0 = _softplus_inv(f.kb0)
-    z1 = _softplus_inv(f.k0 / f.kb0)
+    z0 = softplus_inverse(f.kb0)
+    z1 = softplus_inverse(f.k0 / f.kb0)
     z2, z3 = _from_disc((f.k1 + 1j * f.k2) / f.k0)
     rho1 = (f.kb1 + 1j * f.kb2) / f.kb0
     rho2 = 4 * (f.kb3 + 1j * f.kb4) / f.kb0

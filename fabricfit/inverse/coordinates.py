@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import GeneralFamily, OrthotropicFamily
+from ..fabric.admissible import softplus_inverse
 
 EDGE = 1e-6  # a start on the boundary is moved this far (in gd, and in s and t) inside
 RIDGE_START = 2.0  # chains start at |logit t| <= 2 (t in [0.12, 0.88]): not in the tail of t's logistic prior
@@ -75,7 +76,7 @@ def to_solver(model, w):
     if isinstance(model.family, GeneralFamily):  # (k0, k1, k2, kb1, kb2, kb3, kb4) in the family's order
         k0 = jnp.exp(w[0])
         pairs = [disc_pair(w[i], w[i + 1]) for i in (1, 3, 5)]
-        z = [k0 + jnp.log(-jnp.expm1(-k0))] + [c for pair in pairs for c in pair]  # k0 = softplus(z) (kb0 = 1)
+        z = [softplus_inverse(k0)] + [c for pair in pairs for c in pair]  # k0 = softplus(z) (kb0 = 1)
         return jnp.concatenate([jnp.stack(z), w[7:]])
     idx = _bounded(model)
     return w.at[jnp.asarray(idx, dtype=int)].set(gd(w[jnp.asarray(idx, dtype=int)])) if idx else w
