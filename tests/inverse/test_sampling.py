@@ -270,6 +270,7 @@ def test_the_rotated_family_reports_each_fabric_once_and_agrees_with_the_laplace
         ("general", np.zeros(7)),  # k0 = 1, every disc pair at its centre (the series branch of sinh(x)/x)
         ("general", np.array([0.4, 0.3, -0.2, 0.5, 0.1, -0.6, 0.9])),  # beside and beyond |u| = 1 (both branches)
         ("rotated", np.array([0.3, 0.2, 0.5, 0.4])),
+        ("rotated", np.array([0.0, 0.2, 0.5, 0.4])),  # kb1 = 0: phi turns only the 4-fold harmonic
     ],
 )
 def test_log_density_gradient_of_the_general_and_rotated_families_equals_finite_differences(family, w):
