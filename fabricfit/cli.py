@@ -10,7 +10,8 @@ import sys
 import threading
 
 from .inverse import SOLVERS
-from .inverse.sampling import CHAIN_METHODS, COORDINATES
+from .inverse.chains import CHAIN_METHODS
+from .inverse.sampling import COORDINATES
 
 
 def _headless() -> None:

@@ -197,10 +197,14 @@ def residual(z, model, grid, target, weights):
     return (model.predict(model.physical(z), grid) - target) * weights
 
 
-@forward_jacobian
-def residual_physical(p, model, grid, target, weights):
-    """Weighted residuals in the physical parameters p (the projected solver's coordinates)."""
+def weighted_residual(p, model, grid, target, weights):
+    """Weighted residuals (model - data) / err in the physical parameters p, differentiated as written (the
+    sampler's reverse-mode gradient of chi^2: one backward pass, against forward mode's one pass per parameter)."""
     return (model.predict(p, grid) - target) * weights
+
+
+residual_physical = forward_jacobian(weighted_residual)
+residual_physical.__doc__ = "Weighted residuals in the physical parameters p (the projected solver's coordinates)."
 
 
 def residual_and_jacobian(model, z, grid, target, weights):

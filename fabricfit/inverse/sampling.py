@@ -18,7 +18,7 @@ NUTS runs in coordinates w with p = phi(w) a bijection of R^k onto the open admi
 (:mod:`fabricfit.inverse.coordinates`: each parameter on its own, or kb3 and r along their ridge), so the density
 in w carries log|det dphi/dw| and every draw is admissible. Chains start near the fit's optimum, their window
 adaptation seeded with the Laplace covariance in w as the (dense) inverse mass matrix, and run vmapped or one after
-another (``chain_method``); keys come from ``seed``: reproducible.
+another, or in groups on the CPU's cores at once (``chain_method``); keys come from ``seed``: reproducible.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import numpy as np
 from ..fabric import family as family_of
 from ..fabric import stiffness
 from ..fabric.families import phi_period
+from .chains import CHAIN_METHODS, cpu_cores, log_density, run_chains, run_parallel
 from .coordinates import (
     EDGE,
     follow_valley,
@@ -45,66 +46,14 @@ from .coordinates import (
     ridge_start,
 )
 from .joint import parts_of, with_parts
-from .model import residual_physical
+from .model import residual_physical, weighted_residual
 from .posterior import Posterior
 from .problem import prepare, scale_factors
 
 PRIORS = ("uniform-admissible",)
 COORDINATES = ("auto", "box", "ridge")
-CHAIN_METHODS = ("auto", "vectorized", "sequential")
-
-
-def log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge=None):
-    """log pi(phi(w) | data) + log |det dphi/dw|: the likelihood, the family's prior in p (uniform:
-    :meth:`~fabricfit.fabric.Family.log_prior`) carried into w by the Jacobian, and ``log_prior``."""
-    J, p = jax.jacfwd(lambda u: (physical_of(model, u, ridge),) * 2, has_aux=True)(w)
-    r = residual_physical(p, model, grid, target, weights)
-    family_values = {**model.fixed, **dict(zip(model.free, p))}
-    out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1] + model.family.log_prior(family_values)
-    if log_prior is not None:
-        out = out + log_prior(dict(zip(model.names, p * units)))  # units: the data's scale on force_scale, baselines
-    return jnp.where(jnp.isfinite(out), out, -jnp.inf)
-
-
-@functools.partial(jax.jit, static_argnames=("warmup", "draws", "log_prior", "max_tree_depth", "chain_method"))
-def run_chains(
-    model, grid, target, weights, noise2, units, w0, inv_mass, keys, ridge, *, warmup, draws, log_prior,
-    max_tree_depth, chain_method="vectorized",
-):  # fmt: skip
-    """Window adaptation then ``draws`` NUTS steps for every chain (rows of w0, keys): positions, log density,
-    divergence flags and tree sizes (chains, draws, ...), and each chain's adapted step size. ``chain_method``
-    "vectorized" steps the chains together (jax.vmap: every step waits for the deepest tree among them, the
-    model evaluated in batches), "sequential" one after another (jax.lax.map: the cost is the sum of the trees)."""
-    import blackjax  # imported when a sampler is traced, not with fabricfit
-
-    logdensity = functools.partial(
-        log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, units=units,
-        log_prior=log_prior, ridge=ridge,
-    )  # fmt: skip
-
-    def chain(key, w):
-        k_warm, k_draw = jax.random.split(key)
-        adapt = blackjax.window_adaptation(
-            blackjax.nuts,
-            logdensity,
-            is_mass_matrix_diagonal=False,
-            initial_inverse_mass_matrix=inv_mass,
-            adaptation_info_fn=blackjax.adaptation.base.get_filter_adapt_info_fn(),
-            max_num_doublings=max_tree_depth,
-        )
-        (state, params), _ = adapt.run(k_warm, w, num_steps=warmup)
-        step = blackjax.nuts(logdensity, **params).step  # params carry max_num_doublings
-
-        def one(state, k):
-            state, info = step(k, state)
-            return state, (state.position, state.logdensity, info.is_divergent, info.num_integration_steps)
-
-        _, out = jax.lax.scan(one, state, jax.random.split(k_draw, draws))
-        return out, params["step_size"]
-
-    if chain_method == "sequential":
-        return jax.lax.map(lambda kw: chain(*kw), (keys, w0))
-    return jax.vmap(chain)(keys, w0)
+QUADRATURE_TOL = 1e-3  # noise sd: the sampler's coarser layer quadrature moves each residual by this much at most
+SAMPLING_N_K = (32, 64, 128)  # the wavenumber nodes a sampled layer may use, fewest first
 
 
 @jax.jit
@@ -137,6 +86,7 @@ def sample(
     coordinates: str = "auto",
     chain_method: str = "auto",
     model_rtol: float = 1e-8,
+    quadrature_tol: float = QUADRATURE_TOL,
 ) -> Posterior:
     """Draws from the posterior of ``family`` (+ nuisances) given ``data`` (a Profiles, or a list fitted
     jointly, as :func:`fabricfit.fit`): ``chains`` NUTS chains of ``warmup`` adaptation steps (below 20 only the
@@ -145,16 +95,22 @@ def sample(
     JAX function of the dict name -> physical value) is added to it. ``coordinates``: "box" (each parameter
     mapped on its own), "ridge" (kb3 and r along their ridge, :class:`Ridge`) or "auto" (a ridge where the fit
     correlates kb3 and r beyond 0.9), bent along the data's valley); ``chain_method`` "vectorized",
-    "sequential" (:func:`run_chains`) or "auto": sequential on a CPU, where a batch of chains costs as much as
-    its chains one by one and vmapped chains wait for the deepest tree, vectorized on an accelerator. Returns a
-    :class:`Posterior`."""
+    "sequential" (:func:`run_chains`), "parallel" (:func:`run_parallel`: sequential groups of chains, one per
+    CPU core, at once) or "auto": parallel on a CPU with several cores (sequential on one), where a batch of chains
+    costs as much as its chains one by one and vmapped chains wait for the deepest tree, vectorized on an
+    accelerator.
+    ``quadrature_tol``: a layer is sampled at the fewest wavenumber nodes whose weighted residuals stay within
+    this many noise standard deviations of the fit's resolution (:func:`sampling_resolution`; 0 keeps the fit's).
+    Returns a :class:`Posterior`."""
     from .api import fit  # the optimum and the Laplace covariance the chains start from
 
     _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinates, chain_method)
     if coordinates == "ridge" and not {"kb3", "r"} <= set(family_of(family).params) - set(fixed or {}):
         raise ValueError("coordinates='ridge' needs kb3 and r free (the orthotropic family)")
     if chain_method == "auto":
-        chain_method = "sequential" if jax.default_backend() == "cpu" else "vectorized"
+        chain_method = (
+            "vectorized" if jax.default_backend() != "cpu" else "parallel" if cpu_cores() > 1 else "sequential"
+        )
     t_start = time.perf_counter()
     pb = prepare([data], family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
     best = fit(
@@ -187,15 +143,21 @@ def sample(
             "kb3 = -1/4, leaves the others no admissible range; or log_prior is -inf there)"
         )
     cov_w = _laplace(np.asarray(J), noise2, prior_precision(model, ridge))
+    probes = w_opt + np.concatenate(
+        [np.zeros((1, w_opt.size)), np.kron([[3.0], [-3.0]], np.diag(np.sqrt(np.diag(cov_w))))]
+    )
+    model, quadrature_error = sampling_resolution(
+        model, grid, target, weights, noise2, jnp.asarray(probes), ridge, quadrature_tol
+    )
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
     w0 = w_opt + np.clip(0.1 * jitter, -0.5, 0.5)  # near the optimum, not all at it (R-hat needs spread starts)
     keys = jax.random.split(jax.random.key(seed), chains)
     t_chains = time.perf_counter()
-    out, step_size = run_chains(
+    run = run_parallel if chain_method == "parallel" else functools.partial(run_chains, chain_method=chain_method)
+    out, adapted = run(
         model, grid, target, weights, noise2, units, jnp.asarray(w0), jnp.asarray(cov_w), keys, ridge,
         warmup=int(warmup), draws=int(draws), log_prior=log_prior, max_tree_depth=int(max_tree_depth),
-        chain_method=chain_method,
     )  # fmt: skip
     W, logp, divergent, n_steps = (np.asarray(a) for a in out)
     seconds = dict(fit=t_chains - t_start, chains=time.perf_counter() - t_chains)  # chains: with a first compile
@@ -210,7 +172,7 @@ def sample(
         log_density=logp,
         divergent=divergent,
         integration_steps=n_steps,
-        step_size=np.asarray(step_size),
+        step_size=np.asarray(adapted["step_size"]),
         fit=best,
         settings=dict(
             draws=draws,
@@ -224,7 +186,10 @@ def sample(
             ridge=None if ridge is None else _ridge_settings(model, ridge),
             chain_method=chain_method,
             phi_window=window,
+            resolution=[int(m.n_k) if m.scene.has_base else None for m in parts_of(model)],
+            quadrature_error=quadrature_error,
             noise_variance=float(noise2 * c**2),
+            warmup_leapfrog_steps=np.asarray(adapted["warmup_steps"]).tolist(),
             seconds=seconds,
         ),  # fmt: skip
     )
@@ -239,6 +204,35 @@ def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
         ridge, w = follow_valley(model, residual, noise2, ridge, w)
     J = jax.jacfwd(lambda u: residual(physical_of(model, u, ridge)))(w)
     return ridge, w, log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge), J
+
+
+def sampling_resolution(model, grid, target, weights, noise2, W, ridge, tol):
+    """(model, error): ``model`` with its layers at the fewest wavenumber nodes of SAMPLING_N_K (below the fit's)
+    whose weighted residuals at the sampling coordinates W (rows: the start and +-3 Laplace sd along each one)
+    differ from the fit's resolution's by at most ``tol`` noise sd, and that largest difference. The quadrature's
+    error falls exponentially in n_k, so halving n_k where it is far below the noise costs the posterior nothing
+    and cuts the cost of each gradient with it."""
+    parts = parts_of(model)
+    if tol <= 0 or not any(m.scene.has_base for m in parts):
+        return model, 0.0
+    ref = np.asarray(_probe_residuals(model, grid, target, weights, W, ridge))
+    for n_k in SAMPLING_N_K:
+        trial = with_parts(
+            model, [dataclasses.replace(m, n_k=min(m.n_k, n_k)) if m.scene.has_base else m for m in parts]
+        )
+        if all(a.n_k >= b.n_k for a, b in zip(parts_of(trial), parts)):
+            break  # no layer coarser than the fit's
+        err = float(np.max(np.abs(np.asarray(_probe_residuals(trial, grid, target, weights, W, ridge)) - ref)))
+        err /= float(np.sqrt(noise2))
+        if err <= tol:
+            return trial, err
+    return model, 0.0
+
+
+@jax.jit
+def _probe_residuals(model, grid, target, weights, W, ridge):
+    """The weighted residuals at each row of W (one program per model resolution)."""
+    return jax.vmap(lambda w: weighted_residual(physical_of(model, w, ridge), model, grid, target, weights))(W)
 
 
 def _canonical(model, P, center):
@@ -290,7 +284,7 @@ def _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinat
     if coordinates not in COORDINATES:
         raise ValueError(f"coordinates must be 'auto', 'box' or 'ridge', got {coordinates!r}")
     if chain_method not in CHAIN_METHODS:
-        raise ValueError(f"chain_method must be 'auto', 'vectorized' or 'sequential', got {chain_method!r}")
+        raise ValueError(f"chain_method must be one of {', '.join(CHAIN_METHODS)}, got {chain_method!r}")
     family_of(family)  # a one-line error for an unknown family
     if prior not in PRIORS:
         raise ValueError(f"unknown prior {prior!r}: choose one of {', '.join(PRIORS)} (and add log_prior=...)")

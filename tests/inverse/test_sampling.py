@@ -132,19 +132,20 @@ def test_joint_datasets_sample_one_fabric_with_a_force_scale_each():
     assert abs(post.summary["force_scale[d5]"]["mean"] - 1.2) < 4 * post.fit.errors["force_scale[d5]"]
 
 
-def test_sequential_and_vectorized_chains_take_the_same_steps():
-    """chain_method: chains stepped together (jax.vmap) or one after another (jax.lax.map, what "auto" takes on a
-    CPU) run the same NUTS steps from the same keys and starts, in another floating-point order: the same
-    positions (to 1e-8), tree sizes and step sizes (to 1e-7: dual averaging sums the rounding); and a chain run
-    alone is the same chain (no key or start is swapped between chains)."""
+def test_sequential_vectorized_and_parallel_chains_take_the_same_steps():
+    """chain_method: chains stepped together (jax.vmap), one after another (jax.lax.map) or in sequential groups in
+    threads at once (what "auto" takes on a CPU with several cores) run the same NUTS steps from the same keys and
+    starts, in another floating-point order: the same positions (to 1e-8), tree sizes and step sizes (to 1e-7:
+    dual averaging sums the rounding); and a chain run alone, or in another group, is the same chain (no key or
+    start is swapped between chains)."""
     import jax
     import jax.numpy as jnp
 
     from fabricfit.inverse import coordinates, sampling
     from fabricfit.inverse.problem import prepare
 
-    auto = "sequential" if jax.default_backend() == "cpu" else "vectorized"
-    assert well_determined().settings["chain_method"] == auto
+    cpu = "parallel" if sampling.cpu_cores() > 1 else "sequential"
+    assert well_determined().settings["chain_method"] == (cpu if jax.default_backend() == "cpu" else "vectorized")
     pb = prepare([dataset(0.2, -0.1, seed=13)], "incompressible-orthotropic", fixed=None, nuisances=("force_scale",))
     w = coordinates.from_solver(pb.model, np.asarray(pb.model.unconstrained(jnp.asarray([0.2, -0.1, 1.0]))))
     W0 = jnp.asarray(w + 0.01 * np.random.default_rng(0).standard_normal((3, w.size)))
@@ -158,9 +159,51 @@ def test_sequential_and_vectorized_chains_take_the_same_steps():
     (pos_s, lp_s, _, n_s), step_s = run(W0, keys, "sequential")
     np.testing.assert_allclose(np.asarray(pos_s), np.asarray(pos_v), rtol=0, atol=1e-8)
     np.testing.assert_array_equal(np.asarray(n_s), np.asarray(n_v))
-    np.testing.assert_allclose(np.asarray(step_s), np.asarray(step_v), rtol=1e-7)
+    for k in ("step_size", "warmup_steps"):
+        np.testing.assert_allclose(np.asarray(step_s[k]), np.asarray(step_v[k]), rtol=1e-7)
     (pos_1, _, _, _), _ = run(W0[2:], keys[2:], "sequential")
     np.testing.assert_allclose(np.asarray(pos_1[0]), np.asarray(pos_s[2]), rtol=0, atol=1e-8)
+    W4, keys4 = jnp.concatenate([W0, W0[:1] + 0.01]), jax.random.split(jax.random.key(1), 4)  # 4: groups on 2 cores
+    (pos_p, _, _, n_p), step_p = sampling.run_parallel(
+        *data, W4, 1e-4 * jnp.eye(w.size), keys4, None, warmup=15, draws=6, log_prior=None, max_tree_depth=10
+    )
+    (pos_q, _, _, n_q), step_q = run(W4, keys4, "sequential")
+    np.testing.assert_allclose(np.asarray(pos_p), np.asarray(pos_q), rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(np.asarray(n_p), np.asarray(n_q))
+    for k in ("step_size", "warmup_steps"):
+        np.testing.assert_allclose(np.asarray(step_p[k]), np.asarray(step_q[k]), rtol=1e-7)
+
+
+def test_a_layer_is_sampled_at_the_fewest_wavenumber_nodes_that_keep_each_residual_within_tolerance():
+    """sampling_resolution: a 6-unit layer, fitted at 256 nodes, has a quadrature error of ~1e-5 noise sd at 32
+    nodes and ~1e-13 at 64 (against rtol=1e-12), so with a tolerance of 1e-7 the chains run at 64. At other
+    points than the probes the choice was made at, the model at that resolution agrees with an independent eager
+    evaluation at rtol=1e-12 to 10 x the tolerance; a tolerance of 0 keeps the fit's resolution."""
+    import warnings
+
+    import jax.numpy as jnp
+
+    from fabricfit.inverse import coordinates, sampling
+    from fabricfit.inverse.problem import prepare
+
+    scene = ff.Layer(thickness=6.0, base="no-slip")
+    data, tol = dataset(0.2, -0.1, seed=4, scene=scene), 1e-7
+    pb = prepare([data], "incompressible-orthotropic", fixed=None, nuisances=("force_scale",))
+    w = coordinates.from_solver(pb.model, np.asarray(pb.model.unconstrained(jnp.asarray([0.2, -0.1, 1.0]))))
+    rng = np.random.default_rng(0)
+    probes, others = (w + 0.05 * rng.standard_normal((n, w.size)) for n in (5, 4))
+    args = (pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0)
+    model, error = sampling.sampling_resolution(pb.model, *args, jnp.asarray(probes), None, tol)
+    assert pb.model.n_k == 256 and model.n_k == 64 and error <= tol
+    assert sampling.sampling_resolution(pb.model, *args, jnp.asarray(probes), None, 0.0) == (pb.model, 0.0)
+    err = 0.03 * np.abs(np.asarray(ff.sigma_yy(ff.Fabric.incompressible(kb1=0.2, kb3=-0.1), scene, X, DEPTHS))) + 1e-3
+    for p in np.asarray(jnp.stack([coordinates.physical_of(pb.model, jnp.asarray(u), None) for u in others])):
+        f = ff.Fabric.incompressible(kb1=p[0], kb3=p[1])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ff.ResolutionWarning)  # 64 nodes: below the error model's 1e-8 count
+            coarse = np.asarray(ff.sigma_yy(f, scene, X, DEPTHS, n_k=model.n_k, tail=model.tail))
+        exact = np.asarray(ff.sigma_yy(f, scene, X, DEPTHS, rtol=1e-12))
+        assert np.max(np.abs(coarse - exact) * p[2] / err) <= 10 * tol
 
 
 def test_report_json_and_draws_by_name():
@@ -308,7 +351,7 @@ def test_log_density_gradient_of_the_general_and_rotated_families_equals_finite_
         (dict(seed="a"), "seed must be an integer"),
         (dict(coordinates="polar"), "coordinates must be 'auto', 'box' or 'ridge'"),
         (dict(coordinates="ridge"), "coordinates='ridge' needs kb3 and r free"),  # incompressible: no r
-        (dict(chain_method="parallel"), "chain_method must be 'auto', 'vectorized' or 'sequential'"),
+        (dict(chain_method="threads"), "chain_method must be one of auto, vectorized, sequential, parallel"),
     ],
 )
 def test_bad_input_is_a_one_line_error(kw, message):
