@@ -65,7 +65,7 @@ def margins_of(post) -> np.ndarray:
 def speed_and_laplace() -> dict:
     data = dataset(0.2, -0.1, np.linspace(-6, 6, 41), np.array([1.0, 2.0, 3.0, 4.0]), np.random.default_rng(0))
     runs = {}
-    for method in ("auto", "vectorized", "sequential"):  # each: a first call (compiles), then a warm one
+    for method in ("auto", "vectorized", "sequential", "parallel"):  # each: a first call (compiles), then a warm one
         t = time.perf_counter()
         ff.inverse.sample(data, draws=1000, chains=4, warmup=500, seed=0, chain_method=method)
         first = time.perf_counter() - t
@@ -77,7 +77,7 @@ def speed_and_laplace() -> dict:
     return {
         "chain_method": post.settings["chain_method"],
         "seconds_4x1000": warm,
-        "seconds_4x1000_by_chain_method": {m: runs[m][1] for m in ("vectorized", "sequential")},
+        "seconds_4x1000_by_chain_method": {m: runs[m][1] for m in ("vectorized", "sequential", "parallel")},
         "seconds_compile": first - warm,
         "min_ess": ess,
         "ess_per_second": ess / warm,

@@ -37,16 +37,22 @@ PROFILE_VALUES = {  # dense where the ridge's admissible segment ends (kb3 -> -1
 COMPILE_EVENTS = ("/jax/core/compile/backend_compile_duration", "/jax/core/compile/jaxpr_trace_duration")
 
 
-def compile_seconds():
-    """A running total of JAX's tracing and XLA compilation seconds (jax.monitoring duration events)."""
-    total = {"s": 0.0}
+def compile_events():
+    """JAX's tracing and XLA compilation events (jax.monitoring duration events) as they end: a list of
+    (time.perf_counter() at the end, seconds)."""
+    events = []
 
     def listen(event, duration, **_):
         if event in COMPILE_EVENTS:
-            total["s"] += duration
+            events.append((time.perf_counter(), duration))
 
     jax.monitoring.register_event_duration_secs_listener(listen)
-    return total
+    return events
+
+
+def seconds_between(events, t0, t1):
+    """The compile seconds of the events that ended in [t0, t1]."""
+    return sum(d for t, d in events if t0 <= t <= t1)
 
 
 def main(argv=None):
@@ -60,7 +66,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     data = ff.load_example(EXAMPLE)
     truth = ff.fabric.family("orthotropic").values_of(data.fabric)
-    compiled = compile_seconds()
+    compiled = compile_events()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
         t = time.perf_counter()
@@ -68,12 +74,13 @@ def main(argv=None):
             data, "orthotropic", draws=a.draws, chains=a.chains, warmup=a.warmup, seed=0, chain_method=a.chain_method
         )
         total = time.perf_counter() - t
-        c0 = compiled["s"]
+        sec = post.settings["seconds"]
+        c_fit = seconds_between(compiled, t, t + sec["fit"])  # the fit's programs, compiled in the fit phase
+        c0 = seconds_between(compiled, t + sec["fit"], t + sec["fit"] + sec["chains"])  # the chains' programs
         profiles = {n: ff.profile(data, n, v, family="orthotropic") for n, v in PROFILE_VALUES.items()}
     fit = post.fit
-    sec = post.settings["seconds"]
     ess = min(post.summary[n]["ess_bulk"] for n in post.names)
-    sampling = max(sec["chains"] - c0, 1e-9)  # the chains' time less every compilation in the call
+    sampling = max(sec["chains"] - c0, 1e-9)  # the chains' time less the compilation of their programs
     out = dict(
         example=EXAMPLE,
         draws=a.draws,
@@ -84,13 +91,20 @@ def main(argv=None):
         ridge=post.settings["ridge"],
         seconds_total=total,
         seconds_fit=sec["fit"],
+        seconds_fit_compile=c_fit,
         seconds_compile=c0,
+        resolution=post.settings["resolution"],
+        fit_resolution=[d["resolution"]["n_k"] for d in post.fit.datasets],
+        quadrature_error=post.settings["quadrature_error"],
         seconds_sampling=sampling,
         divergences=int(np.sum(post.divergent)),
         leapfrog_steps_mean=float(np.mean(post.integration_steps)),
-        # the sampling time per leapfrog step (one gradient of the log density), the warmup's trees taken as
-        # large as the draws' (sequential chains: the sum over chains)
-        ms_per_leapfrog_step=1e3 * sampling / (a.chains * (a.draws + a.warmup) * np.mean(post.integration_steps)),
+        leapfrog_steps_warmup=int(np.sum(post.settings["warmup_leapfrog_steps"])),
+        # the sampling time per leapfrog step (one gradient of the log density) of all chains, warmup included
+        # (the chains' wall time over their steps: chains running at once divide it)
+        ms_per_leapfrog_step=1e3
+        * sampling
+        / (np.sum(post.settings["warmup_leapfrog_steps"]) + np.sum(post.integration_steps)),
         rhat_max=max(post.summary[n]["rhat"] for n in post.names),
         min_ess=ess,
         ess_per_second=ess / sampling,
@@ -98,7 +112,9 @@ def main(argv=None):
     )
     print(f"{EXAMPLE}: {a.chains} chains x {a.draws} draws ({a.warmup} warmup), coordinates {out['coordinates']}")
     print(
-        f"  {total:.0f} s in all: fit {sec['fit']:.0f} s, compile {c0:.0f} s, sampling {sampling:.0f} s; "
+        f"  {total:.0f} s in all: fit {sec['fit']:.0f} s (compile {c_fit:.0f} s), the chains' compile {c0:.0f} s, "
+        f"sampling {sampling:.0f} s at n_k {post.settings['resolution']} (quadrature error "
+        f"{post.settings['quadrature_error']:.1g} noise sd); "
         f"{out['divergences']} divergences, {out['leapfrog_steps_mean']:.1f} leapfrog steps per draw, "
         f"R-hat <= {out['rhat_max']:.3f}, min ESS {ess:.0f} ({ess / sampling:.1f}/s), "
         f"{out['ms_per_leapfrog_step']:.1f} ms per leapfrog step ({out['chain_method']} chains)"

@@ -5,7 +5,8 @@ Run: python benchmarks/readme_tables.py [--check]
   ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
   ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json
   ``consistency`` from benchmarks/consistency.json, ``design`` from benchmarks/design.json, ``posterior``
-  from benchmarks/posterior.json and ``posterior_layer`` from benchmarks/posterior_layer.json; ``--check``
+  from benchmarks/posterior.json, ``posterior_layer`` from benchmarks/posterior_layer.json and
+  ``sampler_gradient`` from benchmarks/sampler_gradient.json; ``--check``
   exits 1 if the README is out of date.
 """
 
@@ -241,9 +242,9 @@ def posterior_table(data: dict) -> str:
     lines += [
         "",
         f"Speed (half-plane, 4 chains x 1000 draws after 500 warmup): {sp['seconds_4x1000']:.1f} s after "
-        f"compilation (goal ≤ 10 s; {sp['chain_method']} chains, the default here; vectorized "
-        f"{sp['seconds_4x1000_by_chain_method']['vectorized']:.2f} s, sequential "
-        f"{sp['seconds_4x1000_by_chain_method']['sequential']:.2f} s in the same run), compile "
+        f"compilation (goal ≤ 10 s; {sp['chain_method']} chains, the default here; "
+        + ", ".join(f"{m} {s:.2f} s" for m, s in sp["seconds_4x1000_by_chain_method"].items())
+        + f" in the same run), compile "
         f"{sp['seconds_compile']:.0f} s; smallest ESS {sp['min_ess']:.0f}, "
         f"{sp['ess_per_second']:.0f} effective draws per second.",
     ]
@@ -277,12 +278,32 @@ def posterior_layer_table(data: dict) -> str:
         )
     lines += [
         "",
-        f"Time: {data['seconds_total']:.0f} s in all — the fit {data['seconds_fit']:.0f} s, compilation "
-        f"{data['seconds_compile']:.0f} s, sampling {data['seconds_sampling']:.0f} s "
-        "(goal: 4 x 1000 draws in ≤ 60 s) — "
-        f"{data['ess_per_second']:.2f} effective draws per second of sampling, "
-        f"{data['ms_per_leapfrog_step']:.1f} ms per leapfrog step (one gradient of the layer model's log density).",
+        f"Time: {data['seconds_total']:.0f} s in all — the fit and the sampler's set-up {data['seconds_fit']:.0f} s "
+        f"(compilation {data['seconds_fit_compile']:.0f} s of it), the chains' compilation "
+        f"{data['seconds_compile']:.0f} s, sampling {data['seconds_sampling']:.0f} s at "
+        f"{', '.join(str(n) for n in data['resolution'])} wavenumber nodes (quadrature error "
+        f"{data['quadrature_error']:.1g} noise sd; the fit's {', '.join(str(n) for n in data['fit_resolution'])}) "
+        "— goal: 4 x 1000 draws in ≤ 60 s after "
+        f"compilation — {data['ess_per_second']:.1f} effective draws per second of sampling, "
+        f"{data['ms_per_leapfrog_step']:.2f} ms per leapfrog step of the chains together (one gradient of the "
+        f"layer model's log density each; {data['leapfrog_steps_warmup']} of the steps in warmup).",
     ]
+    return "\n".join(lines)
+
+
+def sampler_gradient_table(data: dict) -> str:
+    """benchmarks/sampler_gradient.py: one gradient of the layer log density, three ways, side by side."""
+    lines = [
+        f"`python benchmarks/sampler_gradient.py --json benchmarks/sampler_gradient.json` (`{data['example']}`, "
+        "one gradient of the log density at the neutral start, medians of interleaved calls; compile seconds with "
+        "the persistent cache off):",
+        "",
+        "| wavenumber nodes | forward mode (the fitter's Jacobian) | reverse mode (the sampler's) |",
+        "|---:|---:|---:|",
+    ]
+    for n_k, r in data["rows"].items():
+        cells = [f"{r['ms_' + m]:.2f} ms ({r['compile_seconds_' + m]:.0f} s)" for m in ("forward", "reverse")]
+        lines.append(f"| {n_k} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -307,6 +328,8 @@ def main(argv=None) -> int:
     new = render(new, "posterior", posterior_table(json.loads((bench / "posterior.json").read_text())))
     layer = json.loads((bench / "posterior_layer.json").read_text())
     new = render(new, "posterior_layer", posterior_layer_table(layer))
+    grad = json.loads((bench / "sampler_gradient.json").read_text())
+    new = render(new, "sampler_gradient", sampler_gradient_table(grad))
     if args.check:
         return int(new != old)
     path.write_text(new)
