@@ -5,6 +5,7 @@ grain-network data.
    each fitted with its leave-one-depth-out check (``fit(..., consistency=True)``, default alpha): the
    fraction flagged inconsistent (should be <= alpha = 5 %), and the mean of T_g over its dof (1 under
    the model).
+   The same at 40 depths with the sensors jittered per depth (``--datasets`` / 5 datasets).
 2. The network: the 45 deg square lattice of the bundled example (k_perp/k_par = 0.1, ordered), a
    layer 40 rows deep on a no-slip base, sigma_yy per grain at rows from 1 to 30 grain diameters
    below the load with the example's noise model (3 % + 2e-4); fitted jointly over those depths with
@@ -51,6 +52,33 @@ def false_alarms(n: int, seed: int = 0) -> dict:
     return {
         "datasets": n,
         "alpha": ff.inverse.consistency.DEFAULT_ALPHA,
+        "false_alarm_rate": flagged / n,
+        "mean_statistic_over_dof": float(np.mean(ratios)),
+        "seconds_per_fit": (time.perf_counter() - t) / n,
+    }
+
+
+def false_alarms_many_depths(n: int, n_depths: int = 40, seed: int = 1) -> dict:
+    """Continuum data at many depths, the sensors' x jittered per depth (photoelastic and DEM layouts): the
+    fraction of n fits flagged. With refit Jacobians in C_(-g) a clean 40-depth dataset was flagged at p = 4e-9
+    (issue 30); the nested covariances at the full optimum give T_g ~ chi^2 again."""
+    depths = np.linspace(2.0, 40.0, n_depths)
+    x0 = np.linspace(-40.0, 40.0, 50)
+    flagged, ratios = 0, []
+    t = time.perf_counter()
+    for i in range(n):
+        rng = np.random.default_rng([seed, i])
+        xs = [x0 + rng.uniform(-0.3, 0.3, x0.size) for _ in depths]
+        clean = [np.asarray(ff.sigma_yy(FABRIC, ff.HalfPlane(), x, np.array([d])))[0] for x, d in zip(xs, depths)]
+        err = 3e-3 * max(float(np.max(c)) for c in clean)
+        y = [c + err * rng.standard_normal(c.shape) for c in clean]
+        data = ff.Profiles.from_arrays(list(depths), xs, y, err, scene=ff.HalfPlane())
+        c = ff.fit(data, n_starts=1, consistency=True).consistency
+        flagged += not c["consistent"]
+        ratios += [T / k for T, k in zip(c["statistic"], c["dof"]) if k]
+    return {
+        "datasets": n,
+        "depths": n_depths,
         "false_alarm_rate": flagged / n,
         "mean_statistic_over_dof": float(np.mean(ratios)),
         "seconds_per_fit": (time.perf_counter() - t) / n,
@@ -107,7 +135,11 @@ def main(argv=None) -> int:
     ap.add_argument("--datasets", type=int, default=500)
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    out = {"false_alarms": false_alarms(args.datasets), "network": network()}
+    out = {
+        "false_alarms": false_alarms(args.datasets),
+        "false_alarms_many_depths": false_alarms_many_depths(max(args.datasets // 5, 10)),
+        "network": network(),
+    }
     emit(out, args.json)
     return 0
 

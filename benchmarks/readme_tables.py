@@ -3,10 +3,10 @@
 Run: python benchmarks/readme_tables.py [--check]
   Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in README.md:
   ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
-  ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json
-  ``consistency`` from benchmarks/consistency.json, ``design`` from benchmarks/design.json, ``posterior``
-  from benchmarks/posterior.json, ``posterior_layer`` from benchmarks/posterior_layer.json and
-  ``sampler_gradient`` from benchmarks/sampler_gradient.json; ``--check``
+  ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json,
+  ``memory`` from benchmarks/memory.json, ``consistency`` from benchmarks/consistency.json, ``design`` from
+  benchmarks/design.json, ``posterior`` from benchmarks/posterior.json, ``posterior_layer`` from
+  benchmarks/posterior_layer.json and ``sampler_gradient`` from benchmarks/sampler_gradient.json; ``--check``
   exits 1 if the README is out of date.
 """
 
@@ -161,8 +161,9 @@ def consistency_table(data: dict) -> str:
         f"`python benchmarks/consistency.py --json benchmarks/consistency.json`: on {fa['datasets']} continuum "
         f"datasets the check flags {100 * fa['false_alarm_rate']:.1f} % at alpha = {fa['alpha']:g} "
         f"(T_g/dof averages {fa['mean_statistic_over_dof']:.3f}; {1e3 * fa['seconds_per_fit']:.0f} ms per fit with "
-        "its check). On the grain network (square lattice at 45°, r = 0.1, a layer 40 rows deep; σ_yy per grain "
-        "from the first row below the load), dropping the shallowest depth until the check passes:",
+        f"its check){_many_depths(data)}. On the grain network (square lattice at 45°, r = 0.1, a layer 40 rows "
+        "deep; σ_yy per grain from the first row below the load), dropping the shallowest depth until the check "
+        "passes:",
         "",
         "| shallowest depth (d) | consistent | Bonferroni p | depth that disagrees most | χ²/dof |",
         "|---:|---|---:|---:|---:|",
@@ -173,6 +174,17 @@ def consistency_table(data: dict) -> str:
             f"{r['worst_depth']} | {r['reduced_chi2']:.3g} |"
         )
     return "\n".join(lines)
+
+
+def _many_depths(data: dict) -> str:
+    m = data.get("false_alarms_many_depths")
+    if not m:
+        return ""
+    return (
+        f"; on {m['datasets']} datasets of {m['depths']} depths with per-depth sensor positions it flags "
+        f"{100 * m['false_alarm_rate']:.1f} % (T_g/dof {m['mean_statistic_over_dof']:.3f}; "
+        f"{m['seconds_per_fit']:.2g} s per fit with its {m['depths']} refits)"
+    )
 
 
 def _scene(d: dict) -> str:
@@ -307,6 +319,27 @@ def sampler_gradient_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def memory_table(data: dict) -> str:
+    """benchmarks/memory.py: peak memory and wall time of the main job against rows, both sensor layouts."""
+    lines = [
+        "`python benchmarks/memory.py --json benchmarks/memory.json` (a half-plane CSV of D depths, `fabricfit fit` "
+        "in a fresh process with a warm compilation cache; wall time includes reading the CSV; peak resident "
+        "memory of the process):",
+        "",
+        "| rows | depths | sensors | CSV | without the check | with the leave-one-out check |",
+        "|---:|---:|---|---:|---:|---:|",
+    ]
+    cell = lambda r: (  # noqa: E731
+        f"{r['seconds']:.1f} s, {r['peak_mb']:.0f} MB" if r["exit"] == 0 else f"exit {r['exit']}: {r['error']}"
+    )
+    by = {}
+    for r in data["rows"]:
+        by.setdefault((r["rows"], r["depths"], r["layout"], r["csv_mb"]), {})[r["consistency"]] = r
+    for (rows, depths, layout, mb), pair in by.items():
+        lines.append(f"| {rows:,} | {depths} | {layout} | {mb:.2g} MB | {cell(pair[False])} | {cell(pair[True])} |")
+    return "\n".join(lines)
+
+
 def render(readme: str, name: str, table: str) -> str:
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     i, j = readme.index(begin) + len(begin), readme.index(end)
@@ -330,6 +363,8 @@ def main(argv=None) -> int:
     new = render(new, "posterior_layer", posterior_layer_table(layer))
     grad = json.loads((bench / "sampler_gradient.json").read_text())
     new = render(new, "sampler_gradient", sampler_gradient_table(grad))
+    if (bench / "memory.json").exists():
+        new = render(new, "memory", memory_table(json.loads((bench / "memory.json").read_text())))
     if args.check:
         return int(new != old)
     path.write_text(new)

@@ -48,7 +48,7 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     pb = prepare([ff.load_example(EXAMPLE)], "orthotropic", fixed=None, nuisances=("force_scale",))
-    grid, target, weights = pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
+    grid, target, weights = pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
     units = jnp.ones(len(pb.model.names))
     w = jnp.asarray(from_solver(pb.model, pb.model.unconstrained(pb.model.neutral_vector())))
     out = dict(example=EXAMPLE, fit_n_k=pb.model.n_k, rows={})

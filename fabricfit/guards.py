@@ -6,6 +6,9 @@ under ``jax.jit``/``vmap``/``grad`` nothing can be raised and the physics return
 
 from __future__ import annotations
 
+import contextlib
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -55,3 +58,88 @@ def safe_div(num, den):
     zero = den == 0
     d = jnp.where(zero, 1.0, den)
     return jnp.where(zero, 0.0, num / d)
+
+
+def real_array(name, v) -> np.ndarray:
+    """``v`` as a float64 array; one-line ValueError naming ``name`` for what is not real numbers: booleans
+    (True/False would count as 1/0), complex numbers (the imaginary part would be dropped), strings, a ragged
+    nesting or other objects."""
+    try:
+        a = np.asarray(v)
+    except ValueError as exc:  # numpy's "inhomogeneous shape" for a ragged nesting
+        raise ValueError(f"{name} is not a rectangular array of numbers ({str(exc).split('.')[0]})") from None
+    kind = a.dtype.kind
+    if kind == "O":  # mixed Python objects: each must be a real number (not a bool, not complex)
+        flat = a.ravel().tolist()
+        for item in flat:
+            if isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
+                kind = "b" if isinstance(item, (bool, np.bool_)) else "c" if isinstance(item, complex) else "?"
+                break
+        else:
+            return a.astype(np.float64)
+    if kind == "b":
+        raise ValueError(f"{name} is boolean (True/False), not numbers")
+    if kind == "c":
+        raise ValueError(f"{name} is complex: give real values (the imaginary part would be dropped)")
+    if kind not in "iuf":
+        what = "strings" if kind in "US" else "other objects" if kind == "?" else a.dtype.name
+        raise ValueError(f"{name} must hold real numbers, got {what}")
+    return a.astype(np.float64)
+
+
+MEMORY_FRACTION = 0.5  # of the memory available when a computation starts: what one array-heavy step may use
+SMALL_BYTES = 256 << 20  # allocations below this are not checked (unless $FABRICFIT_MEMORY sets a limit)
+
+
+def available_memory() -> int:
+    """Bytes of memory available to this process now: $FABRICFIT_MEMORY (e.g. ``8G``, ``500M`` or bytes) if set,
+    else the least of the system's MemAvailable and the cgroup's limit less its usage (Linux), else 8 GiB."""
+    env = os.environ.get("FABRICFIT_MEMORY", "").strip()
+    if env:
+        try:
+            return parse_bytes(env)
+        except ValueError:
+            raise ValueError(f"FABRICFIT_MEMORY must be a size such as 8G, 500M or 2000000000, got {env!r}") from None
+    found = []
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    found.append(int(line.split()[1]) * 1024)
+    with contextlib.suppress(OSError, ValueError):
+        limit = open("/sys/fs/cgroup/memory.max").read().strip()
+        if limit != "max":
+            used = int(open("/sys/fs/cgroup/memory.current").read().strip())
+            found.append(max(int(limit) - used, 0))
+    return min(found) if found else 8 << 30
+
+
+def parse_bytes(text: str) -> int:
+    """``"8G"``, ``"500M"``, ``"64K"`` or a plain number of bytes as an int (ValueError otherwise)."""
+    t = text.strip().upper().removesuffix("B").removesuffix("I")
+    factor = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}.get(t[-1:], 1)
+    value = float(t[:-1] if factor > 1 else t)
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(text)
+    return int(value * factor)
+
+
+def format_bytes(n: float) -> str:
+    """A byte count for a message: ``3.2 GB``, ``640 MB``."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.2g} {unit}" if n / size < 10 else f"{n / size:.0f} {unit}"
+    return f"{int(n)} bytes"
+
+
+def check_memory(need: float, what: str, way_out: str) -> None:
+    """One-line MemoryError-like ValueError before an allocation of about ``need`` bytes that exceeds the memory
+    available (:func:`available_memory`): names the size, what needs it and ``way_out``."""
+    if need < SMALL_BYTES and not os.environ.get("FABRICFIT_MEMORY"):  # every machine has this much
+        return
+    have = available_memory()
+    if need > have:
+        raise ValueError(
+            f"{what} needs about {format_bytes(need)} of memory, more than the {format_bytes(have)} available: "
+            f"{way_out} (or set FABRICFIT_MEMORY if more is free)"
+        )

@@ -8,7 +8,7 @@ admissible set is the whole space, and ``posterior`` its :class:`Posterior`;
 ``problem`` builds the model and data arrays a fit or a sampler solves.
 """
 
-from .analysis import IdentifiabilityWarning
+from .analysis import FitFailedWarning, IdentifiabilityWarning
 from .api import fit, fit_many
 from .model import NUISANCES, Model, build_model
 from .posterior import Posterior
@@ -22,6 +22,7 @@ __all__ = [
     "NUISANCES",
     "SOLVERS",
     "Adam",
+    "FitFailedWarning",
     "FitResult",
     "IdentifiabilityWarning",
     "LevenbergMarquardt",

@@ -9,6 +9,8 @@ reported by name as not determined by the data; one below 1e-8 gets infinite err
 
 from __future__ import annotations
 
+import math
+
 import jax
 import numpy as np
 
@@ -20,6 +22,13 @@ UNDETERMINED_TOL = 1e-8  # relative singular value below which a direction is no
 
 class IdentifiabilityWarning(UserWarning):
     """The data do not determine some combination of the free parameters."""
+
+
+class FitFailedWarning(UserWarning):
+    """A fit found no answer (status ``"nonfinite"`` or ``"failed"``): its values are not estimates."""
+
+
+FAILED = ("nonfinite", "failed")  # the statuses of a fit without an answer (fit_status)
 
 
 def fabric_derivatives(model, p):
@@ -193,3 +202,87 @@ def analyse(model, d, has_err, P, identify_tol):
 
 def _fixed_values(model):
     return {k: np.asarray(v, dtype=float) for k, v in model.fixed.items()}
+
+
+MISFIT_P = 1e-6  # a chi^2 whose upper-tail probability is below this (with measured errors) is a misfit
+
+
+def chi2_tail(chi2: float, dof: int) -> float:
+    """P(X >= chi2) for X ~ chi^2 with ``dof`` degrees of freedom (scipy's regularised upper incomplete gamma
+    function Q(dof/2, chi2/2)); NaN without degrees of freedom, 0 for an infinite chi2."""
+    if dof <= 0 or np.isnan(chi2):
+        return float("nan")
+    if not np.isfinite(chi2):
+        return 0.0
+    from scipy.special import gammaincc  # 0.25 s to import: only for a chi^2 that may be a misfit
+
+    return float(gammaincc(0.5 * dof, 0.5 * chi2))
+
+
+def may_be_misfit(chi2: float, dof: int) -> bool:
+    """False when chi^2 is surely not a misfit (upper-tail p > 1e-4 by the Wilson-Hilferty approximation, accurate
+    to a factor of a few there): the exact :func:`chi2_tail` (and its scipy import) is not needed."""
+    if dof <= 0 or not np.isfinite(chi2):
+        return True
+    a = 2.0 / (9.0 * dof)
+    z = ((chi2 / dof) ** (1.0 / 3.0) - (1.0 - a)) / math.sqrt(a)
+    return 0.5 * math.erfc(z / math.sqrt(2.0)) < 1e-4
+
+
+def fit_status(converged: bool, chi2: float, dof: int, has_err: bool, starts_agree: bool) -> tuple[str, list[str]]:
+    """(status, warnings) of a fit from its diagnostics: ``"nonfinite"`` when no start reached finite
+    residuals (the values are the start: no answer), ``"failed"`` when the starts disagree and chi^2 is far
+    beyond the measured errors (no start found the data's minimum: the model, the scene or the data are wrong),
+    else ``"converged"`` or ``"max_steps"``; a chi^2 far beyond the measured errors (upper-tail p < MISFIT_P)
+    is a warning in itself."""
+    if not np.isfinite(chi2):
+        return "nonfinite", [
+            "the fit failed: no start gave finite residuals (chi^2 = inf): the values are the start point, not an "
+            "answer; check the uncertainties (sigma_err far smaller than the data overflow chi^2) and the scene"
+        ]
+    out = []
+    p = chi2_tail(chi2, dof) if has_err and may_be_misfit(chi2, dof) else float("nan")
+    misfit = has_err and p < MISFIT_P
+    if misfit:
+        out.append(
+            f"chi^2/dof = {chi2 / dof:.4g} over {dof} degrees of freedom (p ~ {p:.1g}): the model does not describe "
+            "these data within their errors; check the scene (thickness, base, force angle, widths), the sign "
+            "convention (compression positive) and the uncertainties; the errors reported assume the model holds"
+        )
+    if misfit and not starts_agree:
+        out.insert(
+            0,
+            "the fit failed: the starts found different minima and the best of them is far from the data (see the "
+            "chi^2 below): no fabric of this family describes these data in this scene",
+        )
+        return "failed", out
+    return ("converged" if converged else "max_steps"), out
+
+
+def sign_warnings(names, values) -> list[str]:
+    """Warnings for fitted force scales below zero: the model is compression-positive, so data in a
+    tension-positive convention fit a negative force."""
+    out = []
+    for n, v in zip(names, values):
+        if n.split("[")[0] == "force_scale" and v < 0:
+            out.append(
+                f"{n} = {v:.6g} < 0: the data have the opposite sign to the model, whose stresses are "
+                "compression-positive (a force pushing into the packing gives sigma_yy > 0); if your data are "
+                "tension-positive, multiply sigma_yy by -1"
+            )
+    return out
+
+
+def no_uncertainties(result: dict) -> dict:
+    """The FitResult fields of :func:`analyse` with every uncertainty NaN: a fit that found no answer
+    (:data:`FAILED`) has values but no error bars (its Jacobian describes a point that fits nothing; row 10 of
+    issue 30: a window 1e6 wide gave kb1 +/- 1e-8 at chi^2/dof 576)."""
+    nan = float("nan")
+    out = dict(result)
+    out["errors"] = {k: nan for k in result["errors"]}
+    out["moment_errors"] = {k: nan for k in result["moment_errors"]}
+    out["intervals"] = {k: [nan, nan] for k in result["intervals"]}
+    for key in ("covariance", "correlation", "moment_covariance", "stiffness_errors"):
+        out[key] = np.full(np.shape(result[key]), nan).tolist()
+    out["warnings"] = [w for w in result["warnings"] if "1-sigma interval" not in w]
+    return out

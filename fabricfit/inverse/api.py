@@ -6,7 +6,7 @@ import inspect
 import re
 import warnings
 
-from .analysis import IdentifiabilityWarning
+from .analysis import FAILED, FitFailedWarning, IdentifiabilityWarning
 from .batching import fit_datasets
 from .result import FitResult
 from .solvers import Solver
@@ -68,6 +68,8 @@ def fit(
         progress=False,
         consistency=consistency,
     )
+    if res.status in FAILED:
+        warnings.warn(res.warnings[0], FitFailedWarning, stacklevel=2)
     for u in res.undetermined:
         warnings.warn(u, IdentifiabilityWarning, stacklevel=2)
     return res
@@ -112,4 +114,8 @@ def fit_many(
             counts[key] = counts.get(key, 0) + 1
     for key, c in counts.items():
         warnings.warn(f"in {c} of {len(out)} fits: {key}", IdentifiabilityWarning, stacklevel=2)
+    failed = sum(r.status in FAILED for r in out)
+    if failed:
+        warnings.warn(f"{failed} of {len(out)} fits found no answer (status {', '.join(FAILED)})", FitFailedWarning,
+                      stacklevel=2)  # fmt: skip
     return out

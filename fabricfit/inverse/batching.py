@@ -1,6 +1,6 @@
 """Many fits at once: vmapped batch solves, LM passes with compaction, sharding across devices.
 
-A batch of datasets that share the model (scene, family, resolution) and the data grid is solved
+A batch of datasets that share the model (scene, family, resolution) and the data points is solved
 by one jitted, vmapped call (:func:`solve_batch`); Levenberg-Marquardt batches run in passes of
 ``LM_PASS_STEPS`` steps with the unconverged fits continuing in a compacted batch
 (:func:`solve_in_passes`); each batch is split across every JAX device (:func:`shard_batch`).
@@ -21,11 +21,12 @@ import numpy as np
 from ..fabric import Fabric, family
 from ..response import spectral_resolution
 from . import joint
-from .analysis import analyse, fabric_derivatives
-from .consistency import leave_one_out, verdict, wants_consistency
-from .joint import dataset_chi2, dataset_info, grids_of, parts_of
+from .analysis import FAILED, analyse, fabric_derivatives, fit_status, no_uncertainties, sign_warnings
+from .consistency import leave_one_out, point_groups, verdict, wants_consistency
+from .joint import dataset_chi2, dataset_info, part_points, parts_of
+from .memory import check_solve_memory, refit_chunk
 from .model import start_vectors
-from .problem import prepare, scale_factors
+from .problem import prepare, unscale, weight_scales, with_weight_scale
 from .result import FitResult, versions
 from .solvers import as_solver, check_solver
 
@@ -33,7 +34,7 @@ CPU_MAX_BATCH = 512  # fits per device in one vmapped solve on the CPU backend (
 
 
 @functools.partial(jax.jit, static_argnames=("solver", "n_starts"))
-def solve_batch(model, z0, grid, target, weights, solver, n_starts=0):
+def solve_batch(model, z0, points, target, weights, solver, n_starts=0):
     """Every dataset of a batch from every start: rows of z0 (batch, starts, n) — or, with ``z0=None``,
     the model's ``n_starts`` deterministic starts (:func:`~fabricfit.inverse.model.start_vectors`) for
     every dataset — target and weights (batch, points).
@@ -61,14 +62,14 @@ def solve_batch(model, z0, grid, target, weights, solver, n_starts=0):
         z0 = jnp.broadcast_to(starts, (target.shape[0],) + starts.shape)
     B, S, n = z0.shape
     pairs = lambda a: jnp.repeat(a, S, axis=0)  # noqa: E731  (each dataset's rows, once per start)
-    out = jax.vmap(at)(solver.run(model, z0.reshape(B * S, n), grid, pairs(target), pairs(weights)))
+    out = jax.vmap(at)(solver.run(model, z0.reshape(B * S, n), points, pairs(target), pairs(weights)))
     return {k: v.reshape((B, S) + v.shape[1:]) for k, v in out.items()}
 
 
-def solved_on_host(model, z, grid, targets, weights, solver, n_starts=0) -> dict:
+def solved_on_host(model, z, points, targets, weights, solver, n_starts=0) -> dict:
     """:func:`solve_batch` with its results brought to the host at once (one transfer)."""
     n_starts = n_starts if z is None else 0  # a compile key only when the starts are made inside
-    out = jax.block_until_ready(solve_batch(model, z, grid, targets, weights, solver, n_starts=n_starts))
+    out = jax.block_until_ready(solve_batch(model, z, points, targets, weights, solver, n_starts=n_starts))
     return {k: to_host(v) for k, v in out.items()}
 
 
@@ -76,7 +77,7 @@ LM_PASS_STEPS = 25  # Levenberg-Marquardt steps per pass of a batch (see solve_i
 MIN_PAIRS_TO_COMPACT = 64  # smaller batches (and every single fit) run in one pass
 
 
-def solve_in_passes(model, z, grid, targets, weights, solver, n_starts=0):
+def solve_in_passes(model, z, points, targets, weights, solver, n_starts=0):
     """:func:`solve_batch` (from z, or from the model's ``n_starts`` starts when z is None) for LM in passes
     of LM_PASS_STEPS steps (numpy results, same shapes).
 
@@ -92,9 +93,9 @@ def solve_in_passes(model, z, grid, targets, weights, solver, n_starts=0):
     max_steps = solver.max_steps
     n_pairs = targets.shape[0] * (n_starts if z is None else z.shape[1])
     if not solver.restartable or max_steps <= LM_PASS_STEPS or n_pairs < MIN_PAIRS_TO_COMPACT:
-        return solved_on_host(model, z, grid, targets, weights, solver, n_starts)
+        return solved_on_host(model, z, points, targets, weights, solver, n_starts)
     one_pass = dataclasses.replace(solver, max_steps=LM_PASS_STEPS)
-    out = solved_on_host(model, z, grid, targets, weights, one_pass, n_starts)
+    out = solved_on_host(model, z, points, targets, weights, one_pass, n_starts)
     S = out["converged"].shape[1]
     targets_np, weights_np = to_host(targets), to_host(weights)
     chunk = max(8, n_pairs // 8)
@@ -109,7 +110,7 @@ def solve_in_passes(model, z, grid, targets, weights, solver, n_starts=0):
             more = solved_on_host(
                 model,
                 jax.device_put(out["z"][b, s_][:, None]),
-                grid,
+                points,
                 jax.device_put(targets_np[b]),
                 jax.device_put(weights_np[b]),
                 one_pass,
@@ -153,29 +154,39 @@ def to_host(a) -> np.ndarray:
 
 
 def fit_batch(
-    model, grid, targets, weights, has_err, solver, model_rtol, identify_tol, n_starts, t_setup, consistency=False
-):
-    """Solve and analyse a batch of datasets that share ``model`` and ``grid``: (model, FitResults); the
+    model, points, targets, weights, has_err, solver, model_rtol, identify_tol, n_starts, t_setup, consistency=False,
+    weight_scale=None, notes=None,
+):  # fmt: skip
+    """Solve and analyse a batch of datasets that share ``model`` and ``points``: (model, FitResults); the
     returned model carries the resolution a layer's optima needed (later batches start from it). With
-    ``consistency`` every fit is followed by its leave-one-out refits (:mod:`~fabricfit.inverse.consistency`)."""
+    ``consistency`` every fit is followed by its leave-one-out refits (:mod:`~fabricfit.inverse.consistency`).
+    ``weight_scale`` (B,): the power of two each row's weights were divided by (:func:`~fabricfit.inverse.problem.
+    weight_scales`; the solve's r, J and chi^2 are brought back by it); ``notes``: warnings per row."""
     B = targets.shape[0]
+    ws = np.ones(B) if weight_scale is None else np.asarray(weight_scale, dtype=float)
+    n_points = sum(g.n_points for g in part_points(model, points))
+    check_solve_memory(
+        model, points, B * n_starts, f"a fit of {n_points} points ({B} dataset{'s' * (B > 1)} x {n_starts} starts)",
+        "fewer starts (n_starts=, --starts), datasets per batch (batch_size=) or points",
+    )  # fmt: skip
     t1 = time.perf_counter()
     targets, weights = shard_batch(targets, weights)
 
     def solved(z):
-        out = solve_in_passes(model, z, grid, targets, weights, solver, n_starts)
+        out = solve_in_passes(model, z, points, targets, weights, solver, n_starts)
+        out = with_weight_scale(out, ws)
         out["chi2"] = np.where(np.isfinite(out["chi2"]), out["chi2"], np.inf)
         return out, np.argmin(out["chi2"], axis=1)
 
     out, best = solved(None)
     rows = np.arange(B)
     parts, finer = list(parts_of(model)), False
-    for i, (part, g) in enumerate(zip(parts, grids_of(model, grid))):
+    for i, (part, g) in enumerate(zip(parts, part_points(model, points))):
         if not part.scene.has_base:
             continue
         # an optimum may need a finer resolution than the start did
         need, tail = part.n_k, part.tail
-        x_np, d_np = np.asarray(g[1]), np.asarray(g[0])
+        x_np, d_np = np.asarray(g.x), np.asarray(g.depths)
         for moments in out["moments"][rows, best]:
             n_b, t_b = spectral_resolution(Fabric.from_array(moments), part.scene, x_np, d_np, model_rtol)
             if n_b > need:
@@ -205,10 +216,10 @@ def fit_batch(
             "analysis": (t3 - t2) / B,
             "total": t_setup + (t3 - t1) / B,
         },
-        depths=[float(v) for v in np.asarray(grids_of(model, grid)[0][0])],
+        depths=[float(v) for v in np.asarray(part_points(model, points)[0].depths)],
         resolution={"n_k": int(parts[0].n_k), "tail": float(parts[0].tail)},
     )
-    per_dataset = dataset_chi2(model, grid, at_best["r"], len(p_best[0]))
+    per_dataset = dataset_chi2(model, points, at_best["r"], len(p_best[0]))
     sig, chis = out["signature"], out["chi2"]
     sig_best = sig[rows, best]
     close = np.abs(sig - sig_best[:, None, :]) <= 1e-4 * (1 + np.abs(sig_best[:, None, :]))
@@ -217,24 +228,31 @@ def fit_batch(
     checks = [{}] * B
     if consistency:
         t_host, w_host = to_host(targets), to_host(weights)
+        chunk = refit_chunk(model, points, len(point_groups(model, points)[1]))
         checks = [
-            leave_one_out(model, grid, t_host[b], w_host[b], at_best["z"][b], p_best[b], at_best["J"][b],
-                          at_best["chi2"][b], has_err, solver, solve_in_passes)
+            leave_one_out(model, points, t_host[b], w_host[b], at_best["z"][b], p_best[b], at_best["J"][b],
+                          at_best["chi2"][b], has_err, solver, scaled_solve(ws[b]), chunk=chunk)
             for b in range(B)
         ]  # fmt: skip
         for c in checks:
             c["seconds"] = (time.perf_counter() - t3) / B
     fits = []
     for b, result in enumerate(results):
+        status, notes_b = fit_status(bool(converged[b]), result["chi2"], result["dof"], has_err, bool(agree[b]))
+        if status in FAILED:
+            result = no_uncertainties(result)
         res = FitResult(
-            status="converged" if converged[b] else "max_steps",
-            converged=bool(converged[b]),
+            status=status,
+            converged=bool(converged[b]) and status == "converged",
             steps=int(steps[b]),
             starts_agree=bool(agree[b]),
-            datasets=[{**info, **chi[b]} for info, chi in zip(dataset_info(model, grid), per_dataset)],
+            datasets=[{**info, **chi[b]} for info, chi in zip(dataset_info(model, points), per_dataset)],
             consistency=checks[b],
             **copy_shared(shared),
             **result,
+        )
+        res.warnings[:0] = (
+            notes_b + list(notes[b] if notes is not None else []) + sign_warnings(res.names, fitted_values(res))
         )
         if verdict(checks[b]):
             res.warnings.append(verdict(checks[b]))
@@ -244,6 +262,23 @@ def fit_batch(
             )
         fits.append(res)
     return model, fits
+
+
+def fitted_values(res) -> list[float]:
+    """The fitted values in parameter order."""
+    return [res.values[n] for n in res.names]
+
+
+def scaled_solve(w: float):
+    """:func:`solve_in_passes` for one dataset's refits whose weights were divided by ``w``: results brought back."""
+    if w == 1.0:
+        return solve_in_passes
+
+    def solve(*args, **kw):
+        out = solve_in_passes(*args, **kw)
+        return with_weight_scale(out, np.full(out["chi2"].shape[0], w))
+
+    return solve
 
 
 def copy_shared(shared):
@@ -281,7 +316,10 @@ def fit_datasets(
     check_solver(solver, fam, n_starts)
     t0 = time.perf_counter()
     pb = prepare(datasets, fam, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
-    model, grid, targets, weights, has_err, scales = pb.model, pb.grid, pb.targets, pb.weights, pb.has_err, pb.scales
+    model, points, targets, weights = pb.model, pb.points, pb.targets, pb.weights
+    has_err, scales = pb.has_err, pb.scales
+    wsc = weight_scales(targets, weights, has_err)
+    weights = weights / wsc[:, None]
     groups = pb.groups
     t_setup = time.perf_counter() - t0
     n = len(groups)
@@ -309,9 +347,11 @@ def fit_datasets(
             stop = min(start + bs, n)
             t = np.concatenate([targets[start:stop], np.repeat(targets[stop - 1 : stop], bs - (stop - start), axis=0)])
             w = np.concatenate([weights[start:stop], np.repeat(weights[stop - 1 : stop], bs - (stop - start), axis=0)])
+            ws = np.concatenate([wsc[start:stop], np.repeat(wsc[stop - 1 : stop], bs - (stop - start))])
+            notes = pb.notes[start:stop] + [[]] * (bs - (stop - start))
             model, res = fit_batch(
                 model,
-                grid,
+                points,
                 jax.device_put(t),
                 jax.device_put(w),
                 has_err,
@@ -321,6 +361,8 @@ def fit_datasets(
                 n_starts,
                 t_setup / n,
                 consistency=wants_consistency(consistency, model),
+                weight_scale=ws,
+                notes=notes,
             )
             out += res[: stop - start]
             bar.update(stop - start)
@@ -328,20 +370,3 @@ def fit_datasets(
         if c != 1.0:
             unscale(r, float(c), has_err)
     return out
-
-
-def unscale(r: FitResult, c: float, has_err: bool) -> None:
-    """Bring a fit of data divided by ``c`` back to the data's units: the force scale and baselines
-    (values, errors, intervals, covariance rows and columns) times c, chi^2 times c^2 without errors."""
-    f = scale_factors(r.names, c)
-    idx = np.flatnonzero(f != 1.0)
-    for i in idx:
-        n = r.names[i]
-        r.values[n] *= c
-        r.errors[n] *= c
-        r.intervals[n] = [v * c for v in r.intervals[n]]
-    with np.errstate(over="ignore"):  # a variance beyond float64 (error > 1e154) is stored as inf
-        r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
-    if not has_err:
-        r.chi2 *= c * c
-        r.reduced_chi2 *= c * c

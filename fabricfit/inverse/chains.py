@@ -16,11 +16,11 @@ from .model import weighted_residual
 CHAIN_METHODS = ("auto", "vectorized", "sequential", "parallel")
 
 
-def log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge=None):
+def log_density(w, model, points, target, weights, noise2, units, log_prior, ridge=None):
     """log pi(phi(w) | data) + log |det dphi/dw|: the likelihood, the family's prior in p (uniform:
     :meth:`~fabricfit.fabric.Family.log_prior`) carried into w by the Jacobian, and ``log_prior``."""
     J, p = jax.jacfwd(lambda u: (physical_of(model, u, ridge),) * 2, has_aux=True)(w)
-    r = weighted_residual(p, model, grid, target, weights)  # differentiated in reverse mode (sampler_gradient.py)
+    r = weighted_residual(p, model, points, target, weights)  # differentiated in reverse mode (sampler_gradient.py)
     family_values = {**model.fixed, **dict(zip(model.free, p))}
     out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1] + model.family.log_prior(family_values)
     if log_prior is not None:
@@ -33,7 +33,7 @@ RUN_STATIC = ("warmup", "draws", "log_prior", "max_tree_depth", "chain_method")
 
 @functools.partial(jax.jit, static_argnames=RUN_STATIC)
 def run_chains(
-    model, grid, target, weights, noise2, units, w0, inv_mass, keys, ridge, *, warmup, draws, log_prior,
+    model, points, target, weights, noise2, units, w0, inv_mass, keys, ridge, *, warmup, draws, log_prior,
     max_tree_depth, chain_method="vectorized",
 ):  # fmt: skip
     """Window adaptation then ``draws`` NUTS steps for every chain (rows of w0, keys): positions, log density,
@@ -44,7 +44,7 @@ def run_chains(
     import blackjax  # imported when a sampler is traced, not with fabricfit
 
     logdensity = functools.partial(
-        log_density, model=model, grid=grid, target=target, weights=weights, noise2=noise2, units=units,
+        log_density, model=model, points=points, target=target, weights=weights, noise2=noise2, units=units,
         log_prior=log_prior, ridge=ridge,
     )  # fmt: skip
 
@@ -78,7 +78,7 @@ def cpu_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def run_parallel(model, grid, target, weights, noise2, units, w0, inv_mass, keys, ridge, **static):
+def run_parallel(model, points, target, weights, noise2, units, w0, inv_mass, keys, ridge, **static):
     """:func:`run_chains` for groups of chains at once: as many equal groups as the CPU has cores (at most; the
     largest divisor of the chains), each sequential, each in its own thread (XLA runs a program without Python's
     lock, and one program keeps about 1.3 of 2 cores busy). Each group has its executable of one program
@@ -86,7 +86,7 @@ def run_parallel(model, grid, target, weights, noise2, units, w0, inv_mass, keys
     do not depend on the grouping."""
     n = len(keys)
     groups = max(g for g in range(1, min(n, cpu_cores()) + 1) if n % g == 0)
-    args = lambda i: (model, grid, target, weights, noise2, units, w0[i::groups], inv_mass, keys[i::groups], ridge)  # noqa: E731
+    args = lambda i: (model, points, target, weights, noise2, units, w0[i::groups], inv_mass, keys[i::groups], ridge)  # noqa: E731
     if groups == 1:
         return run_chains(*args(0), chain_method="sequential", **static)
     compiled = [_group_runner(i).lower(*args(i), chain_method="sequential", **static).compile() for i in range(groups)]

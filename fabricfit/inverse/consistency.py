@@ -19,7 +19,7 @@ from __future__ import annotations
 import jax
 import numpy as np
 
-from .joint import grids_of, is_joint, parts_of
+from .joint import is_joint, part_points, parts_of
 
 DEFAULT_ALPHA = 0.01  # measured false-alarm rate at 0.05 was 7 % (the tests are not independent and slightly liberal)
 RANK_TOL = 1e-9  # eigenvalues of C_(-g) - C below this fraction of the largest of C_(-g) are dropped
@@ -33,44 +33,72 @@ def wants_consistency(setting, model) -> bool:
     return bool(setting)
 
 
-def point_groups(model, grid) -> tuple[str, list[str], list[np.ndarray]]:
+def point_groups(model, points) -> tuple[str, list[str], list[np.ndarray]]:
     """(kind, labels, point indices) of the groups a fit is checked over: the datasets of a joint fit,
     else the depths of its one dataset."""
     if is_joint(model):
-        sizes = [int(np.asarray(g[2]).size) for g in grids_of(model, grid)]
+        sizes = [g.n_points for g in part_points(model, points)]
         ends = np.cumsum(sizes)
         return "dataset", list(model.labels), [np.arange(e - n, e) for n, e in zip(sizes, ends)]
-    depths, i_d = np.asarray(grid[0]), np.asarray(grid[2])
-    return "depth", [f"{d:g}" for d in depths], [np.flatnonzero(i_d == k) for k in range(depths.size)]
+    depths, i_d = np.asarray(points.depths), np.asarray(points.i_depth)
+    return "depth", distinct_labels(depths), [np.flatnonzero(i_d == k) for k in range(depths.size)]
 
 
-def _covariance(J, chi2, has_err):
-    JtJ = np.swapaxes(J, -1, -2) @ J
-    cov = np.linalg.pinv(JtJ, rcond=1e-15, hermitian=True)
+def distinct_labels(values) -> list[str]:
+    """The values as short labels that tell them apart: ``%g`` (1, 2.5), with more digits only where two
+    values would share a label (depths 1 and 1.0000001 are "1" and "1.0000001")."""
+    values = [float(v) for v in values]
+    for digits in range(6, 18):
+        labels = [f"{v:.{digits}g}" for v in values]
+        if len(set(labels)) == len(labels):
+            return labels
+    return [repr(v) for v in values]
+
+
+def nested_covariances(J, groups, chi2, has_err):
+    """(C, C_(-g) for every g): the covariance of the full fit and of the fit without group g, both linearised
+    at the full optimum (J^T J and J^T J - J_g^T J_g), so C_(-g) - C is positive semi-definite as nested least
+    squares make it. Refit Jacobians, taken where each refit stopped, mixed the model's curvature into the
+    difference: with 40 depths a clean dataset's one-depth difference was 5x too small along one direction
+    (T = 39, p = 4e-9). Without uncertainties both are scaled by the full fit's chi^2 / dof."""
+    JtJ = J.T @ J
+    scale = 1.0
     if not has_err:
-        n_used = np.sum(np.any(J != 0, axis=-1), axis=-1)
-        dof = np.maximum(n_used - np.linalg.matrix_rank(JtJ, hermitian=True), 1)
-        cov = cov * (chi2 / dof)[..., None, None]
-    return cov
+        dof = max(J.shape[0] - np.linalg.matrix_rank(JtJ, hermitian=True), 1)
+        scale = chi2 / dof
+    pinv = lambda A: np.linalg.pinv(A, rcond=1e-15, hermitian=True) * scale  # noqa: E731
+    return pinv(JtJ), np.stack([pinv(JtJ - J[idx].T @ J[idx]) for idx in groups])
 
 
-def leave_one_out(model, grid, target, weights, z, p, J, chi2, has_err, solver, solve, alpha=DEFAULT_ALPHA) -> dict:
+def leave_one_out(
+    model, points, target, weights, z, p, J, chi2, has_err, solver, solve, alpha=DEFAULT_ALPHA, chunk=None
+) -> dict:
     """The consistency of one fit (host arrays: target and weights (m,), its optimum z and p (n,), J (m, n),
-    chi2): the G refits by ``solve`` (:func:`~fabricfit.inverse.batching.solve_in_passes`), T_g, P_g and
-    the verdict, as the ``consistency`` field of a FitResult."""
+    chi2): the G refits by ``solve`` (:func:`~fabricfit.inverse.batching.solve_in_passes`), ``chunk`` of them at
+    a time (default all; the caller sizes it to its memory budget: each refit holds its own weights and
+    Jacobian), T_g, P_g and the verdict, as the ``consistency`` field of a FitResult."""
     from scipy.stats import chi2 as chi2_dist  # scipy.stats takes 0.5 s to import: only when a check runs
 
-    kind, labels, groups = point_groups(model, grid)
+    kind, labels, groups = point_groups(model, points)
     G, nf = len(groups), len(model.free)
-    w = np.repeat(np.asarray(weights)[None], G, axis=0)
-    for g, idx in enumerate(groups):
-        w[g, idx] = 0.0
-    t = np.repeat(np.asarray(target)[None], G, axis=0)
-    z0 = np.repeat(np.asarray(z)[None, None], G, axis=0)
-    out = solve(model, jax.device_put(z0), grid, jax.device_put(t), jax.device_put(w), solver)
-    C = _covariance(np.asarray(J), float(chi2), has_err)[:nf, :nf]
-    C_loo = _covariance(out["J"][:, 0], out["chi2"][:, 0], has_err)[:, :nf, :nf]
-    shift = out["p"][:, 0, :nf] - np.asarray(p)[None, :nf]
+    chunk = G if chunk is None else max(1, min(int(chunk), G))
+    target, weights, z = np.asarray(target), np.asarray(weights), np.asarray(z)
+    parts = []
+    for start in range(0, G, chunk):  # each chunk padded to `chunk` refits: one compiled shape
+        ids = np.minimum(np.arange(start, start + chunk), G - 1)
+        w = np.repeat(weights[None], chunk, axis=0)
+        for row, g in enumerate(ids):
+            w[row, groups[g]] = 0.0
+        t = np.broadcast_to(target[None], w.shape)
+        z0 = np.broadcast_to(z[None, None], (chunk, 1, z.size))
+        got = solve(model, jax.device_put(z0), points, jax.device_put(t), jax.device_put(w), solver)
+        keep = slice(0, min(chunk, G - start))
+        parts.append(dict(chi2=got["chi2"][keep, 0], p=got["p"][keep, 0], converged=got["converged"][keep, 0]))
+        del got, w
+    out = {k: np.concatenate([c[k] for c in parts]) for k in parts[0]}
+    C, C_loo = nested_covariances(np.asarray(J), groups, float(chi2), has_err)
+    C, C_loo = C[:nf, :nf], C_loo[:, :nf, :nf]
+    shift = out["p"][:, :nf] - np.asarray(p)[None, :nf]
     stats, dofs, pvals, z_shift = [], [], [], []
     for g in range(G):
         D = C_loo[g] - C
@@ -90,7 +118,7 @@ def leave_one_out(model, grid, target, weights, z, p, J, chi2, has_err, solver, 
     # (a shift T_g is large for every group when one contaminates the full fit; the chi^2 drop is not)
     sizes = np.array([idx.size for idx in groups], dtype=float)
     unit = 1.0 if has_err else float(chi2) / max(sizes.sum() - np.asarray(J).shape[-1], 1.0)  # sigma^2 estimate
-    excess = ((float(chi2) - out["chi2"][:, 0]) / unit - sizes) / np.sqrt(2 * sizes)
+    excess = ((float(chi2) - out["chi2"]) / unit - sizes) / np.sqrt(2 * sizes)
     worst = int(np.argmax(excess))
     return dict(
         groups=kind,
@@ -104,19 +132,33 @@ def leave_one_out(model, grid, target, weights, z, p, J, chi2, has_err, solver, 
         worst=labels[worst],
         chi2_drop_excess=[float(v) for v in excess],
         shift_over_sigma=z_shift,
-        converged=[bool(c) for c in out["converged"][:, 0]],
+        converged=[bool(c) for c in out["converged"]],
         parameters=list(model.free),
     )
 
 
 def verdict(c: dict) -> str | None:
-    """The warning a fit's report gives when its data are inconsistent (None when they are not)."""
+    """The warning a fit's report gives when its data are inconsistent (None when they are not). It names the
+    group whose shift decided the test (the smallest p) and, when another one, the group that disagrees most
+    with the rest (the largest chi^2 drop beyond its share), each with its own numbers."""
     if not c or c["consistent"]:
         return None
-    g = c["labels"].index(c["worst"])
-    return (
-        f"the data are not consistent with one fabric: leaving out {c['groups']} {c['worst']} moves the fabric "
-        f"parameters by T = {c['statistic'][g]:.3g} (chi^2 with {c['dof'][g]} dof; Bonferroni p = "
-        f"{c['p_bonferroni']:.2g} < {c['alpha']:g}); that {c['groups']} disagrees with the rest beyond its errors "
-        "(e.g. depths where the packing is not yet a continuum, or a scene the model does not describe)"
+    kind, labels = c["groups"], c["labels"]
+    k = int(np.argmin(c["p_values"]))
+    w = labels.index(c["worst"])
+    out = (
+        f"the data are not consistent with one fabric: leaving out {kind} {labels[k]} moves the fabric parameters "
+        f"by T = {c['statistic'][k]:.3g} (chi^2 with {c['dof'][k]} dof, p = {c['p_values'][k]:.2g}; Bonferroni "
+        f"p = {c['p_bonferroni']:.2g} < {c['alpha']:g})"
+    )
+    if w == k:
+        return out + (
+            f"; that {kind} disagrees with the rest beyond its errors (e.g. depths where the packing is not yet a "
+            "continuum, or a scene the model does not describe)"
+        )
+    return out + (
+        f"; the {kind} that disagrees most with the rest is {labels[w]} (leaving it out lowers chi^2 by "
+        f"{c['chi2_drop_excess'][w]:.3g} sd beyond its share; its own shift T = {c['statistic'][w]:.3g}, "
+        f"p = {c['p_values'][w]:.2g}): look there first (e.g. depths where the packing is not yet a continuum, or "
+        "a scene the model does not describe)"
     )

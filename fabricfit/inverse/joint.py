@@ -82,9 +82,10 @@ class JointModel:
     def fabric(self, p):
         return self.parts[0].fabric(self.part_vector(p, 0))
 
-    def predict(self, p, grid):
-        """Every dataset's model sigma_yy at its points, one after the other; ``grid`` a tuple of their grids."""
-        return jnp.concatenate([m.predict(self.part_vector(p, i), g) for i, (m, g) in enumerate(zip(self.parts, grid))])
+    def predict(self, p, points):
+        """Every dataset's model sigma_yy at its points, one after the other; ``points`` a tuple of their Points."""
+        parts = zip(self.parts, points)
+        return jnp.concatenate([m.predict(self.part_vector(p, i), g) for i, (m, g) in enumerate(parts)])
 
     def neutral_vector(self):
         out = jnp.zeros(len(self.names))
@@ -129,9 +130,9 @@ def parts_of(model) -> tuple:
     return model.parts if isinstance(model, JointModel) else (model,)
 
 
-def grids_of(model, grid) -> tuple:
-    """The per-dataset grids of a model's grid."""
-    return tuple(grid) if isinstance(model, JointModel) else (grid,)
+def part_points(model, points) -> tuple:
+    """The per-dataset :class:`~fabricfit.response.Points` of a model's points."""
+    return tuple(points) if isinstance(model, JointModel) else (points,)
 
 
 def with_parts(model, parts):
@@ -242,20 +243,20 @@ def group_arrays(group):
     return np.concatenate(t), np.concatenate(w)
 
 
-def dataset_info(model, grid) -> list[dict]:
+def dataset_info(model, points) -> list[dict]:
     """What a result records of each dataset: its label, scene, depths, resolution and which joint
     parameters its own force scale, offset and baselines are (``parameters``: own name -> joint name)."""
     names = model.names
     out = []
-    for i, (part, g) in enumerate(zip(parts_of(model), grids_of(model, grid))):
+    for i, (part, g) in enumerate(zip(parts_of(model), part_points(model, points))):
         idx = model.index[i] if is_joint(model) else range(len(names))
         own = part.names
         out.append(
             dict(
                 label=model.labels[i] if is_joint(model) else "0",
                 scene=part.scene.to_dict(),
-                depths=[float(v) for v in np.asarray(g[0])],
-                n_points=int(np.asarray(g[2]).size),
+                depths=[float(v) for v in np.asarray(g.depths)],
+                n_points=g.n_points,
                 resolution={"n_k": int(part.n_k), "tail": float(part.tail)},
                 parameters={own[j]: names[k] for j, k in enumerate(idx) if j >= len(part.free)},
             )
@@ -263,10 +264,10 @@ def dataset_info(model, grid) -> list[dict]:
     return out
 
 
-def dataset_chi2(model, grid, r, k: int) -> list[np.ndarray]:
+def dataset_chi2(model, points, r, k: int) -> list[np.ndarray]:
     """Per dataset and fit: chi^2 of its residuals, and its share of the degrees of freedom
     dof_i = n_i (1 - k/n) (the k parameters apportioned by points, so the dof_i sum to n - k)."""
-    sizes = [int(np.asarray(g[2]).size) for g in grids_of(model, grid)]
+    sizes = [g.n_points for g in part_points(model, points)]
     n = sum(sizes)
     out = []
     ends = np.cumsum(sizes)
@@ -285,7 +286,7 @@ __all__ = [
     "check_dataset",
     "check_group",
     "data_arrays",
-    "grids_of",
+    "part_points",
     "is_joint",
     "joint_model",
     "parts_of",

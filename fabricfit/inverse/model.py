@@ -18,7 +18,7 @@ import numpy as np
 
 from ..fabric import Fabric, Family, family
 from ..guards import is_concrete
-from ..response import spectral_resolution, stress
+from ..response import Points, spectral_resolution, stress_points
 from ..scenes import Scene
 
 NUISANCES = ("force_scale", "offset", "baseline")
@@ -109,13 +109,13 @@ class Model:
         vals, _, _, _ = self.unpack(p)
         return self.family.fabric(vals)
 
-    def predict(self, p, grid):
-        """Model sigma_yy at the data points; ``grid`` = (depths_u, x_u, i_depth, i_x)."""
-        depths_u, x_u, i_d, i_x = grid
+    def predict(self, p, points: Points):
+        """Model sigma_yy at the data points (:class:`~fabricfit.response.Points`), shape (N,)."""
         vals, scale, offset, base = self.unpack(p)
         f = self.family.fabric(vals)
-        s = stress(f, self.scene, x_u - offset, depths_u, method=self.method, n_k=self.n_k, tail=self.tail).yy
-        return scale * s[i_d, i_x] + base[i_d]
+        at = points._replace(x=points.x - offset)
+        s = stress_points(f, self.scene, at, method=self.method, n_k=self.n_k, tail=self.tail).yy
+        return scale * s + base[points.i_depth]
 
     def neutral_vector(self):
         """The physical vector of the neutral start: the family's neutral values, s = 1, x0 = b = 0."""
@@ -146,8 +146,7 @@ def build_model(
     fixed = {k: jax.device_put(np.asarray(float(v), dtype=jnp.result_type(float))) for k, v in fixed.items()}
     model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), method=fast_route(fam, scene))
     if scene.has_base:
-        grid = data.grid()
-        n_k, tail = spectral_resolution(model.fabric(model.neutral_vector()), scene, grid[1], grid[0], rtol)
+        n_k, tail = spectral_resolution(model.fabric(model.neutral_vector()), scene, data.x, data.depths, rtol)
         model = dataclasses.replace(model, n_k=max(n_k, MIN_LAYER_N_K), tail=tail)
     return model
 
@@ -192,27 +191,27 @@ def forward_jacobian(f):
 
 
 @forward_jacobian
-def residual(z, model, grid, target, weights):
+def residual(z, model, points, target, weights):
     """Weighted residuals r(z) = (model - data) / err in the unconstrained coordinates z."""
-    return (model.predict(model.physical(z), grid) - target) * weights
+    return (model.predict(model.physical(z), points) - target) * weights
 
 
-def weighted_residual(p, model, grid, target, weights):
+def weighted_residual(p, model, points, target, weights):
     """Weighted residuals (model - data) / err in the physical parameters p, differentiated as written (the
     sampler's reverse-mode gradient of chi^2: one backward pass, against forward mode's one pass per parameter)."""
-    return (model.predict(p, grid) - target) * weights
+    return (model.predict(p, points) - target) * weights
 
 
 residual_physical = forward_jacobian(weighted_residual)
 residual_physical.__doc__ = "Weighted residuals in the physical parameters p (the projected solver's coordinates)."
 
 
-def residual_and_jacobian(model, z, grid, target, weights):
+def residual_and_jacobian(model, z, points, target, weights):
     """(r, J_p, J_z) at z: the weighted residuals, their Jacobian in the physical parameters p = physical(z)
     (one forward-mode pass of the model, which appears once), and J_z = J_p dp/dz (the bijection's Jacobian:
     no model evaluation). J_p is what the analysis needs at the optimum; J_z what the solver steps with."""
     p, dp = physical_jacobian(model, z)
-    f = lambda u: ((model.predict(u, grid) - target) * weights,) * 2  # noqa: E731
+    f = lambda u: ((model.predict(u, points) - target) * weights,) * 2  # noqa: E731
     Jp, r = jax.jacfwd(f, has_aux=True)(p)
     return r, Jp, Jp @ dp
 

@@ -3,17 +3,18 @@
 :func:`prepare` checks the datasets (one shape per position of the groups), builds the smallest model for
 them (:func:`~fabricfit.inverse.model.build_model`, a :class:`~fabricfit.inverse.joint.JointModel` for a
 group) and stacks their targets and weights, divided by a power of two when the data lie far from the
-point-load magnitude (:func:`data_scales`; the fit's results are brought back by ``batching.unscale``).
+point-load magnitude (:func:`data_scales`; the fit's results are brought back by :func:`unscale`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-import jax
 import numpy as np
 
 from ..fabric import family
+from ..response import points_of
+from ..response.points import on_device
 from . import joint
 from .joint import as_groups, check_group, check_same_shape
 from .model import build_model
@@ -21,16 +22,18 @@ from .model import build_model
 
 @dataclasses.dataclass(frozen=True)
 class Problem:
-    """The model, its data grid (device arrays), targets and weights (datasets, points; scaled), whether the
+    """The model, its data :class:`~fabricfit.response.Points` (device arrays; a tuple of them for a group),
+    targets and weights (datasets, points; scaled), whether the
     data carry uncertainties, the per-dataset scale c, and the groups of datasets."""
 
     model: object
-    grid: tuple
+    points: tuple
     targets: np.ndarray
     weights: np.ndarray
     has_err: bool
     scales: np.ndarray
     groups: list
+    notes: list = dataclasses.field(default_factory=list)  # per group: warnings about the data (their sign)
 
 
 def prepare(datasets, family_name, *, fixed, nuisances, shared=(), scene=None, model_rtol=1e-8) -> Problem:
@@ -53,15 +56,52 @@ def prepare(datasets, family_name, *, fixed, nuisances, shared=(), scene=None, m
     n_points = sum(d.n_points for d in first)
     if len(model.names) >= n_points:
         raise ValueError(f"{n_points} data points cannot determine {len(model.names)} free parameters")
-    grids = tuple(tuple(jax.device_put(np.asarray(g)) for g in d.grid()) for d in first)  # device_put: no compile
-    grid = grids[0] if len(parts) == 1 else grids
+    each = tuple(on_device(points_of(d.depth, d.x)) for d in first)  # device_put: no compile
+    points = each[0] if len(parts) == 1 else each
     targets, weights = (np.stack(a) for a in zip(*(joint.group_arrays(g) for g in groups)))
     has_err = first[0].sigma_err is not None
     scales = data_scales(targets, parts[0], first[0].depths)
     targets = targets / scales[:, None]
     if has_err:  # residuals (model - data)/err are unchanged; without errors they shrink by 1/c
         weights = weights * scales[:, None]
-    return Problem(model, grid, targets, weights, has_err, scales, groups)
+    notes = [sign_notes(group, parts) for group in groups]
+    return Problem(model, points, targets, weights, has_err, scales, groups, notes)
+
+
+def sign_notes(group, parts) -> list[str]:
+    """Warnings for datasets whose sigma_yy look tension-positive (their sum and their largest value by magnitude
+    both negative: a force pushing in gives a compression-positive sigma_yy > 0 at every depth); a one-line
+    ValueError instead when the force is held (no force scale), where such data cannot be fitted."""
+    out = []
+    for j, (d, part) in enumerate(zip(group, parts)):
+        s = np.asarray(d.sigma_yy)
+        peak = float(s[np.argmax(np.abs(s))])
+        if not (np.sum(s) < 0 and peak < 0):
+            continue
+        what = (
+            f"dataset {d.name or j}: sigma_yy is mostly negative (sum {np.sum(s):.3g}, largest |value| {peak:.3g}) "
+            "but fabricfit's stresses are compression-positive (a force pushing into the packing gives sigma_yy > 0)"
+        )
+        if "force_scale" not in part.nuisances:
+            raise ValueError(f"{what}: multiply sigma_yy by -1, or fit a force scale (nuisances=('force_scale',))")
+        out.append(f"{what}: the fitted force scale carries the sign; multiply sigma_yy by -1 to fit them as they are")
+    return out
+
+
+SNR_FREE_RANGE = (2.0**-10, 2.0**40)  # weights whose peak signal-to-noise lies here are used as they are
+
+
+def weight_scales(targets, weights, has_err: bool) -> np.ndarray:
+    """Per dataset, the power of two its weights 1/sigma_err are divided by for the solve, so that a fit of
+    sigma_err times 10^k (k up to +-100) is the fit at scale 1: 1 when the peak signal-to-noise max|sigma_yy|
+    x median(1/sigma_err) lies within SNR_FREE_RANGE (chi^2, its gradient and the solvers' absolute tolerances
+    keep their meaning), else the power of two nearest to it / 32 (exact: r, J and chi^2 are brought back by it,
+    :func:`with_weight_scale`). Ones without uncertainties (the data's scale is then the weights')."""
+    if not has_err:
+        return np.ones(targets.shape[0])
+    q = np.max(np.abs(targets), axis=1) * np.median(weights, axis=1)
+    far = (q < SNR_FREE_RANGE[0]) | (q > SNR_FREE_RANGE[1])
+    return np.where(far & (q > 0), np.exp2(np.round(np.log2(np.where(q > 0, q, 1.0) / 32.0))), 1.0)
 
 
 SCALE_FREE_RANGE = 2.0**10  # data within this factor of the expected magnitude are fitted as they are
@@ -88,3 +128,34 @@ def scale_factors(names, c: float) -> np.ndarray:
     """Per parameter, the factor that brings it from data divided by ``c`` back to the data's units: c for the
     force scale and baselines (they carry the data's scale), 1 for the rest."""
     return np.array([c if n.split("[")[0] in ("force_scale", "baseline") else 1.0 for n in names])
+
+
+def with_weight_scale(out: dict, ws: np.ndarray) -> dict:
+    """A solve's results for weights divided by ``ws`` (per dataset) brought back to the data's weights: the
+    residuals and their Jacobian times ws, chi^2 times ws^2 (exact: powers of two)."""
+    if np.all(ws == 1.0):
+        return out
+    out = dict(out)
+    B = ws.shape[0]
+    shape = lambda a: ws.reshape((B,) + (1,) * (a.ndim - 1))  # noqa: E731
+    for k in ("r", "J"):
+        out[k] = out[k] * shape(out[k])
+    out["chi2"] = out["chi2"] * shape(out["chi2"]) ** 2
+    return out
+
+
+def unscale(r, c: float, has_err: bool) -> None:
+    """Bring a fit of data divided by ``c`` back to the data's units: the force scale and baselines
+    (values, errors, intervals, covariance rows and columns) times c, chi^2 times c^2 without errors."""
+    f = scale_factors(r.names, c)
+    idx = np.flatnonzero(f != 1.0)
+    for i in idx:
+        n = r.names[i]
+        r.values[n] *= c
+        r.errors[n] *= c
+        r.intervals[n] = [v * c for v in r.intervals[n]]
+    with np.errstate(over="ignore"):  # a variance beyond float64 (error > 1e154) is stored as inf
+        r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
+    if not has_err:
+        r.chi2 *= c * c
+        r.reduced_chi2 *= c * c

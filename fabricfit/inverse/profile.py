@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 
 from ..fabric import family as family_of
+from ..guards import real_array
 from .analysis import IdentifiabilityWarning
 from .api import fit
 
@@ -93,6 +94,13 @@ def profile(
             f"profiles are for the orthotropic families (the {fam.name} family's single moments have no closed "
             "admissible range)"
         )
+    if values is None and (isinstance(n_values, bool) or not isinstance(n_values, (int, np.integer)) or n_values < 2):
+        raise ValueError(f"n_values must be an integer >= 2 (a profile needs two values to bound an interval), "
+                         f"got {n_values!r}")  # fmt: skip
+    if values is not None:
+        values = real_array("values", values).reshape(-1)
+        if values.size < 2 or not np.all(np.isfinite(values)):
+            raise ValueError(f"values must hold at least 2 finite values of {name}, got {values.tolist()}")
     opts = dict(n_starts=1, **fit_options)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IdentifiabilityWarning)

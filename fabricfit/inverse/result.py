@@ -120,6 +120,8 @@ class FitResult:
                     f"    {n:14s} = {self.values[n]: .8g} +/- {self.errors[n]:.3g}   (1-sigma interval [{lo:.6g}, "
                     f"{hi:.6g}])"
                 )
+            elif np.isnan(self.errors[n]):
+                lines.append(f"    {n:14s} = {self.values[n]: .8g} +/- nan   (no uncertainty: the fit found no answer)")
             else:
                 lines.append(
                     f"    {n:14s} = {self.values[n]: .8g} +/- inf   (not determined, see below: "
@@ -175,15 +177,23 @@ def finite_json(v):
     return v
 
 
-def _from_finite_json(v, key=None):
-    """Inverse of :func:`finite_json` (the strings "inf", "-inf", "nan" back to floats; other strings,
-    the family name or the warnings, stay strings)."""
-    if isinstance(v, str) and v in _NONFINITE and key not in ("family", "solver", "status"):
+#: the fields whose strings are text (names, labels, messages), never an encoded non-finite number: a dataset
+#: named "nan" or "inf" keeps its name through :meth:`FitResult.to_json` and back
+TEXT_FIELDS = frozenset(
+    ("family", "solver", "status", "names", "warnings", "undetermined", "label", "labels", "worst", "groups",
+     "parameters", "type", "base", "versions", "message")
+)  # fmt: skip
+
+
+def _from_finite_json(v, text=False):
+    """Inverse of :func:`finite_json`: the strings "inf", "-inf", "nan" back to floats, except inside the
+    :data:`TEXT_FIELDS` (at any depth), whose strings stay strings."""
+    if isinstance(v, str) and not text and v in _NONFINITE:
         return _NONFINITE[v]
     if isinstance(v, dict):
-        return {k: _from_finite_json(u, k if key is None else key) for k, u in v.items()}
+        return {k: _from_finite_json(u, text or k in TEXT_FIELDS) for k, u in v.items()}
     if isinstance(v, list):
-        return [_from_finite_json(u, key) for u in v]
+        return [_from_finite_json(u, text) for u in v]
     return v
 
 

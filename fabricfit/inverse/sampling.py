@@ -34,6 +34,7 @@ import numpy as np
 from ..fabric import family as family_of
 from ..fabric import stiffness
 from ..fabric.families import phi_period
+from ..guards import check_memory
 from .chains import CHAIN_METHODS, cpu_cores, log_density, run_chains, run_parallel
 from .coordinates import (
     EDGE,
@@ -51,6 +52,8 @@ from .posterior import Posterior
 from .problem import prepare, scale_factors
 
 PRIORS = ("uniform-admissible",)
+MAX_SEED = 2**63 - 1  # jax.random.key takes a 64-bit signed integer
+DRAW_BYTES = 8 * 4  # per stored number of a draw: its copies on the way (positions, physical values, the result)
 COORDINATES = ("auto", "box", "ridge")
 QUADRATURE_TOL = 1e-3  # noise sd: the sampler's coarser layer quadrature moves each residual by this much at most
 SAMPLING_N_K = (32, 64, 128)  # the wavenumber nodes a sampled layer may use, fewest first
@@ -113,6 +116,9 @@ def sample(
         )
     t_start = time.perf_counter()
     pb = prepare([data], family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
+    per_draw = 2 * len(pb.model.names) + 8 + 9 + 3  # positions and values, moments, M, log density and diagnostics
+    check_memory(float(chains) * float(draws) * per_draw * DRAW_BYTES, f"{chains} chains x {draws} draws",
+                 "draw fewer (draws=, chains=; on the command line --draws, --chains)")  # fmt: skip
     best = fit(
         data, family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol,
         consistency=False,
@@ -131,10 +137,10 @@ def sample(
     ridge = ridge_of(model, best.values, best.covariance, coordinates)
     if ridge is not None:
         w_opt = ridge_start(model, ridge, best.values, w_opt)
-    grid, target, weights = pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
+    points, target, weights = pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
     units = jnp.asarray(scaled)
     ridge, w_opt, start, J = _at_start(
-        model, grid, target, weights, noise2, units, jnp.asarray(w_opt), ridge, log_prior=log_prior
+        model, points, target, weights, noise2, units, jnp.asarray(w_opt), ridge, log_prior=log_prior
     )
     w_opt = np.asarray(w_opt)
     if not np.isfinite(float(start)):
@@ -147,7 +153,7 @@ def sample(
         [np.zeros((1, w_opt.size)), np.kron([[3.0], [-3.0]], np.diag(np.sqrt(np.diag(cov_w))))]
     )
     model, quadrature_error = sampling_resolution(
-        model, grid, target, weights, noise2, jnp.asarray(probes), ridge, quadrature_tol
+        model, points, target, weights, noise2, jnp.asarray(probes), ridge, quadrature_tol
     )
     rng = np.random.default_rng(seed)
     jitter = rng.standard_normal((chains, w_opt.size)) @ np.linalg.cholesky(cov_w).T
@@ -156,7 +162,7 @@ def sample(
     t_chains = time.perf_counter()
     run = run_parallel if chain_method == "parallel" else functools.partial(run_chains, chain_method=chain_method)
     out, adapted = run(
-        model, grid, target, weights, noise2, units, jnp.asarray(w0), jnp.asarray(cov_w), keys, ridge,
+        model, points, target, weights, noise2, units, jnp.asarray(w0), jnp.asarray(cov_w), keys, ridge,
         warmup=int(warmup), draws=int(draws), log_prior=log_prior, max_tree_depth=int(max_tree_depth),
     )  # fmt: skip
     W, logp, divergent, n_steps = (np.asarray(a) for a in out)
@@ -196,17 +202,17 @@ def sample(
 
 
 @functools.partial(jax.jit, static_argnames="log_prior")
-def _at_start(model, grid, target, weights, noise2, units, w, ridge, log_prior):
+def _at_start(model, points, target, weights, noise2, units, w, ridge, log_prior):
     """The ridge bent along the data's valley and the start in its coordinates (coordinates.follow_valley; box
     coordinates: as they are), the log density at the start and J_w = d r / d w there (one compiled program)."""
-    residual = functools.partial(residual_physical, model=model, grid=grid, target=target, weights=weights)
+    residual = functools.partial(residual_physical, model=model, points=points, target=target, weights=weights)
     if ridge is not None:
         ridge, w = follow_valley(model, residual, noise2, ridge, w)
     J = jax.jacfwd(lambda u: residual(physical_of(model, u, ridge)))(w)
-    return ridge, w, log_density(w, model, grid, target, weights, noise2, units, log_prior, ridge), J
+    return ridge, w, log_density(w, model, points, target, weights, noise2, units, log_prior, ridge), J
 
 
-def sampling_resolution(model, grid, target, weights, noise2, W, ridge, tol):
+def sampling_resolution(model, points, target, weights, noise2, W, ridge, tol):
     """(model, error): ``model`` with its layers at the fewest wavenumber nodes of SAMPLING_N_K (below the fit's)
     whose weighted residuals at the sampling coordinates W (rows: the start and +-3 Laplace sd along each one)
     differ from the fit's resolution's by at most ``tol`` noise sd, and that largest difference. The quadrature's
@@ -215,14 +221,14 @@ def sampling_resolution(model, grid, target, weights, noise2, W, ridge, tol):
     parts = parts_of(model)
     if tol <= 0 or not any(m.scene.has_base for m in parts):
         return model, 0.0
-    ref = np.asarray(_probe_residuals(model, grid, target, weights, W, ridge))
+    ref = np.asarray(_probe_residuals(model, points, target, weights, W, ridge))
     for n_k in SAMPLING_N_K:
         trial = with_parts(
             model, [dataclasses.replace(m, n_k=min(m.n_k, n_k)) if m.scene.has_base else m for m in parts]
         )
         if all(a.n_k >= b.n_k for a, b in zip(parts_of(trial), parts)):
             break  # no layer coarser than the fit's
-        err = float(np.max(np.abs(np.asarray(_probe_residuals(trial, grid, target, weights, W, ridge)) - ref)))
+        err = float(np.max(np.abs(np.asarray(_probe_residuals(trial, points, target, weights, W, ridge)) - ref)))
         err /= float(np.sqrt(noise2))
         if err <= tol:
             return trial, err
@@ -230,9 +236,9 @@ def sampling_resolution(model, grid, target, weights, noise2, W, ridge, tol):
 
 
 @jax.jit
-def _probe_residuals(model, grid, target, weights, W, ridge):
+def _probe_residuals(model, points, target, weights, W, ridge):
     """The weighted residuals at each row of W (one program per model resolution)."""
-    return jax.vmap(lambda w: weighted_residual(physical_of(model, w, ridge), model, grid, target, weights))(W)
+    return jax.vmap(lambda w: weighted_residual(physical_of(model, w, ridge), model, points, target, weights))(W)
 
 
 def _canonical(model, P, center):
@@ -294,7 +300,7 @@ def _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinat
         ("warmup", warmup, 1),
         ("max_tree_depth", max_tree_depth, 1),
     ):
-        if not isinstance(v, (int, np.integer)) or v < lo:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"{k} must be an integer >= {lo}, got {v!r}")
-    if not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"seed must be an integer, got {seed!r}")
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"seed must be an integer in [0, 2^63 - 1], got {seed!r}")

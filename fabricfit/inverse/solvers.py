@@ -43,9 +43,9 @@ class Solution(NamedTuple):
     residuals: jax.Array
 
 
-def finish(model, z, converged, steps, grid, target, weights) -> Solution:
+def finish(model, z, converged, steps, points, target, weights) -> Solution:
     """The :class:`Solution` of a solver that does not carry (r, J): one evaluation at its optimum."""
-    r, Jp, _ = residual_and_jacobian(model, z, grid, target, weights)
+    r, Jp, _ = residual_and_jacobian(model, z, points, target, weights)
     return Solution(z, converged, steps, jnp.sum(r * r), Jp, r)
 
 
@@ -60,7 +60,7 @@ class Solver:
     rtol: float = 1e-10
     max_steps: int = 200
 
-    def run(self, model, z0, grid, target, weights):  # pragma: no cover - abstract
+    def run(self, model, z0, points, target, weights):  # pragma: no cover - abstract
         raise NotImplementedError
 
 
@@ -89,7 +89,7 @@ class LevenbergMarquardt(Solver):
 
     atol: float = 1e-12
 
-    def run(self, model, z0, grid, target, weights):
+    def run(self, model, z0, points, target, weights):
         (P, n), m, nf = z0.shape, target.shape[-1], len(model.free)
         dtype = jnp.result_type(z0, target, weights)
 
@@ -149,7 +149,7 @@ class LevenbergMarquardt(Solver):
 
         def body(c):
             zt = c["z"] + c["dz"]
-            new = jax.vmap(update)(c, jax.vmap(model.physical)(zt), *evaluate(model, zt, grid, target, weights))
+            new = jax.vmap(update)(c, jax.vmap(model.physical)(zt), *evaluate(model, zt, points, target, weights))
             on = running(c)
             return {k: jnp.where(on.reshape((P,) + (1,) * (v.ndim - 1)), new[k], v) for k, v in c.items()}
 
@@ -167,15 +167,15 @@ class OptimistixLM(Solver):
 
     atol: float = 1e-12
 
-    def run(self, model, z0, grid, target, weights):
+    def run(self, model, z0, points, target, weights):
         import optimistix as optx
 
         solver = optx.LevenbergMarquardt(rtol=self.rtol, atol=self.atol)
 
         def one(z, t, w):
-            fn = lambda zz, _: residual(zz, model, grid, t, w)  # noqa: E731
+            fn = lambda zz, _: residual(zz, model, points, t, w)  # noqa: E731
             sol = optx.least_squares(fn, solver, z, max_steps=self.max_steps, throw=False)
-            return finish(model, sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], grid, t, w)
+            return finish(model, sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], points, t, w)
 
         return jax.vmap(one)(z0, target, weights)
 
@@ -193,7 +193,7 @@ class OptaxSolver(Solver):
         upd, state = opt.update(g, state, v)
         return val, upd, state
 
-    def run(self, model, z0, grid, target, weights):
+    def run(self, model, z0, points, target, weights):
         import optax
 
         res = residual_physical if self.projected else residual
@@ -201,7 +201,7 @@ class OptaxSolver(Solver):
 
         def one(z, t, w):
             def loss(v):
-                r = res(v, model, grid, t, w)
+                r = res(v, model, points, t, w)
                 return 0.5 * jnp.sum(r * r)
 
             v0 = model.project(model.physical(z)) if self.projected else z
@@ -219,7 +219,7 @@ class OptaxSolver(Solver):
 
             v, _, i, _, done = jax.lax.while_loop(cond, body, (v0, opt.init(v0), 0, jnp.inf, False))
             z = model.unconstrained(v) if self.projected else v
-            return finish(model, z, done, i, grid, t, w)
+            return finish(model, z, done, i, points, t, w)
 
         return jax.vmap(one)(z0, target, weights)
 

@@ -64,7 +64,7 @@ import re
 
 import numpy as np
 
-from .files import atomic_path
+from .files import atomic_paths
 
 COLUMNS = ("depth", "x", "sigma_yy", "sigma_err")
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
@@ -91,6 +91,8 @@ def parse_json(text: str, label: str) -> dict:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ValueError(f"{label}: invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
+    except RecursionError:
+        raise ValueError(f"{label}: JSON nested too deeply (a sidecar is a flat object of a few levels)") from None
     if not isinstance(d, dict):
         raise ValueError(f"{label}: must hold a JSON object, got {type(d).__name__}")
     return d
@@ -148,18 +150,10 @@ def write_pair(path, lines, sidecar: dict):
     """Write ``path`` (CSV ``lines``) and its sidecar (``path`` with ``.json``) atomically: both or neither."""
     path = pathlib.Path(path)
     jpath = path.with_suffix(".json")
-    placed = False
-    try:
-        with atomic_path(path) as tmp_csv:
-            with open(tmp_csv, "w", encoding="utf-8", newline="\n") as f:
-                f.write("\n".join(lines) + "\n")
-            with atomic_path(jpath) as tmp_json:
-                with open(tmp_json, "w", encoding="utf-8", newline="\n") as f:
-                    json.dump(sidecar, f, indent=2, allow_nan=False)
-                    f.write("\n")
-            placed = True
-    except BaseException:
-        if placed and jpath.exists():  # the CSV rename failed after the sidecar landed
-            jpath.unlink()
-        raise
+    with atomic_paths(path, jpath) as tmps:
+        with open(tmps[str(path)], "w", encoding="utf-8", newline="\n") as f:
+            f.write("\n".join(lines) + "\n")
+        with open(tmps[str(jpath)], "w", encoding="utf-8", newline="\n") as f:
+            json.dump(sidecar, f, indent=2, allow_nan=False)
+            f.write("\n")
     return path, jpath

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..guards import real_array
+
 
 def _is_ragged(v) -> bool:
     return isinstance(v, (list, tuple)) and len(v) > 0 and all(np.ndim(b) >= 1 for b in v)
@@ -23,34 +25,34 @@ def flatten(depth, x, s, e):
             raise ValueError(f"x is a list of {nb} per-depth arrays, so sigma_yy must be one too")
         if len(ss) != nb:
             raise ValueError(f"x has {nb} depth blocks but sigma_yy has {len(ss)}")
-        if e is not None and np.ndim(e) == 0:
-            es = [np.full(np.shape(b), float(e)) for b in xs]
+        if e is not None and not _is_ragged(e) and np.ndim(real_array("sigma_err", e)) == 0:
+            es = [np.full(np.shape(b), float(real_array("sigma_err", e))) for b in xs]
         elif e is not None:
             es = list(e)
             if len(es) != nb:
                 raise ValueError(f"x has {nb} depth blocks but sigma_err has {len(es)}")
         else:
             es = None
-        ds = list(depth) if np.ndim(depth) >= 1 or isinstance(depth, (list, tuple)) else None
+        ds = list(depth) if isinstance(depth, (list, tuple)) or np.ndim(depth) >= 1 else None
         if ds is None or len(ds) != nb:
             got = "a scalar" if ds is None else f"{len(ds)} entries"
             raise ValueError(f"x has {nb} depth blocks but depth has {got} (give one depth per block)")
         D, X, S, E = [], [], [], []
         for i in range(nb):
-            xb = np.asarray(xs[i], dtype=float)
-            sb = np.asarray(ss[i], dtype=float)
+            xb = real_array(f"block {i}: x", xs[i])
+            sb = real_array(f"block {i}: sigma_yy", ss[i])
             if xb.ndim != 1 or sb.ndim != 1:
                 raise ValueError(f"block {i}: x and sigma_yy must be 1-D, got shapes {xb.shape} and {sb.shape}")
             if sb.size != xb.size:
                 raise ValueError(f"block {i}: x has {xb.size} points but sigma_yy has {sb.size}")
-            db = np.asarray(ds[i], dtype=float)
+            db = real_array(f"block {i}: depth", ds[i])
             if db.ndim == 0:
                 db = np.full(xb.size, float(db))
             elif db.shape != xb.shape:
                 raise ValueError(f"block {i}: x has {xb.size} points but depth has {db.size}")
             D.append(db), X.append(xb), S.append(sb)
             if es is not None:
-                eb = np.asarray(es[i], dtype=float)
+                eb = real_array(f"block {i}: sigma_err", es[i])
                 if eb.ndim == 0:
                     eb = np.full(xb.size, float(eb))
                 if eb.shape != xb.shape:
@@ -59,12 +61,7 @@ def flatten(depth, x, s, e):
         cat = lambda L: np.concatenate(L) if L else np.zeros(0)
         return cat(D), cat(X), cat(S), (cat(E) if es is not None else None)
 
-    try:
-        xa, sa, da = (np.asarray(v, dtype=float) for v in (x, s, depth))
-    except (ValueError, TypeError) as exc:
-        raise ValueError(
-            f"depth, x and sigma_yy must be numeric arrays (or lists of per-depth arrays): {exc}"
-        ) from None
+    xa, sa, da = (real_array(k, v) for k, v in (("x", x), ("sigma_yy", s), ("depth", depth)))
     if xa.ndim != 1:
         raise ValueError(f"x must be 1-D, a 2-D (depth, x) array, or a list of per-depth arrays, got shape {xa.shape}")
     if sa.ndim == 2:  # (b) grid
@@ -104,5 +101,5 @@ def _err_like(e, shape):
     """sigma_err as an array (a scalar broadcast to ``shape``), or None."""
     if e is None:
         return None
-    ea = np.asarray(e, dtype=float)
+    ea = real_array("sigma_err", e)
     return np.full(shape, float(ea)) if ea.ndim == 0 else ea

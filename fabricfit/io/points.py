@@ -1,12 +1,13 @@
-"""The rules every measured point obeys (finite, depth >= 0 and inside the scene, sigma_err > 0, no
-duplicates, >= MIN_POINTS_PER_DEPTH points a depth, not the load point itself), each broken one
-reported with the point's location (``data.csv:17`` or ``point 16 (depth=1, x=0)``)."""
+"""The rules every measured point obeys (finite, depth >= 0 and inside the scene, sigma_err > 0 and within
+1e100 of the data's scale, no duplicates, >= MIN_POINTS_PER_DEPTH points a depth, not the load point itself),
+each broken one reported with the point's location (``data.csv:17`` or ``point 16 (depth=1, x=0)``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 MIN_POINTS_PER_DEPTH = 3
+ERR_RANGE = 1e-100  # sigma_err / max|sigma_yy| must lie in [ERR_RANGE, 1/ERR_RANGE]: chi^2 stays within float64
 
 
 def fmt(v) -> str:
@@ -42,6 +43,17 @@ def check_points(depth, x, s, e, scene, loc, *, scene_src=""):
         if bad.any():
             i = int(np.argmax(bad))
             raise ValueError(f"{loc(i)}: column sigma_err: must be > 0, got {fmt(e[i])}")
+        peak = float(np.max(np.abs(s)))
+        if peak > 0:
+            ratio = e / peak
+            bad = (ratio < ERR_RANGE) | (ratio > 1.0 / ERR_RANGE)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ValueError(
+                    f"{loc(i)}: column sigma_err: {fmt(e[i])} is {ratio[i]:.1e} times the largest |sigma_yy| "
+                    f"({fmt(peak)}): an uncertainty must lie within {1 / ERR_RANGE:.0e} of the data's scale (its "
+                    "weight would overflow or vanish in chi^2); check the column's units"
+                )
     if scene.has_base:
         h = float(scene.thickness)
         bad = depth > h

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from ..fabric import Fabric, check_fabric
-from ..guards import finite_number
+from ..guards import finite_number, real_array
+from ..response import Points, points_of
 from ..scenes import normalise_scene, scene_from_dict
 from .csv import COLUMNS, csv_lines, parse_csv, parse_json, read_text, write_pair
 from .layouts import flatten
@@ -36,7 +37,7 @@ def _grain_diameter(where, v):
 
 
 def _as_flat(name, v):
-    a = np.array(v, dtype=np.float64)  # copy: the dataset owns its arrays
+    a = np.array(real_array(name, v))  # copy: the dataset owns its arrays
     if a.ndim != 1:
         raise ValueError(f"{name} must be a flat (1-D) array, got shape {a.shape}")
     a.flags.writeable = False
@@ -121,6 +122,12 @@ class Profiles:
         du, i_d = np.unique(self.depth, return_inverse=True)
         xu, i_x = np.unique(self.x, return_inverse=True)
         return du, xu, i_d.reshape(-1), i_x.reshape(-1)
+
+    def points(self) -> Points:
+        """The points as a fit evaluates its model at them (:class:`fabricfit.response.Points`): the sorted
+        distinct depths, x and the index of its depth per point, in the stored order. Unlike :meth:`grid`, its
+        size is the number of points whatever the layout of the sensors."""
+        return points_of(self.depth, self.x)
 
     def _depth_mask(self, depth):
         d = float(depth)

@@ -21,14 +21,16 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ..response import Points
+
 TABLE_SIZE = 48  # depths in the exchange table (about; the evenly spaced design is always on it)
 
 
 def weighted_jacobian(model, p0, x, depths, noise):
     """J_j / sigma_err (n, m, k): the weighted Jacobian of the profile at every depth y_j at the prior p0."""
     n, m = depths.shape[0], x.shape[0]
-    rows = (jnp.repeat(jnp.arange(n), m), jnp.tile(jnp.arange(m), n))
-    f = lambda p: (model.predict(p, (depths, x) + rows),) * 2  # noqa: E731
+    at = Points(depths, jnp.tile(x, n), jnp.repeat(jnp.arange(n), m))  # every sensor at every depth
+    f = lambda p: (model.predict(p, at),) * 2  # noqa: E731
     J, sigma = jax.jacfwd(f, has_aux=True)(p0)
     return (J / jnp.sqrt((noise[0] * sigma) ** 2 + noise[1] ** 2)[:, None]).reshape(n, m, -1)
 

@@ -1,19 +1,22 @@
 """Stage 3, the response: the stress below a point force on a scene, for a fabric.
 
-``api`` is the entry point (:func:`stress`, :func:`sigma_yy`, the polar responses); the routes
+``api`` is the entry point (:func:`stress`, :func:`sigma_yy`, the polar responses; :func:`stress_points` at a
+fit's scattered :class:`Points`); the routes
 behind it are ``potentials`` (closed form, window averages), ``halfplane`` (radial and spectral
 routes), ``layer`` (the field reflected by a base), ``fullplane`` (infinite plane) and ``rays``
 (the low-friction limit), built on ``roots`` (the Lekhnitskii factor), ``modes`` (Fourier modes)
 and ``quadrature`` (rules and their error models).
 """
 
-from .api import PolarResponse, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress
+from .api import PolarResponse, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress, stress_points
+from .points import Points, points_of
 from .quadrature import ResolutionWarning, radial_nodes_needed, spectral_nodes_needed, spectral_resolution
 from .rays import RayLimit, ray_limit, ray_slope
 from .roots import upper_factor
 from .sensitivity import sensitivity
 
 __all__ = [
+    "Points",
     "PolarResponse",
     "RayLimit",
     "ResolutionWarning",
@@ -27,6 +30,8 @@ __all__ = [
     "sigma_yy",
     "spectral_nodes_needed",
     "spectral_resolution",
+    "points_of",
     "stress",
+    "stress_points",
     "upper_factor",
 ]

@@ -80,29 +80,61 @@ class Stress(NamedTuple):
     xy: jax.Array
 
 
+def _halfplane_route(fabric, scene, x, y, method, n_theta, n_k, tail, n_window):
+    """(sxx, syy, sxy) of a half-plane route at (x, y), broadcast against each other (a grid or points)."""
+    if method == "radial":
+        return halfplane.stress_radial(fabric, scene.force, scene.angle, x, y, n_theta)
+    if method == "orthotropic":
+        return halfplane.stress_orthotropic(fabric, scene.force, x, y)
+    if method == "spectral":
+        return halfplane.stress_spectral(fabric, scene.force, scene.angle, x, y, scene.widths, n_k, tail)
+    S = compliance(fabric)
+    s, q = upper_factor(S)
+    beta, _, _ = slowest_decay(S)
+    b0, b1 = potentials.halfplane_coefficients(s, *scene.force_vector())
+    return tuple(-v for v in potentials.window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window))
+
+
+def _masked(fabric, scene, out, x, y, method):
+    """The field with inf at the point load itself and NaN where the fabric is not a valid packing, x is not
+    finite or a depth lies outside the scene (x and y broadcast against the field)."""
+    inside = (y >= 0) & (y <= scene.depth_limit)
+    if not scene.widths and method != "spectral":  # the delta itself, at x = y = 0
+        at_load = (x == 0) & (y == 0)
+        out = (out[0], jnp.where(at_load, jnp.inf, out[1]), out[2])
+    ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & inside
+    return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
+
+
 @functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "n_window", "n_transfer"))
 def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window, n_transfer=None):
-    widths = scene.widths
+    X, Y = x[None, :], depth[:, None]
     if scene.has_base:
         out = layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer)
-    elif method == "radial":
-        out = halfplane.stress_radial(fabric, scene.force, scene.angle, x, depth, n_theta)
-    elif method == "orthotropic":
-        out = halfplane.stress_orthotropic(fabric, scene.force, x, depth)
-    elif method == "spectral":
-        out = halfplane.stress_spectral(fabric, scene.force, scene.angle, x, depth, widths, n_k, tail)
     else:
-        S = compliance(fabric)
-        s, q = upper_factor(S)
-        beta, _, _ = slowest_decay(S)
-        b0, b1 = potentials.halfplane_coefficients(s, *scene.force_vector())
-        out = tuple(-v for v in potentials.window_stress(s, q, b0, b1, x, depth, widths, beta, n_window))
-    inside = (depth >= 0) & (depth <= scene.depth_limit)
-    if not widths and method != "spectral":  # the delta itself, at x = y = 0
-        at_load = (x[None, :] == 0) & (depth[:, None] == 0)
-        out = (out[0], jnp.where(at_load, jnp.inf, out[1]), out[2])
-    ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & inside[:, None]
-    return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
+        out = _halfplane_route(fabric, scene, X, Y, method, n_theta, n_k, tail, n_window)
+    return _masked(fabric, scene, out, X, Y, method)
+
+
+def stress_points(fabric, scene, points, *, method="closed", n_theta=DEFAULT_N_THETA, n_k=DEFAULT_N_K,
+                  tail=DEFAULT_TAIL, n_window=DEFAULT_N_WINDOW, n_transfer=None) -> Stress:  # fmt: skip
+    """The stress at scattered points (x_i, depths[i_depth_i]) (:class:`~fabricfit.response.Points`), each
+    component of shape (N,): what a fit evaluates at its data points. Unchecked (it runs inside the fit's jit;
+    :func:`stress` is the checked, eager entry) with :func:`stress`'s routes and resolution options. A layer's
+    reflected field is solved at the distinct depths only (:func:`fabricfit.response.layer.layer_stress_points`):
+    nothing of size N x (distinct positions) is formed."""
+    dt = _dtype(fabric)
+    scene = scene.with_dtype(dt)
+    depths, i_depth = jnp.asarray(points.depths, dtype=dt), jnp.asarray(points.i_depth)
+    x = jnp.asarray(points.x, dtype=dt)
+    y = depths[i_depth]
+    if scene.has_base:
+        if n_transfer is None and is_concrete(tail):
+            n_transfer = layer.transfer_nodes(int(n_k), float(tail))
+        out = layer.layer_stress_points(fabric, scene, x, depths, i_depth, int(n_k), tail, n_window, n_transfer)
+    else:
+        out = _halfplane_route(fabric, scene, x, y, method, n_theta, n_k, tail, n_window)
+    return _masked(fabric, scene, out, x, y, method)
 
 
 def _check_orthotropic(fabric, scene):

@@ -67,11 +67,12 @@ def _quartic_form(S, x, y):
     )
 
 
-def stress_radial(fabric: Fabric, force, angle, x, depth, n_theta: int = DEFAULT_N_THETA):
-    """(sxx, syy, sxy), compression positive, on the grid depth x x: sigma = (A y + B x) n n r^2/H."""
+def stress_radial(fabric: Fabric, force, angle, x, y, n_theta: int = DEFAULT_N_THETA):
+    """(sxx, syy, sxy), compression positive, at (x, y) (broadcast against each other: a grid
+    ``x[None, :], y[:, None]`` or flat points): sigma = (A y + B x) n n r^2/H."""
     S = compliance(fabric)
     a, b = radial_coefficients(S, force, angle, n_theta)
-    y, xx = depth[:, None], x[None, :]
+    xx = x
     h = _quartic_form(S, xx, y)
     at_load = h == 0  # x = y = 0: the delta itself
     amp = (a * y + b * xx) / jnp.where(at_load, 1.0, h)
@@ -79,9 +80,10 @@ def stress_radial(fabric: Fabric, force, angle, x, depth, n_theta: int = DEFAULT
     return tuple(jnp.where(at_load, jnp.inf, v) for v in out)
 
 
-def stress_orthotropic(fabric: Fabric, force, x, depth):
-    """(sxx, syy, sxy), compression positive, for an orthotropic fabric (S13 = S23 = 0) under a
-    vertical point force: the radial route with its force-balance integral in closed form,
+def stress_orthotropic(fabric: Fabric, force, x, y):
+    """(sxx, syy, sxy), compression positive, at (x, y) (broadcast: a grid or flat points) for an
+    orthotropic fabric (S13 = S23 = 0) under a vertical point force: the radial route with its
+    force-balance integral in closed form,
 
         sigma_yy = (P/pi) Pr sqrt(S + 2 Pr) y^3 / (x^4 + S x^2 y^2 + Pr^2 y^4),
 
@@ -92,7 +94,7 @@ def stress_orthotropic(fabric: Fabric, force, x, depth):
     b = (2 * S[0, 1] + S[2, 2]) / S[0, 0]
     pr = jnp.sqrt(S[1, 1] / S[0, 0])
     amp = force / jnp.pi * pr * jnp.sqrt(b + 2 * pr)
-    y, xx = depth[:, None], x[None, :]
+    xx = x
     rho = homogeneous_scale(xx, y)  # degree -1: evaluated at (x, y)/rho, then / rho
     y, xx = y / rho, xx / rho
     h = xx**4 + b * xx**2 * y**2 + pr**2 * y**4
@@ -112,10 +114,9 @@ def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_T
     return srr, reorientation(fabric, strain)
 
 
-def stress_spectral(
-    fabric: Fabric, force, angle, x, depth, widths=(), n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL
-):
-    """(sxx, syy, sxy), compression positive, by the Fourier route, scale-free in u = k y.
+def stress_spectral(fabric: Fabric, force, angle, x, y, widths=(), n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL):
+    """(sxx, syy, sxy), compression positive, at (x, y) (broadcast: a grid or flat points) by the
+    Fourier route, scale-free in u = k y.
 
     sigma(x, y) = (1/(pi y)) Re int_0^U hat sigma(u) Khat(u/y) e^{i u x/y} du. At depth 0 the
     field is returned as 0 off the load and inf on it (point load only).
@@ -131,13 +132,13 @@ def stress_spectral(
     amps = jax.vmap(
         lambda uu: jnp.stack(halfplane_amplitudes(S, s, q, uu, jnp.ones(1, dtype=u.dtype), tx0, ty0))[:, 0]
     )(u)
-    y = depth[:, None]
+    x, y = jnp.broadcast_arrays(x, y)
     ys = jnp.where(y > 0, y, 1.0)
-    kern = window_factor(u[None, :] / ys, widths) * wu  # (nd, nk)
-    phase = jnp.exp(1j * (x[None, :] / ys)[..., None] * u)  # (nd, nx, nk)
+    kern = window_factor(u / ys[..., None], widths) * wu  # (..., nk)
+    phase = jnp.exp(1j * (x / ys)[..., None] * u)  # (..., nk)
     out = []
     for c in range(3):
-        val = -jnp.real(jnp.einsum("dxk,dk->dx", phase, kern * amps[:, c])) / (jnp.pi * ys)
-        surface = jnp.where(x[None, :] == 0, jnp.inf, 0.0) if c == 1 else jnp.zeros_like(val)
+        val = -jnp.real(jnp.sum(phase * (kern * amps[:, c]), axis=-1)) / (jnp.pi * ys)
+        surface = jnp.where(x == 0, jnp.inf, 0.0) if c == 1 else jnp.zeros_like(val)
         out.append(jnp.where(y > 0, val, surface))
     return tuple(out)

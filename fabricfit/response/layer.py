@@ -121,18 +121,19 @@ def transfer_nodes(n_k: int, tail: float) -> int:
 
 
 K_CHUNK = 2048  # wavenumbers per vmapped chunk
+POINT_CHUNK = 2048  # points per step of the point synthesis (its memory: n_k x 3 x POINT_CHUNK numbers)
+DENSE_DEPTHS = 8  # up to this many distinct depths the synthesis forms every depth at every point (real products)
 
 
-def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
-    """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x; ``n_transfer`` (static):
-    the leading nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
+def reflected_amplitudes(fabric, scene, depth, n_k, tail, n_transfer=None):
+    """The base's reflected field in Fourier space at the distinct ``depth`` values: (k, A) with A of shape
+    (n_k, 3, len(depth)) such that reflected_c(x, depth_d) = Re sum_j A[j, c, d] e^{i k_j x} (the quadrature
+    weights, the window factors and 1/(pi h) included; tension-positive). ``n_transfer`` (static): the leading
+    nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
     S = compliance(fabric)
     s, q = upper_factor(S)
     beta, _, pmax = slowest_decay(S)
     fx, fy = scene.force_vector()
-    widths = scene.widths
-    b0, b1 = halfplane_coefficients(s, fx, fy)
-    half = window_stress(s, q, b0, b1, x, depth, widths, beta, n_window)
     h = scene.thickness
     umax = tail / beta
     xg, wg = gauss_legendre01(int(n_k))
@@ -150,7 +151,51 @@ def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
         kt = jnp.where(small[:n_transfer], k[:n_transfer], 0.5 / (h * pmax))
         rt = chunks(lambda v: transfer_reflected(S, s, q, v, h, depth, scene.base, -fx, -fy), kt)
         refl = refl.at[:n_transfer].set(jnp.where(small[:n_transfer, None, None], rt, refl[:n_transfer]))
-    kern = window_factor(k, widths) * wu / (jnp.pi * h)  # (nk,)
+    kern = window_factor(k, scene.widths) * wu / (jnp.pi * h)  # (nk,)
+    return k, refl * kern[:, None, None]
+
+
+def _halfplane_part(fabric, scene, x, y, n_window):
+    """The closed-form half-plane field (tension-positive) at (x, y), broadcast: the layer's direct part."""
+    S = compliance(fabric)
+    s, q = upper_factor(S)
+    beta, _, _ = slowest_decay(S)
+    b0, b1 = halfplane_coefficients(s, *scene.force_vector())
+    return window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window)
+
+
+def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
+    """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x; ``n_transfer`` (static):
+    the leading nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
+    half = _halfplane_part(fabric, scene, x[None, :], depth[:, None], n_window)
+    k, amp = reflected_amplitudes(fabric, scene, depth, n_k, tail, n_transfer)
     phase = jnp.exp(1j * k[:, None] * x[None, :])  # (nk, nx)
-    r = jnp.real(jnp.einsum("kcd,kx->cdx", refl * kern[:, None, None], phase))  # the x-synthesis: one product
+    r = jnp.real(jnp.einsum("kcd,kx->cdx", amp, phase))  # the x-synthesis: one product
+    return tuple(-(half[c] + r[c]) for c in range(3))
+
+
+def layer_stress_points(fabric, scene, x, depths, i_depth, n_k, tail, n_window, n_transfer=None):
+    """(sxx, syy, sxy), compression positive, in a Layer scene at the points (x_i, depths[i_depth_i]) (each
+    (N,)): the reflected field is solved at the distinct ``depths`` only and synthesised at each point, in
+    steps of POINT_CHUNK points, so memory grows with N, not with N times the distinct positions."""
+    half = _halfplane_part(fabric, scene, x, depths[i_depth], n_window)
+    k, amp = reflected_amplitudes(fabric, scene, depths, n_k, tail, n_transfer)
+    n, n_depths = x.shape[0], depths.shape[0]
+    ar, ai = jnp.real(amp), jnp.imag(amp)
+
+    def synth(xc, ic):  # Re sum_k A[k, c, d_i] e^{i k x_i} = sum_k Re A cos(k x_i) - Im A sin(k x_i)
+        kx = k[:, None] * xc[None, :]
+        cos, sin = jnp.cos(kx), jnp.sin(kx)
+        if n_depths <= DENSE_DEPTHS:  # every depth at every point by two real products, then each point's own
+            full = jnp.einsum("kcd,kn->cdn", ar, cos) - jnp.einsum("kcd,kn->cdn", ai, sin)
+            return jnp.take_along_axis(full, ic[None, None, :], axis=1)[:, 0]
+        return jnp.sum(ar[:, :, ic] * cos[:, None, :] - ai[:, :, ic] * sin[:, None, :], axis=0)
+
+    if n <= POINT_CHUNK:
+        r = synth(x, i_depth)
+    else:
+        pad = -n % POINT_CHUNK
+        xs = jnp.concatenate([x, jnp.zeros(pad, x.dtype)]).reshape(-1, POINT_CHUNK)
+        ids = jnp.concatenate([i_depth, jnp.zeros(pad, i_depth.dtype)]).reshape(-1, POINT_CHUNK)
+        r = jax.lax.map(lambda a: synth(*a), (xs, ids)).transpose(1, 0, 2).reshape(3, -1)[:, :n]
     return tuple(-(half[c] + r[c]) for c in range(3))

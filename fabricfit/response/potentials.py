@@ -146,7 +146,8 @@ def _window_terms(width, large, nodes, weights):
 
 
 def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
-    """Tension-positive (xx, yy, xy) averaged over successive uniform windows in x.
+    """Tension-positive (xx, yy, xy) at (x, y) averaged over successive uniform windows in x; ``x`` and
+    ``y`` broadcast against each other (a grid ``x[None, :], y[:, None]``, or flat points).
 
     ``widths`` is a tuple of window widths (load footprint, sensor). A window narrower than
     y min(Im p)/4 is averaged by ``n_gl``-point Gauss-Legendre (error ~ (width/(y Im p))^(2 n_gl));
@@ -155,7 +156,12 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
     """
     nodes, weights = (v.astype(x.dtype) for v in np.polynomial.legendre.leggauss(n_gl))  # keep float32 float32
     comps = components(s, q, b0, b1)
-    X, Y = x[None, None, :], y[None, :, None]
+    ndim = max(jnp.ndim(x), jnp.ndim(y))
+    X, Y = (
+        jnp.reshape(x, (1,) * (ndim + 1 - jnp.ndim(x)) + jnp.shape(x)),
+        jnp.reshape(y, (1,) * (ndim + 1 - jnp.ndim(y)) + jnp.shape(y)),
+    )
+    lead = (-1,) + (1,) * ndim  # the window terms' axis before the points' axes (x and y keep their own shapes)
     total = {c: 0.0 for c in comps}
     for flags in itertools.product((False, True), repeat=len(widths)):
         coefs, shifts, level = jnp.ones(1, dtype=x.dtype), jnp.zeros(1, dtype=x.dtype), 0
@@ -168,8 +174,8 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
             coefs = (coefs[:, None] * c1[None, :]).ravel()
             shifts = (shifts[:, None] + t1[None, :]).ravel()
             level += l1
-        vals = _level_values(s, q, comps, level, X + shifts[:, None, None], Y)
+        vals = _level_values(s, q, comps, level, X + shifts.reshape(lead), Y)
         for c in comps:
-            v = 2 * jnp.real(jnp.einsum("t,tyx->yx", coefs.astype(vals[c].dtype), vals[c]))
-            total[c] = total[c] + jnp.where(choose[:, None], v, 0.0)
+            v = 2 * jnp.real(jnp.tensordot(coefs.astype(vals[c].dtype), vals[c], axes=1))
+            total[c] = total[c] + jnp.where(choose, v, 0.0)
     return total["xx"], total["yy"], total["xy"]

@@ -105,7 +105,6 @@ def test_the_jitted_solver_compiles_once_per_problem_shape():
 
 def _traced_model_calls(monkeypatch, solver, n_x):
     """How many times tracing the whole fit program (starts, solve, what the analysis needs) calls the model."""
-    import jax.numpy as jnp
 
     from fabricfit.inverse import batching, joint
     from fabricfit.inverse import model as model_mod
@@ -116,7 +115,7 @@ def _traced_model_calls(monkeypatch, solver, n_x):
     predict = model_mod.Model.predict
     monkeypatch.setattr(model_mod.Model, "predict", lambda self, p, grid: calls.append(1) or predict(self, p, grid))
     t, w = joint.data_arrays(data)
-    grid = tuple(jnp.asarray(g) for g in data.grid())
+    grid = data.points()
     batching.solve_batch.lower(model, None, grid, t[None], w[None], solver=solver, n_starts=3)
     return len(calls)
 

@@ -188,7 +188,7 @@ def test_profile_interval_matches_the_covariance_inside_and_is_one_sided_at_the_
 def test_the_solvers_forward_jacobian_matches_finite_differences(z_kb3):
     data = noisy(TRUTH, ff.HalfPlane(), [0])[0]
     model = ff.inverse.build_model(data, "orthotropic", nuisances=("force_scale", "offset"))
-    grid = tuple(np.asarray(g) for g in data.grid())
+    grid = data.points()
     t, w = joint.data_arrays(data)
     z = np.array([0.2, z_kb3, -2.0, 1.1, 0.05])  # r = sigmoid(-2) = 0.12: low friction
     import jax

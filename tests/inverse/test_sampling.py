@@ -150,7 +150,7 @@ def test_sequential_vectorized_and_parallel_chains_take_the_same_steps():
     w = coordinates.from_solver(pb.model, np.asarray(pb.model.unconstrained(jnp.asarray([0.2, -0.1, 1.0]))))
     W0 = jnp.asarray(w + 0.01 * np.random.default_rng(0).standard_normal((3, w.size)))
     keys = jax.random.split(jax.random.key(0), 3)
-    data = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size))
+    data = (pb.model, pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size))
     run = lambda W, K, method: sampling.run_chains(  # noqa: E731
         *data, W, 1e-4 * jnp.eye(w.size), K, None, warmup=15, draws=6, log_prior=None, max_tree_depth=10,
         chain_method=method,
@@ -192,7 +192,7 @@ def test_a_layer_is_sampled_at_the_fewest_wavenumber_nodes_that_keep_each_residu
     w = coordinates.from_solver(pb.model, np.asarray(pb.model.unconstrained(jnp.asarray([0.2, -0.1, 1.0]))))
     rng = np.random.default_rng(0)
     probes, others = (w + 0.05 * rng.standard_normal((n, w.size)) for n in (5, 4))
-    args = (pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0)
+    args = (pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0)
     model, error = sampling.sampling_resolution(pb.model, *args, jnp.asarray(probes), None, tol)
     assert pb.model.n_k == 256 and model.n_k == 64 and error <= tol
     assert sampling.sampling_resolution(pb.model, *args, jnp.asarray(probes), None, 0.0) == (pb.model, 0.0)
@@ -235,7 +235,10 @@ def test_to_arviz_holds_the_draws_and_arviz_agrees_with_the_diagnostics():
         q = post.summary[n]
         assert float(rhat[n]) == pytest.approx(q["rhat"], abs=2e-3)
         assert float(bulk[n]) == pytest.approx(q["ess_bulk"], rel=0.02)
-        assert float(tail[n]) == pytest.approx(q["ess_tail"], rel=0.02)
+        # the tail ESS is that of the indicators x <= q_5% and x >= q_95%, whose quantiles the two libraries estimate
+        # their own way: on the same draws they agreed to 1e-15 for one realisation of the chains and differed by
+        # 3.5 % on force_scale for another (the fit's optimum moved by 1e-11): 5 %
+        assert float(tail[n]) == pytest.approx(q["ess_tail"], rel=0.05)
 
 
 def test_posterior_predictive_bands_hold_the_fit_and_widen_with_the_fabric_uncertainty():
@@ -330,7 +333,7 @@ def test_log_density_gradient_of_the_general_and_rotated_families_equals_finite_
     w = jnp.asarray(np.r_[w, 1.0])
     z = coordinates.to_solver(pb.model, w)
     np.testing.assert_allclose(coordinates.from_solver(pb.model, np.asarray(z)), np.asarray(w), atol=1e-12)
-    args = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
+    args = (pb.model, pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
     f = jax.jit(lambda u: sampling.log_density(u, *args))
     g = np.asarray(jax.jit(jax.grad(f))(w))
     h = 1e-6
@@ -398,7 +401,7 @@ def test_log_density_gradient_equals_finite_differences_at_degenerate_points(fam
         w = w - np.asarray(ridge.shift(w[pb.model.free.index("r")]))  # the bend's exact inverse
         np.testing.assert_allclose(np.asarray(coordinates.physical_of(pb.model, jnp.asarray(w), ridge)), p, atol=1e-12)
     w = jnp.asarray(w)
-    args = (pb.model, pb.grid, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
+    args = (pb.model, pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
     f = lambda u: sampling.log_density(u, *args, ridge)  # noqa: E731
     g = np.asarray(jax.grad(f)(w))
     h = 1e-6

@@ -267,18 +267,39 @@ def _script():
     return mod
 
 
-def test_example_data_regenerates_bit_for_bit(tmp_path):
+def _same_json(a, b, rtol=1e-12):
+    """JSON values equal, floats to ``rtol`` (the last digits of a float depend on the machine's BLAS)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or abs(a - b) <= rtol * max(abs(a), abs(b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_json(a[k], b[k], rtol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_json(u, v, rtol) for u, v in zip(a, b))
+    return a == b
+
+
+def test_example_data_regenerates(tmp_path):
+    """The script rebuilds every bundled dataset: the same points and metadata, every number to 1e-12 of the
+    profile's peak (bit for bit on the machine that made them; a CPU with other BLAS kernels differs in the last
+    digits, 5e-16 absolute on a tail value of 1e-5)."""
     mod = _script()
     data = ROOT / "fabricfit" / "io" / "data"
     assert len(mod.DATASETS) >= 2
     for name in mod.DATASETS:
         pooled = mod.make(name, tmp_path)
-        for ext in ("csv", "json"):
-            assert (tmp_path / f"{name}.{ext}").read_bytes() == (data / f"{name}.{ext}").read_bytes(), (name, ext)
-        side = json.loads((data / f"{name}.json").read_text())
+        new, old = (ff.Profiles.from_csv(folder / f"{name}.csv") for folder in (tmp_path, data))
+        assert new.n_points == old.n_points and np.array_equal(new.depth, old.depth) and np.array_equal(new.x, old.x)
+        scale = np.max(np.abs(old.sigma_yy))  # tail values are differences: 1e-12 of the profile's peak
+        np.testing.assert_allclose(new.sigma_yy, old.sigma_yy, rtol=1e-12, atol=1e-12 * scale)
+        np.testing.assert_allclose(new.sigma_err, old.sigma_err, rtol=1e-12, atol=1e-12 * scale)
+        new_lines, old_lines = ((f / f"{name}.csv").read_text().splitlines() for f in (tmp_path, data))
+        assert new_lines[:2] == old_lines[:2]  # the comment and the header
+        sides = [json.loads((f / f"{name}.json").read_text()) for f in (tmp_path, data)]
+        assert _same_json(*sides), name
+        side = sides[1]
         fab = ff.Fabric.from_contacts(**pooled)
         for k, v in side["fabric"].items():
-            assert v == float(np.asarray(getattr(fab, k))), (name, k)
+            assert _same_json(v, float(np.asarray(getattr(fab, k)))), (name, k)
         assert bool(ff.is_admissible(ff.Fabric(**{k: np.float64(v) for k, v in side["fabric"].items()})))
     # independently of the script's pooling: an ordered dataset's fabric is that of a freshly built layer
     spec = mod.DATASETS["triangular_r0.5"]

@@ -1,0 +1,192 @@
+"""The ``fabricfit`` command line. Errors print one line to stderr and exit with status 2."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from ..inverse import SOLVERS
+from ..inverse.chains import CHAIN_METHODS
+from ..inverse.sampling import COORDINATES
+from .commands import DEFAULT_EXAMPLE, FAMILY_HELP, JOINT_EXAMPLE, figure1, fit, sample
+from .process import SIGNALS, signals_handled
+
+__all__ = ["JOINT_EXAMPLE", "SIGNALS", "build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fabricfit",
+        description="Stress response of 2D granular packings from their contact fabric (da Silveira, Vidalenc & Gay).",
+    )
+    p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="show the traceback of an unexpected error"
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    f1 = sub.add_parser(
+        "figure1",
+        parents=[common],
+        help="draw the paper's Fig. 1 (infinite plane)",
+        description="Draw Fig. 1 of the paper: r sigma_rr(theta) for its five fabrics and r omega(theta), "
+        "in the infinite plane.",
+    )
+    f1.add_argument("--out", default="figure1.png", help="output image (.png, .pdf or .svg; default figure1.png)")
+    f1.add_argument("--dpi", type=int, default=150, help="resolution for .png output (default 150)")
+    f1.set_defaults(func=figure1)
+    ft = sub.add_parser(
+        "fit",
+        parents=[common],
+        help="fit fabric moments to measured sigma_yy depth profiles",
+        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar); "
+        "several files are fitted jointly, one fabric for all, each file with its own scene and nuisances. "
+        f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.",
+    )
+    ft.add_argument(
+        "data",
+        nargs="*",
+        default=None,
+        help="CSV file(s), each with its JSON sidecar; several are fitted jointly (one fabric; default: the bundled "
+        "example)",
+    )
+    ft.add_argument(
+        "--joint-example",
+        action="store_true",
+        help=f"fit the bundled pair {' + '.join(JOINT_EXAMPLE)} jointly (one packing on a frictionless base and as a "
+        "deep layer on a no-slip base; one force scale, the same load cell, unless --share says otherwise)",
+    )
+    ft.add_argument(
+        "--share",
+        action="append",
+        choices=["force_scale", "offset"],
+        help="in a joint fit, one parameter for every dataset instead of one each (repeatable)",
+    )
+    ft.add_argument("--family", default="orthotropic", help=FAMILY_HELP)
+    ft.add_argument(
+        "--free",
+        default=None,
+        metavar="NAMES",
+        help="comma-separated free family parameters (e.g. kb1,kb3); every other one needs --fix",
+    )
+    ft.add_argument(
+        "--fix",
+        action="append",
+        metavar="NAME=VALUE",
+        help="hold a family parameter fixed (repeatable), e.g. --fix r=0.1",
+    )
+    ft.add_argument(
+        "--nuisance",
+        action="append",
+        choices=["force_scale", "offset", "baseline", "none"],
+        help="nuisance parameters to fit (repeatable; default force_scale; 'none' for none)",
+    )
+    ft.add_argument(
+        "--solver",
+        default="lm",
+        choices=list(SOLVERS),
+        help="optimiser (default lm: Levenberg-Marquardt, measured fastest: see README)",
+    )
+    ft.add_argument("--starts", type=int, default=4, help="deterministic multi-starts (default 4)")
+    ft.add_argument(
+        "--scene",
+        choices=["halfplane", "layer"],
+        default=None,
+        help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)",
+    )
+    ft.add_argument("--thickness", type=float, default=None, help="layer thickness (with --scene layer)")
+    ft.add_argument("--base", choices=["no-slip", "frictionless"], default=None, help="layer base (with --scene layer)")
+    ft.add_argument("--force", type=float, default=None, help="nominal force P")
+    ft.add_argument("--angle", type=float, default=None, help="force angle from the vertical (radians)")
+    ft.add_argument("--load-width", dest="load_width", type=float, default=None, help="load footprint width")
+    ft.add_argument("--sensor-width", dest="sensor_width", type=float, default=None, help="sensor (grain) width")
+    ft.add_argument(
+        "--consistency",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the leave-one-out check over the depths or datasets (default: on for half-planes, off for layers; "
+        "--no-consistency skips it, --consistency runs it for layers too)",
+    )
+    ft.add_argument("--out", default=None, help="write the result as JSON here")
+    ft.add_argument(
+        "--plot", default=None, help="write a figure (data and fit per depth, residuals, admissible domain)"
+    )
+    ft.set_defaults(func=fit)
+    sp = sub.add_parser(
+        "sample",
+        parents=[common],
+        help="sample the posterior of the fabric moments (NUTS) given sigma_yy profiles",
+        description="Draw from the posterior of a fabric family given sigma_yy profiles (NUTS, blackjax; prior uniform "
+        "on the admissible set, flat for the nuisances); several files are sampled jointly. Without DATA the bundled "
+        f"example {DEFAULT_EXAMPLE!r}.",
+    )
+    sp.add_argument("data", nargs="*", default=None, help="CSV file(s) with their JSON sidecars (default: the example)")
+    sp.add_argument("--family", default="orthotropic", help=FAMILY_HELP)
+    sp.add_argument(
+        "--nuisance",
+        action="append",
+        choices=["force_scale", "offset", "baseline", "none"],
+        help="nuisance parameters (repeatable; default force_scale; 'none' for none)",
+    )
+    sp.add_argument("--draws", type=int, default=1000, help="draws per chain after warmup (default 1000)")
+    sp.add_argument("--chains", type=int, default=4, help="chains (default 4)")
+    sp.add_argument("--warmup", type=int, default=500, help="window-adaptation steps per chain (default 500)")
+    sp.add_argument("--seed", type=int, default=0, help="random seed (default 0): the same seed, the same draws")
+    sp.add_argument(
+        "--coordinates",
+        choices=COORDINATES,
+        default="auto",
+        help="sampling coordinates: ridge aligns kb3 and r with their ridge, box maps each parameter alone, auto "
+        "(default) takes ridge where the fit correlates kb3 and r beyond 0.9",
+    )
+    sp.add_argument("--chain-method", choices=CHAIN_METHODS, default="auto",
+                    help="chains vmapped or one after another; auto (default): one after another on a CPU")  # fmt: skip
+    for flag in ("thickness", "force", "angle", "load_width", "sensor_width"):
+        sp.set_defaults(**{flag: None})
+    sp.set_defaults(scene=None, base=None)
+    sp.add_argument("--out", default=None, help="write the posterior (summaries and draws) as JSON here")
+    sp.add_argument("--plot", default=None, help="write a corner plot here (.png, .pdf or .svg)")
+    sp.set_defaults(func=sample)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run the command line: every failure is one line on stderr and exit status 2 (``--debug`` shows the
+    traceback of an unexpected one); SIGINT, SIGTERM and SIGHUP leave no file behind (128 + signal)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    debug = args.debug or os.environ.get("FABRICFIT_DEBUG", "") not in ("", "0")
+    try:
+        with signals_handled():
+            return args.func(args)
+    except (ValueError, OSError) as exc:
+        if debug:
+            raise
+        print(f"fabricfit {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # Ctrl-C outside the main thread's handler (the atomic writes cleaned up)
+        print(f"fabricfit {args.command}: interrupted (Ctrl-C): nothing written", file=sys.stderr)
+        return 130
+    except Exception as exc:  # a bug, or a failure no check foresaw: one line, the traceback on request
+        if debug:
+            raise
+        print(
+            f"fabricfit {args.command}: error: unexpected {type(exc).__name__}: {_one_line(exc)} (run again with "
+            "--debug for the traceback, and please report it)",
+            file=sys.stderr,
+        )
+        return 2
+
+
+def _one_line(exc) -> str:
+    """An exception's message on one line (XLA's are several)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
