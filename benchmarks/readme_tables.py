@@ -323,8 +323,8 @@ def memory_table(data: dict) -> str:
     """benchmarks/memory.py: peak memory and wall time of the main job against rows, both sensor layouts."""
     lines = [
         "`python benchmarks/memory.py --json benchmarks/memory.json` (a half-plane CSV of D depths, `fabricfit fit` "
-        "in a fresh process with a warm compilation cache; wall time includes reading the CSV; peak resident "
-        "memory of the process):",
+        "in a fresh process; wall time includes reading the CSV and compiling the program of each new size, which "
+        "dominates up to 10⁵ rows; peak resident memory of the process):",
         "",
         "| rows | depths | sensors | CSV | without the check | with the leave-one-out check |",
         "|---:|---:|---|---:|---:|---:|",
