@@ -58,3 +58,30 @@ def scipy_fit(x, depth, sigma, err, p0, xtol=1e-10):
         bounds=([-0.999, -0.25, 0.0], [0.999, 0.25, np.inf]),
     )
     return sol.x, sol.nfev
+
+
+def ratio_fabric(kb1, kb3, r, phi=0.0):
+    """The moments of Fabric.with_ratio(r, kb1=kb1, kb3=kb3) turned by ``phi`` (Fabric.rotate's convention)."""
+    f = r / (1.0 - r)
+    c2, s2, c4, s4 = np.cos(2 * phi), np.sin(2 * phi), np.cos(4 * phi), np.sin(4 * phi)
+    return np.array([f, f * kb1 * c2, f * kb1 * s2, 1.0, kb1 * c2, kb1 * s2, kb3 * c4, kb3 * s4])
+
+
+def scipy_fit_general(x, depth, sigma, err, family="incompressible", r=2.0 / 3.0, offset=False, xtol=1e-10):
+    """The half-plane fit questions of benchmarks/questions.py by ``least_squares`` from the neutral start:
+    (kb1, kb3[, phi], scale[, x0]) of the incompressible (r = 2/3), fixed-ratio or rotated fixed-ratio fabric;
+    (params, nfev). Admissibility by bounds: |kb1| < 1, |kb3| <= 1/4 (the box around the admissible set)."""
+    rot = family == "rotated"
+    r = 2.0 / 3.0 if family == "incompressible" else r
+    x = np.asarray(x, dtype=float)
+
+    def residual(p):
+        phi = p[2] if rot else 0.0
+        s, x0 = p[2 + rot], (p[3 + rot] if offset else 0.0)
+        return ((s * numpy_sigma_yy(ratio_fabric(p[0], p[1], r, phi), x - x0, depth) - sigma) / err).ravel()
+
+    lo = [-0.999, -0.25] + [-np.pi] * rot + [0.0] + [-np.inf] * offset
+    hi = [0.999, 0.25] + [np.pi] * rot + [np.inf] + [np.inf] * offset
+    p0 = [0.0, 0.0] + [0.0] * rot + [1.0] + [0.0] * offset
+    sol = least_squares(residual, p0, method="trf", jac="2-point", xtol=xtol, ftol=1e-12, gtol=1e-12, bounds=(lo, hi))
+    return sol.x, sol.nfev

@@ -50,7 +50,7 @@ def reference(fabric_name, base, angle=0.0, rtol=RTOL_REF, fabric=None):
     if key not in _ref_cache:
         f = FABRICS[fabric_name] if fabric is None else fabric
         s = ff.stress(f, ff.Layer(thickness=H, base=base, load_width=A, angle=angle), X, DEPTHS, rtol=rtol)
-        _ref_cache[key] = ff.Stress(*(np.asarray(v) for v in s))
+        _ref_cache[key] = ff.response.Stress(*(np.asarray(v) for v in s))
     return _ref_cache[key]
 
 

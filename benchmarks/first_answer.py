@@ -67,7 +67,8 @@ from fabricfit.response.layer import layer_stress
 data = ff.load_example("square45_r0.1")
 x, depth = jnp.asarray(np.unique(data.x)), jnp.asarray(data.depths)
 v0 = ff.Fabric.incompressible(kb1=0.1, kb3=-0.1).to_array()
-f = lambda v: jnp.stack(layer_stress(ff.Fabric.from_array(v), data.scene, x, depth, 256, 40.0, 8))
+res = data.scene.resolution_for(256, 40.0)
+f = lambda v: jnp.stack(layer_stress(ff.Fabric.from_array(v), data.scene, x, depth, res, 8))
 out = {}
 for key, g in (("forward", f), ("jacobian", jax.jacfwd(f))):
     t = time.perf_counter(); c = jax.jit(g).lower(v0).compile()

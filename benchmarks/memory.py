@@ -1,12 +1,12 @@
 """Peak memory and time of the main job against the size of the data, for both layouts of the sensors.
 
-A half-plane dataset of D depths x N_x points, sigma_yy of a known fabric with 0.3 % noise, is written as a CSV
-and fitted by ``fabricfit fit`` in a fresh process (every size is a new program shape, so each run compiles;
-that dominates the time up to 10^5 rows), with and without the leave-one-depth-out check. Two layouts: the same sensor positions at every depth
-("shared", a tensor grid), and positions jittered per depth ("per-depth", every x distinct: photoelastic and DEM
-data), which before the fit evaluated its model at points made a (depths x every distinct x) grid and ran out of
-memory at 2.5 MB of CSV. Peak memory is the child's maximum resident set size; time is the command's wall time
-(reading the CSV included).
+A half-plane dataset of D depths x N_x points, sigma_yy of a known fabric with 0.3 % noise, is written as a CSV and
+fitted by ``fabricfit fit`` in a fresh process (every size is a new program shape, so each run compiles; that
+dominates the time up to 10^5 rows), with and without the leave-one-depth-out check. Two layouts: the same sensor
+positions at every depth ("shared", a tensor grid), and positions jittered per depth ("per-depth", every x
+distinct: photoelastic and DEM data), which before the fit evaluated its model at points made a (depths x every
+distinct x) grid and ran out of memory at 2.5 MB of CSV. Peak memory is the child's maximum resident set size; time
+is the command's wall time (reading the CSV included).
 
 Run: python benchmarks/memory.py [--json FILE] [--max-rows N]   (default up to 10^6 rows; about 12 min)
 """

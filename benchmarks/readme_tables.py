@@ -4,7 +4,8 @@ Run: python benchmarks/readme_tables.py [--check]
   Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in README.md:
   ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
   ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json,
-  ``memory`` from benchmarks/memory.json, ``consistency`` from benchmarks/consistency.json, ``design`` from
+  ``memory`` from benchmarks/memory.json, ``questions`` from benchmarks/questions.json, ``consistency`` from
+  benchmarks/consistency.json, ``design`` from
   benchmarks/design.json, ``posterior`` from benchmarks/posterior.json, ``posterior_layer`` from
   benchmarks/posterior_layer.json and ``sampler_gradient`` from benchmarks/sampler_gradient.json; ``--check``
   exits 1 if the README is out of date.
@@ -183,7 +184,7 @@ def _many_depths(data: dict) -> str:
     return (
         f"; on {m['datasets']} datasets of {m['depths']} depths with per-depth sensor positions it flags "
         f"{100 * m['false_alarm_rate']:.1f} % (T_g/dof {m['mean_statistic_over_dof']:.3f}; "
-        f"{m['seconds_per_fit']:.2g} s per fit with its {m['depths']} refits)"
+        f"{m['seconds_per_fit']:.2g} s per fit with its {m['depths']} linearised refits)"
     )
 
 
@@ -340,6 +341,57 @@ def memory_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+QUESTIONS = [  # (key, the question in words); benchmarks/questions.py asks them in this order
+    ("halfplane.first_fit", "half-plane (3 × 41 points): first fit, incompressible-orthotropic"),
+    ("halfplane.warm_repeat", "… the same fit again (warm)"),
+    ("halfplane.orthotropic_r_fixed_0.3", "orthotropic, r fixed at 0.3"),
+    ("halfplane.orthotropic_r_fixed_0.2", "… r fixed at 0.2"),
+    ("halfplane.rotated_r_fixed", "rotated, r fixed"),
+    ("halfplane.offset_nuisance", "+ offset nuisance"),
+    ("halfplane.five_depths", "5 depths instead of 3"),
+    ("halfplane.57_points_a_depth", "57 points a depth instead of 41"),
+    ("halfplane.sensor_width", "a sensor width of 0.3"),
+    ("halfplane.profile_kb1", "profile likelihood of kb1 (9 values)"),
+    ("halfplane.joint_with_five_depths", "joint with the 5-depth dataset"),
+    ("halfplane.sample_short", "a short posterior (2 chains × 50 draws)"),
+    ("halfplane.design", "a design of 3 depths"),
+    ("layer.first_fit", "layer (5 × 200 points, h = 40): first fit, orthotropic"),
+    ("layer.warm_repeat", "… the same fit again (warm)"),
+    ("layer.incompressible_family", "the incompressible family"),
+    ("layer.r_fixed_0.4", "r fixed at 0.4"),
+    ("layer.thickness_plus_0.87", "thickness + 0.87"),
+    ("layer.force_angle_0.05", "force angle 0.05"),
+    ("layer.consistency", "`consistency=True`"),
+    ("layer.joint_frictionless_base", "joint with the same layer on a frictionless base"),
+]
+
+
+def questions_table(data: dict) -> str:
+    """benchmarks/questions.py: each question after the first fit of its scene kind in one fresh process."""
+    lines = [
+        "`python benchmarks/questions.py --json benchmarks/questions.json` (one fresh process, empty compilation "
+        f"cache; `import fabricfit` {data['import_seconds']:.2g} s; SciPy's `least_squares` on the NumPy closed form "
+        "answers each half-plane fit question from nothing in the same run):",
+        "",
+        "| question | seconds | compilations | SciPy | × SciPy |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for key, what in QUESTIONS:
+        if key not in data:
+            continue
+        sp = data.get(key + ".scipy")
+        ratio = f"{data[key] / sp:.0f}" if sp else "—"
+        lines.append(f"| {what} | {data[key]:.3g} | {data['compiles.' + key]} | "
+                     f"{f'{sp:.3g}' if sp else '—'} | {ratio} |")  # fmt: skip
+    for scene in ("halfplane", "layer"):
+        k = f"summary.{scene}."
+        if k + "median_seconds" in data:
+            x = f", median {data[k + 'median_x_scipy']:.0f}× SciPy" if k + "median_x_scipy" in data else ""
+            lines.append(f"\n{scene}: after the first fit, median {data[k + 'median_seconds']:.3g} s, largest "
+                         f"{data[k + 'max_seconds']:.3g} s, {data[k + 'compiles']} compilations{x}.")  # fmt: skip
+    return "\n".join(lines)
+
+
 def render(readme: str, name: str, table: str) -> str:
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     i, j = readme.index(begin) + len(begin), readme.index(end)
@@ -363,6 +415,8 @@ def main(argv=None) -> int:
     new = render(new, "posterior_layer", posterior_layer_table(layer))
     grad = json.loads((bench / "sampler_gradient.json").read_text())
     new = render(new, "sampler_gradient", sampler_gradient_table(grad))
+    if (bench / "questions.json").exists():
+        new = render(new, "questions", questions_table(json.loads((bench / "questions.json").read_text())))
     if (bench / "memory.json").exists():
         new = render(new, "memory", memory_table(json.loads((bench / "memory.json").read_text())))
     if args.check:

@@ -51,9 +51,10 @@ def main(argv=None):
     grid, target, weights = pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
     units = jnp.ones(len(pb.model.names))
     w = jnp.asarray(from_solver(pb.model, pb.model.unconstrained(pb.model.neutral_vector())))
-    out = dict(example=EXAMPLE, fit_n_k=pb.model.n_k, rows={})
-    for n_k in (pb.model.n_k, 64):
-        m = dataclasses.replace(pb.model, n_k=n_k)
+    fit_r = pb.model.resolution
+    out = dict(example=EXAMPLE, fit_n_k=fit_r.n_k, rows={})
+    for n_k in (fit_r.n_k, 64):
+        m = dataclasses.replace(pb.model, resolution=pb.model.scene.resolution_for(n_k, fit_r.tail))
         grads = {
             "forward": jax.jit(jax.grad(lambda u: forward_mode_log_density(u, m, grid, target, weights))),
             "reverse": jax.jit(jax.grad(lambda u: log_density(u, m, grid, target, weights, 1.0, units, None))),

@@ -7,7 +7,7 @@ run in single precision.
 The pipeline, one subpackage a stage (imports flow one way, docs/design.md)::
 
     fabric     Fabric, stiffness M, admissibility, families
-    scenes     HalfPlane, Layer (a module)
+    scenes     the scene protocol (Scene, Base, Resolution; the kinds HalfPlane, Layer, Box live in response)
     response   stress / sigma_yy, polar responses, resolutions, rays, sensitivity
     inverse    fit, fit_many, profile likelihood, solvers, FitResult; sample (NUTS), Posterior
     io         Profiles (CSV + JSON sidecar), bundled examples
@@ -37,8 +37,10 @@ from .inverse import FitResult, IdentifiabilityWarning, LikelihoodProfile, fit, 
 from .io import Profiles, load_example  # noqa: E402
 from .planning import Design, design  # noqa: E402
 from .response import (  # noqa: E402
+    Box,
+    HalfPlane,
+    Layer,
     ResolutionWarning,
-    Stress,
     fullplane_polar,
     halfplane_polar,
     sensitivity,
@@ -46,11 +48,11 @@ from .response import (  # noqa: E402
     spectral_resolution,
     stress,
 )
-from .scenes import HalfPlane, Layer  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Box",
     "Design",
     "FAMILIES",
     "Fabric",
@@ -61,7 +63,6 @@ __all__ = [
     "LikelihoodProfile",
     "Profiles",
     "ResolutionWarning",
-    "Stress",
     "design",
     "fit",
     "fit_many",

@@ -47,7 +47,10 @@ def finite_number(where, key, v, *, optional=False):
         return None
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise ValueError(f"{where}: {key} must be a number{' or null' if optional else ''}, got {v!r}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:  # an integer beyond float64 (a sidecar's 1 followed by 400 zeros)
+        raise ValueError(f"{where}: {key} must be finite, got an integer of {len(str(abs(v)))} digits") from None
     if not np.isfinite(v):
         raise ValueError(f"{where}: {key} must be finite, got {v!r}")
     return v
@@ -60,10 +63,23 @@ def safe_div(num, den):
     return jnp.where(zero, 0.0, num / d)
 
 
+def _holds_bool(v) -> bool:
+    """Whether a (nested) list or tuple holds a bool anywhere."""
+    return any(
+        isinstance(u, (bool, np.bool_)) or (isinstance(u, (list, tuple)) and _holds_bool(u))
+        or (isinstance(u, np.ndarray) and u.dtype.kind == "b")
+        for u in v
+    )  # fmt: skip
+
+
 def real_array(name, v) -> np.ndarray:
     """``v`` as a float64 array; one-line ValueError naming ``name`` for what is not real numbers: booleans
     (True/False would count as 1/0), complex numbers (the imaginary part would be dropped), strings, a ragged
     nesting or other objects."""
+    if isinstance(v, np.ma.MaskedArray):
+        raise ValueError(f"{name} is a masked array: drop the masked points (or fill them) first")
+    if isinstance(v, (list, tuple)) and _holds_bool(v):  # NumPy would count True as 1
+        raise ValueError(f"{name} holds booleans (True/False), not numbers")
     try:
         a = np.asarray(v)
     except ValueError as exc:  # numpy's "inhomogeneous shape" for a ragged nesting
@@ -119,7 +135,7 @@ def parse_bytes(text: str) -> int:
     t = text.strip().upper().removesuffix("B").removesuffix("I")
     factor = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}.get(t[-1:], 1)
     value = float(t[:-1] if factor > 1 else t)
-    if not np.isfinite(value) or value <= 0:
+    if not np.isfinite(value) or value * factor < 1:
         raise ValueError(text)
     return int(value * factor)
 

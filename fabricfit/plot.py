@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fabric import Fabric, orthotropic_rho2_range
+from .fabric import FIELDS, Fabric, orthotropic_rho2_range
 from .response import fullplane_polar
+from .scenes import scene_from_dict
 
 #: The fabrics of the paper's Fig. 1 (incompressible grains, k = 2 kb, kb0 = 1): label -> (kb1, kb3).
 FIGURE1_FABRICS = {
@@ -51,13 +52,7 @@ def figure1(n_theta: int = 721):
 
 def _scene_text(scene: dict) -> str:
     """A short description of a scene's JSON form (a joint fit's row titles)."""
-    if scene.get("type") == "layer":
-        text = f"layer h = {scene['thickness']:.3g}, {scene['base']} base"
-    else:
-        text = "half-plane"
-    if scene.get("angle"):
-        text += f", force at {scene['angle']:.3g} rad"
-    return text
+    return scene_from_dict(scene).describe(short=True)
 
 
 def _profile_row(ax_d, ax_r, data, model_curve, reduced_chi2, title=""):
@@ -119,7 +114,8 @@ def fit_figure(data, result, model_curve=None):
         ax_k.plot(kb1, 4 * kb3, "s", ms=4, color="0.4")
     m = result.moments
     rho1, rho2 = m["kb1"] / m["kb0"], 4 * m["kb3"] / m["kb0"]
-    cov = np.asarray(result.moment_covariance)[np.ix_([4, 6], [4, 6])] * np.array([[1, 4], [4, 16]]) / m["kb0"] ** 2
+    pair = [FIELDS.index("kb1"), FIELDS.index("kb3")]
+    cov = np.asarray(result.moment_covariance)[np.ix_(pair, pair)] * np.array([[1, 4], [4, 16]]) / m["kb0"] ** 2
     w, v = np.linalg.eigh(cov)
     t = np.linspace(0, 2 * np.pi, 200)
     for nsig, ls in ((1, "-"), (2, "--")):

@@ -1,24 +1,32 @@
-"""Scenes: where the point force acts, what bounds the packing, how the load and the sensors are spread.
+"""Scenes: what bounds the packing and where the force acts; the protocol every scene kind answers.
 
-The one owner of everything a scene is: its fields, its bases, its validation, its force vector,
-its widths and its dictionary (JSON) form, used alike by the response, the fitter, the datasets and
-the command line.
+A scene kind is one class: a frozen dataclass and a JAX pytree (numeric fields are leaves, traced under jit;
+choices such as a base are static), which answers every question the pipeline asks of it (:class:`Scene`): its
+stress at scattered points and on a grid for a fabric at its own :class:`Resolution`, the resolution a
+requested accuracy needs and how to refine it, its depth limit and which points lie inside it, which fabrics
+and families it accepts, its dictionary (sidecar) form, its command-line flags, its description in words and
+its advice when the data leave a direction undetermined. Subclassing registers a kind (:data:`SCENES`, by
+``kind``), so :func:`scene_from_dict`, the sidecar format and ``fabricfit fit --scene`` know every kind without
+a list to edit. The kinds live beside their physics: ``HalfPlane`` (:mod:`fabricfit.response.halfplane`),
+``Layer`` (:mod:`fabricfit.response.layer`) and ``Box`` (:mod:`fabricfit.response.box`).
 
-Coordinates: x horizontal, y vertical **pointing down** into the packing (depth). The force
-P acts at the origin, at ``angle`` radians from the downward vertical (positive towards +x):
-f = P (sin angle, cos angle). Stresses are reported compression-positive.
+Bases are values (:class:`Base`: ``NoSlip()``, ``Frictionless()``, registered by name in :data:`BASES`) that
+supply their own boundary rows to the layer solvers; ``Layer(base="no-slip")`` takes the name too.
 
-The force is positive (P > 0) and pushes into the packing (|angle| < pi/2): one rule for both.
-Optional widths (``None`` = a point; a number > 0 = a window of that width; the same rule for
-eager calls, sidecars and the command line): ``load_width`` a: the force is spread uniformly over
-|x| <= a/2 (e.g. one grain); ``sensor_width`` d: the reported stress is the average of the field over
-[x - d/2, x + d/2] (a sensor, or a grain of diameter d). Their Fourier factors are sinc(k a/2) and
-sinc(k d/2).
+Coordinates: x horizontal, y vertical **pointing down** into the packing (depth). The force P acts on the
+surface at ``angle`` radians from the downward vertical (positive towards +x): f = P (sin angle, cos angle);
+stresses are compression-positive. The force is positive and pushes into the packing (|angle| < pi/2).
+Optional widths (``None`` = a point; a number > 0 = a window of that width; one rule for eager calls, sidecars
+and the command line): ``load_width`` a spreads the force uniformly over a window of width a; ``sensor_width``
+d reports the field averaged over [x - d/2, x + d/2]. Their Fourier factors are sinc(k a/2) and sinc(k d/2).
+
+Longer than 400 lines: the protocol is documented where it is defined (each method says what a kind implements).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Mapping
 from typing import ClassVar
 
@@ -28,16 +36,103 @@ import numpy as np
 
 from .guards import finite_number, is_concrete
 
-BASES = ("no-slip", "frictionless")
 WIDTHS = ("load_width", "sensor_width")
+SCENES: dict[str, type] = {}  # kind -> class, filled by subclassing Scene
+BASES: dict[str, "Base"] = {}  # name -> base, filled by subclassing Base
 
 
+# ----------------------------------------------------------------------------- bases
+class Base:
+    """A rigid base under a layer: a value that supplies its boundary conditions to the layer solvers.
+
+    To add one, subclass with ``name`` (its sidecar and command-line spelling), ``modal_rows`` (the two
+    fields of :func:`fabricfit.response.modes.mode_fields` that vanish at the base: ``"pp"`` is k u_x, ``"qq"``
+    k u_y, ``"p"`` sigma_xy), ``transfer_rows`` (the same two as indices of the transfer state (k u_x, k u_y,
+    sigma_xy, sigma_yy)) and ``advice`` (rank, text: what would separate parameters these data leave
+    undetermined; the highest rank among a fit's scenes is given)."""
+
+    name: ClassVar[str]
+    modal_rows: ClassVar[tuple[str, str]]
+    transfer_rows: ClassVar[tuple[int, int]]
+    advice: ClassVar[tuple[int, str]]
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        BASES[cls.name] = cls()
+
+    def __eq__(self, other):  # a base equals its name, so scene.base == "no-slip" reads as before
+        return type(self) is type(other) or (isinstance(other, str) and other == self.name)
+
+    def __hash__(self):
+        return hash(self.name)
+
+    def __str__(self):
+        return self.name
+
+    def __repr__(self):
+        return repr(self.name)
+
+
+class NoSlip(Base):
+    """u = 0 at the base: it holds the grains in place."""
+
+    name = "no-slip"
+    modal_rows = ("pp", "qq")
+    transfer_rows = (0, 1)
+    advice = (2, "fix one of these parameters, or add depths nearer the base (where the base's reflection "
+                 "separates them)")  # fmt: skip
+
+
+class Frictionless(Base):
+    """u_y = 0 and sigma_xy = 0 at the base: the grains slide on it."""
+
+    name = "frictionless"
+    modal_rows = ("qq", "p")
+    transfer_rows = (1, 2)
+    advice = (1, "fix one of these parameters, or add data over a no-slip base (a frictionless base does not "
+                 "separate them)")  # fmt: skip
+
+
+def base_of(value, where: str = "base") -> Base:
+    """The :class:`Base` named ``value`` (or ``value`` itself); one-line ValueError for anything else."""
+    if isinstance(value, Base):
+        return value
+    if isinstance(value, str) and value in BASES:
+        return BASES[value]
+    raise ValueError(f"{where}: unknown base {value!r}: choose one of {', '.join(BASES)}")
+
+
+# ----------------------------------------------------------------------------- resolution
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["tail"], meta_fields=["n_k", "tier"])
+@dataclasses.dataclass(frozen=True)
+class Resolution:
+    """How finely a scene's spectral part is resolved: ``n_k`` nodes (wavenumbers, or a box's modes; 0: the
+    scene has no spectral part), ``tail`` (decay lengths of the slowest mode the quadrature reaches; traced)
+    and ``tier`` (a static bucket of the tail, set by the scene: what the compiled program depends on). Opaque
+    to every stage but its scene: the inverse, planning, sampling and sensitivity code pass it along."""
+
+    n_k: int = 0
+    tail: float = 0.0
+    tier: float | None = None
+
+    def to_dict(self) -> dict:
+        """``{"n_k": ..., "tail": ...}`` (a FitResult's ``resolution``)."""
+        return {"n_k": int(self.n_k), "tail": float(self.tail)}
+
+    @property
+    def key(self) -> tuple:
+        """What distinguishes two resolutions for a compiled program: (n_k, tier)."""
+        return (int(self.n_k), self.tier)
+
+
+# ----------------------------------------------------------------------------- leaf rules
 def leaf_problem(name: str, a) -> str:
-    """What is wrong with the values ``a`` of scene leaf ``name`` ("" if nothing): the one rule set."""
+    """What is wrong with the values ``a`` of scene leaf ``name`` ("" if nothing): the one rule set for
+    the leaves every scene shares (a kind adds its own in :meth:`Scene.leaf_rule`)."""
     if not np.all(np.isfinite(a)):
         return "must be finite"
-    if name in ("thickness", *WIDTHS) and np.any(a <= 0):
-        return "must be > 0" + (" (use None for a point)" if name in WIDTHS else "")
+    if name in WIDTHS and np.any(a <= 0):
+        return "must be > 0 (use None for a point)"
     if name == "force" and np.any(a <= 0):
         return "must be > 0 (the force pushes into the packing; its direction is the angle)"
     if name == "angle" and np.any(np.abs(a) >= np.pi / 2):
@@ -46,13 +141,45 @@ def leaf_problem(name: str, a) -> str:
 
 
 class Scene:
-    """What :class:`HalfPlane` and :class:`Layer` share (a mix-in of the two dataclasses)."""
+    """The protocol of a scene kind (a mix-in of frozen, registered pytree dataclasses).
+
+    To add a kind, subclass with the class attributes
+
+    * ``kind``: its name in sidecars (``"type"``) and on the command line (``--scene``);
+    * ``leaves``: its numeric fields (traced); ``keys``: its dictionary keys in order; ``required``: the keys a
+      dictionary must give; ``flags``: field -> help text of its command-line flags; ``choices``: field -> the
+      registry of a static field's named values (its flag takes those names; on the command line it defaults
+      to the field's default, in a dictionary it is required when listed in ``required``);
+    * ``routes``: the half-plane routes it takes (``method=``; the first is the default);
+    * ``default_family``: the family a fit of its data uses unless told (the one such data can determine: a
+      half-plane's sigma_yy does not separate kb3 from r, a base's reflection does);
+
+    and implement :meth:`stress_grid`, :meth:`stress_points` and :attr:`depth_limit`; override the rest where
+    the kind differs: :meth:`resolution` (and :meth:`fit_resolution`, :meth:`resolution_for`,
+    :meth:`check_resolution`, :meth:`refine`, :meth:`coarser`) for a spectral part; :meth:`inside`,
+    :meth:`at_load`, :meth:`check_points`, :meth:`offset` and :meth:`offset_note` for lateral bounds and a load
+    elsewhere than x = 0; :meth:`check_fabric` and :meth:`check_family` for fabrics it cannot take;
+    :meth:`leaf_rule` and :meth:`relation_problem` for its own fields; :meth:`route_for`, :meth:`noun`,
+    :meth:`undetermined_advice`. A kind is a frozen dataclass registered as a pytree
+    (``jax.tree_util.register_dataclass``: numeric fields leaves, named ones ``metadata=dict(static=True)``);
+    subclassing registers it in :data:`SCENES`. No code outside a scene's own asks which kind it holds.
+    """
 
     kind: ClassVar[str]
-    leaves: ClassVar[tuple[str, ...]]  # the numeric fields
-    keys: ClassVar[tuple[str, ...]]  # the dictionary's keys after "type", in order
-    has_base: ClassVar[bool]
+    leaves: ClassVar[tuple[str, ...]]
+    keys: ClassVar[tuple[str, ...]]
+    required: ClassVar[tuple[str, ...]] = ()
+    flags: ClassVar[dict] = {}
+    choices: ClassVar[dict] = {}  # field -> the registry of its named values (e.g. "base": BASES)
+    routes: ClassVar[tuple[str, ...]] = ("closed",)
+    default_family: ClassVar[str] = "incompressible-orthotropic"  # the family its data can determine
 
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if "kind" in cls.__dict__:
+            SCENES[cls.kind] = cls
+
+    # ------------------------------------------------------------------ what every scene shares
     def force_vector(self):
         """f = P (sin angle, cos angle) in (x, y), y down."""
         return self.force * jnp.sin(self.angle), self.force * jnp.cos(self.angle)
@@ -63,12 +190,14 @@ class Scene:
         return tuple(w for w in (self.load_width, self.sensor_width) if w is not None)
 
     def to_dict(self) -> dict:
-        """{"type": ..., field: value} with Python floats (None for a point width); JSON-ready.
+        """{"type": ..., field: value} with Python floats (None for a point width, a base by its name); JSON-ready.
         One-line ValueError for a leaf that is not a scalar (a batch of scenes has no dictionary)."""
         out = {"type": self.kind}
         for name in self.keys:
             v = getattr(self, name)
-            if v is not None and name != "base":
+            if isinstance(v, Base):
+                v = v.name
+            elif v is not None:
                 a = np.asarray(v)
                 if a.shape != ():
                     raise ValueError(f"scene: {name} must be a scalar, got shape {a.shape}")
@@ -76,134 +205,252 @@ class Scene:
             out[name] = v
         return out
 
+    @classmethod
+    def from_dict(cls, d: Mapping, where: str = "scene"):
+        """The scene of dictionary ``d`` (its ``"type"`` chosen), checked strictly (see :func:`scene_from_dict`)."""
+        allowed = ("type", *cls.keys)
+        for k in d:
+            if k in allowed:
+                continue
+            others = [kind for kind, c in SCENES.items() if k in c.keys and c is not cls]
+            if others and d[k] is None:
+                continue  # a null field of another kind (a sidecar that lists every key) is no field
+            if others:
+                alt = " or ".join(f"'{o}'" for o in others)
+                raise ValueError(
+                    f"{where}: a {cls.kind} has no {k} (got {d[k]!r}); use type {alt}, or drop {k} for a {cls.kind}"
+                )
+            raise ValueError(f"{where}: unknown key {k!r} (allowed: {', '.join(allowed)})")
+        for k in cls.required:
+            if k not in d:
+                raise ValueError(f"{where}: a {cls.kind} needs {k!r}")
+        defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+        kw = {}
+        for k in cls.keys:
+            v = d.get(k, defaults[k])
+            if k == "base":
+                kw[k] = base_of(v, where)
+                continue
+            kw[k] = finite_number(where, k, v, optional=defaults[k] is None)
+            problem = "" if kw[k] is None else cls.leaf_rule(k, np.asarray(kw[k]))
+            if problem:
+                raise ValueError(f"{where}: {k} {problem}, got {v!r}")
+        out = cls(**kw)
+        problem = out.relation_problem()
+        if problem:
+            raise ValueError(f"{where}: {problem}")
+        return out
+
+    @classmethod
+    def leaf_rule(cls, name: str, a) -> str:
+        """What is wrong with the values of leaf ``name`` ("" if nothing): :func:`leaf_problem`; a kind adds its own."""
+        return leaf_problem(name, a)
+
+    def relation_problem(self) -> str:
+        """What is wrong between leaves (e.g. a load outside a box's walls), for concrete leaves ("" if nothing)."""
+        return ""
+
     def validate(self, where: str = "scene"):
-        """Check the concrete leaves (eager calls only): finite; thickness and widths > 0;
-        |angle| < pi/2. Returns the scene; a one-line ValueError names the field otherwise."""
+        """Check the concrete leaves (eager calls only) by :meth:`leaf_rule` and :meth:`relation_problem`.
+        Returns the scene; a one-line ValueError names the field otherwise."""
         for name in self.leaves:
             v = getattr(self, name)
             if v is not None and is_concrete(v):
                 a = np.asarray(v, dtype=float)
-                problem = leaf_problem(name, a)
+                problem = self.leaf_rule(name, a)
                 if problem:
                     raise ValueError(f"{where}.{name} {problem}, got {a.ravel()[:3].tolist()}")
+        if is_concrete(self) and all(np.ndim(v) == 0 for v in jax.tree_util.tree_leaves(self)):
+            problem = self.relation_problem()
+            if problem:
+                raise ValueError(f"{where}: {problem}")
         return self
 
     def with_dtype(self, dtype):
         """The scene with every numeric leaf an array of ``dtype``."""
         return jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=dtype), self)
 
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class HalfPlane(Scene):
-    """Semi-infinite packing y >= 0 with a free surface y = 0 and a force on it.
-
-    ``force`` (P, per unit length) and ``angle`` (radians from the downward vertical, towards +x;
-    |angle| < pi/2) are differentiable leaves, as are the optional ``load_width`` and
-    ``sensor_width``.
-    """
-
-    kind: ClassVar[str] = "halfplane"
-    leaves: ClassVar[tuple[str, ...]] = ("force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = leaves
-    has_base: ClassVar[bool] = False
-
-    force: jax.Array = 1.0
-    angle: jax.Array = 0.0
-    load_width: jax.Array | None = None
-    sensor_width: jax.Array | None = None
-
+    # ------------------------------------------------------------------ geometry
     @property
-    def depth_limit(self):
-        """The deepest admissible depth: none."""
-        return jnp.inf
+    def depth_limit(self):  # pragma: no cover - abstract
+        """The deepest admissible depth (inf for a half-plane)."""
+        raise NotImplementedError
 
+    def inside(self, x, y):
+        """Which points (x, y) (broadcast) lie in the scene: 0 <= y <= depth_limit."""
+        return (y >= 0) & (y <= self.depth_limit)
 
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class Layer(Scene):
-    """A layer 0 <= y <= ``thickness`` with a free top surface, resting on a rigid base.
+    def at_load(self, x, y):
+        """Which points are the point force itself (its stress is infinite): x = 0 on the surface."""
+        return (x == 0) & (y == 0)
 
-    ``base`` (static): ``"no-slip"`` (u = 0 at y = h) or ``"frictionless"`` (u_y = 0 and
-    sigma_xy = 0 at y = h). ``thickness``, ``force``, ``angle``, ``load_width`` and
-    ``sensor_width`` are differentiable leaves (see :class:`HalfPlane`).
-    """
+    def offset(self, points, x0):
+        """(scene, points) with the load moved by ``x0`` relative to the sensors (a fit's offset nuisance): the
+        sensors shifted by -x0, the scene as it is, unless the scene has fixed lateral bounds."""
+        return self, points._replace(x=points.x - x0)
 
-    kind: ClassVar[str] = "layer"
-    leaves: ClassVar[tuple[str, ...]] = ("thickness", "force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS)
-    has_base: ClassVar[bool] = True
+    def offset_note(self, x0: float) -> str:
+        """What a fit's report should say about a fitted offset ``x0`` (the load moved by it, :meth:`offset`), or
+        "" (nothing: the default)."""
+        return ""
 
-    thickness: jax.Array = 1.0
-    base: str = dataclasses.field(default="no-slip", metadata=dict(static=True))
-    force: jax.Array = 1.0
-    angle: jax.Array = 0.0
-    load_width: jax.Array | None = None
-    sensor_width: jax.Array | None = None
+    def check_points(self, depth, x, loc, scene_src: str = "") -> None:
+        """One-line ValueError for a measured point outside the scene (``loc(i)`` names point i)."""
+        h = float(np.min(np.asarray(self.depth_limit)))
+        bad = depth > h
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"{loc(i)}: column depth: {depth[i]:.10g} lies below the {self.kind}'s base (thickness {h:.10g}"
+                f"{scene_src})"
+            )
 
-    def __post_init__(self):  # a static field: safe to check when JAX rebuilds the pytree
-        if self.base not in BASES:
-            raise ValueError(f"unknown base {self.base!r}: choose one of {BASES}")
+    # ------------------------------------------------------------------ fabrics
+    def check_fabric(self, fabric, where: str = "fabric") -> None:
+        """One-line ValueError for a (concrete) fabric the scene's solver cannot take: none by default."""
 
-    @property
-    def depth_limit(self):
-        """The deepest admissible depth: the base, y = thickness."""
-        return self.thickness
+    def check_family(self, family) -> None:
+        """One-line ValueError for a fit family whose fabrics the scene cannot take: none by default."""
 
+    # ------------------------------------------------------------------ physics
+    def route_for(self, family) -> str:
+        """The cheapest exact route for every fabric of ``family`` (a fit's choice; default the first route)."""
+        return self.routes[0]
 
-SCENES = {cls.kind: cls for cls in (HalfPlane, Layer)}
+    def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):  # pragma: no cover - abstract
+        """The stress on a grid (traced and unchecked: :func:`fabricfit.stress` validates, masks and jits).
+
+        Parameters
+        ----------
+        fabric : Fabric
+            The moments (leaves may be traced).
+        x, depth : array (nx,), (nd,)
+            The grid's positions and depths.
+        resolution : Resolution
+            This scene's own (:meth:`resolution`; ``Resolution()`` for a scene without a spectral part).
+        method : str
+            One of :attr:`routes`.
+        n_theta, n_window : int
+            The radial route's trapezoid nodes; Gauss-Legendre nodes of narrow windows.
+
+        Returns
+        -------
+        tuple of 3 arrays (nd, nx)
+            (sigma_xx, sigma_yy, sigma_xy), compression positive.
+        """
+        raise NotImplementedError
+
+    def stress_points(self, fabric, points, resolution, method, n_theta, n_window):  # pragma: no cover - abstract
+        """The stress at scattered points, as :meth:`stress_grid` (traced, unchecked).
+
+        Parameters
+        ----------
+        points : fabricfit.response.Points
+            The sorted distinct depths (D,), x (N,) and each point's depth index (N,).
+
+        Returns
+        -------
+        tuple of 3 arrays (N,)
+            (sigma_xx, sigma_yy, sigma_xy), compression positive; memory should grow with N, not N x D.
+        """
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ resolution
+    def resolution(self, fabric, x, depth, rtol: float, method: str | None = None) -> Resolution:
+        """The resolution an error model says reaches ``rtol`` (concrete inputs only).
+
+        Parameters
+        ----------
+        fabric : Fabric
+            One fabric, or a batch (leading axis on the moments): the finest any of them needs.
+        x, depth : array
+            Where the field is wanted.
+        rtol : float
+            Relative to the profile's maximum, in (0, 1).
+        method : str, optional
+            The route (a half-plane's spectral route has a resolution, its closed forms none).
+
+        Returns
+        -------
+        Resolution
+            ``Resolution()`` (n_k = 0) for a scene without a spectral part.
+        """
+        return Resolution()
+
+    def fit_resolution(self, fabric, x, depth, rtol: float) -> Resolution:
+        """The resolution a fit starts from (at the neutral fabric): :meth:`resolution` by default; a kind may
+        floor it (the optima are refined by :meth:`refine`)."""
+        return self.resolution(fabric, x, depth, rtol)
+
+    def check_resolution(self, fabric, x, depth, resolution: Resolution, method: str | None = None) -> None:
+        """Warn (``ResolutionWarning``) when ``resolution`` is coarser than the error model needs: nothing to check."""
+
+    def refine(self, resolution: Resolution, fabrics, x, depth, rtol: float) -> Resolution:
+        """``resolution``, or a finer one if one of ``fabrics`` (a Fabric with a batch axis: a fit's optima) needs it
+        for ``rtol``."""
+        return resolution
+
+    def coarser(self, resolution: Resolution) -> list[Resolution]:
+        """Coarser resolutions a sampler may try, fewest nodes first (none without a spectral part)."""
+        return []
+
+    def resolution_for(self, n_k: int, tail, method: str | None = None) -> Resolution:
+        """The :class:`Resolution` of explicit ``n_k`` and ``tail`` (a user's or a FitResult's; ``tail`` may be
+        traced) for route ``method``: none for a scene without a spectral part (any values may be passed)."""
+        return Resolution()
+
+    # ------------------------------------------------------------------ words
+    def noun(self) -> str:
+        """The scene's kind and size in a few words ("half-plane", "layer h = 14.1 (no-slip)")."""
+        return self.kind
+
+    def describe(self, short: bool = False) -> str:
+        """The scene in words: its :meth:`noun`, the force angle (always, or when not 0 if ``short``) and widths."""
+        d = self.to_dict()
+        out = self.noun()
+        if not short or d.get("angle"):
+            out += f", {'force at ' if short else 'angle '}{d['angle']:.3g}{' rad' if short else ''}"
+        if not short:
+            for k, word in (("load_width", "load"), ("sensor_width", "sensor")):
+                if d.get(k) is not None:
+                    out += f", {word} {d[k]:.3g}"
+        return out
+
+    def undetermined_advice(self) -> tuple[int, str]:
+        """(rank, text): what would determine the parameters these data leave undetermined (the highest rank
+        among a fit's scenes is given)."""
+        return (0, "fix one of these parameters, or add finite-depth data over a no-slip base (half-plane "
+                   "profiles do not separate them at any force angle)")  # fmt: skip
 
 
 def check_scene(scene, where: str = "scene"):
-    """``scene`` validated (:meth:`Scene.validate`); TypeError if it is not a HalfPlane or Layer."""
+    """``scene`` validated (:meth:`Scene.validate`); TypeError if it is not a scene."""
     if not isinstance(scene, Scene):
-        raise TypeError(f"{where} must be fabricfit.HalfPlane or fabricfit.Layer, got {type(scene).__name__}")
+        raise TypeError(f"{where} must be a fabricfit scene ({kinds_in_words()}), got {type(scene).__name__}")
     return scene.validate(where)
 
 
+def kinds_in_words() -> str:
+    """The registered scene classes, for messages: "fabricfit.HalfPlane, fabricfit.Layer or fabricfit.Box"."""
+    names = [f"fabricfit.{c.__name__}" for c in SCENES.values()]
+    return ", ".join(names[:-1]) + (" or " if len(names) > 1 else "") + names[-1]
+
+
 def scene_from_dict(d, where: str = "scene"):
-    """A HalfPlane or Layer from its dictionary (a sidecar's scene object, :meth:`Scene.to_dict`),
-    checked strictly: unknown or misspelled keys, wrong types and the rules of :meth:`Scene.validate`
-    raise a one-line ValueError that starts with ``where``. Leaves are Python floats."""
+    """A scene from its dictionary (a sidecar's scene object, :meth:`Scene.to_dict`), checked strictly:
+    unknown or misspelled keys, wrong types and the rules of :meth:`Scene.validate` raise a one-line
+    ValueError that starts with ``where``. Leaves are Python floats."""
     if not isinstance(d, Mapping):
         raise ValueError(f"{where}: must be an object, got {type(d).__name__}")
     kind = d.get("type")
     if kind not in SCENES:
-        raise ValueError(f"{where}: unknown type {kind!r}: choose 'layer' or 'halfplane'")
-    cls = SCENES[kind]
-    allowed = ("type", *cls.keys)
-    for k in d:
-        if k in allowed:
-            continue
-        if not cls.has_base and k in ("thickness", "base"):
-            if d[k] is None:
-                continue
-            raise ValueError(f"{where}: a halfplane has no {k} (got {d[k]!r}); use type 'layer'")
-        raise ValueError(f"{where}: unknown key {k!r} (allowed: {', '.join(allowed)})")
-    kw = dict(
-        force=finite_number(where, "force", d.get("force", 1.0)),
-        angle=finite_number(where, "angle", d.get("angle", 0.0)),
-    )
-    for k in WIDTHS:
-        kw[k] = finite_number(where, k, d.get(k), optional=True)
-    if cls.has_base:
-        if "thickness" not in d:
-            raise ValueError(f"{where}: a layer needs 'thickness'")
-        kw["thickness"] = finite_number(where, "thickness", d["thickness"])
-        if "base" not in d:
-            raise ValueError(f"{where}: a layer needs 'base' ({' or '.join(BASES)})")
-        if d["base"] not in BASES:
-            raise ValueError(f"{where}: unknown base {d['base']!r}: choose one of {', '.join(BASES)}")
-        kw["base"] = d["base"]
-    for k, v in kw.items():
-        problem = "" if v is None or k == "base" else leaf_problem(k, np.asarray(v))
-        if problem:
-            raise ValueError(f"{where}: {k} {problem}, got {v!r}")
-    return cls(**kw)
+        names = [repr(k) for k in SCENES]
+        raise ValueError(f"{where}: unknown type {kind!r}: choose {', '.join(names[:-1])} or {names[-1]}")
+    return SCENES[kind].from_dict(d, where)
 
 
 def normalise_scene(scene, where: str = "scene"):
     """The scene rebuilt from its dictionary: scalar Python-float leaves, validated (datasets store this)."""
     if not isinstance(scene, Scene):
-        raise ValueError(f"{where} must be a fabricfit HalfPlane or Layer, got {type(scene).__name__}")
+        raise ValueError(f"{where} must be a fabricfit scene ({kinds_in_words()}), got {type(scene).__name__}")
     return scene_from_dict(scene.to_dict(), where)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import pathlib
 
@@ -173,15 +172,15 @@ def make(name, out: pathlib.Path):
             assert abs(res.reaction[np.flatnonzero(q.fixed[:, 0])[0], 2]) < 1e-12
     profs = [net.row_profiles(q, res) for q, res in runs]
     rng = np.random.default_rng([spec["seed"], 1_000_000])  # noise stream, independent of the packing streams
-    lines = [
-        f"# fabricfit example data {name}: {spec['description']}",
-        "# made by: python scripts/make_example_data.py (see the JSON sidecar for scene, fabric and generator)",
-        "# depth: from the top grain row (grain diameters); x: grain's lattice site; sigma_yy: compression positive,",
-        f"# force per grain diameter for a unit force; sigma_err = sqrt(({NOISE} sigma)^2 + {FLOOR}^2"
+    comments = [
+        f"fabricfit example data {name}: {spec['description']}",
+        "made by: python scripts/make_example_data.py (see the JSON sidecar for scene, fabric and generator)",
+        "depth: from the top grain row (grain diameters); x: grain's lattice site; sigma_yy: compression positive,",
+        f"force per grain diameter for a unit force; sigma_err = sqrt(({NOISE} sigma)^2 + {FLOOR}^2"
         + (f" + ensemble variance/{spec['realisations']})" if spec["realisations"] > 1 else ")")
         + ", noise already added",
-        "depth,x,sigma_yy,sigma_err",
     ]
+    depth, xs, sigma, errors = [], [], [], []
     for d in spec["depths"]:
         k = int(round(d / p.row_spacing))
         pr = profs[0][k]
@@ -192,55 +191,44 @@ def make(name, out: pathlib.Path):
         obs = true + err * rng.standard_normal(true.shape)
         if len(runs) > 1:  # the ensemble scatter is in the data already: declare it
             err = np.sqrt(err**2 + vals.var(axis=0, ddof=1) / len(runs))
-        for x, s, e in zip(pr.x[sel], obs, err):
-            lines.append(f"{float(pr.depth)!r},{float(x)!r},{float(s)!r},{float(e)!r}")
+        depth += [float(pr.depth)] * int(sel.sum())
+        xs += [float(v) for v in pr.x[sel]]
+        sigma += [float(v) for v in obs]
+        errors += [float(v) for v in err]
     pooled = contacts_of(runs)
     fab = ff.Fabric.from_contacts(**pooled)
-    side = {
-        "name": name,
-        "description": spec["description"],
-        "units": {
+    scene = ff.Layer(thickness=float(p.info["thickness"]), base=p.info["base"], sensor_width=float(p.row_step))
+    generator = {
+        "command": "python scripts/make_example_data.py",
+        "seed": spec["seed"],
+        "realisations": spec["realisations"],
+        "lattice": f"{spec['lattice']} at {spec['angle_deg']} deg",
+        "r": spec["r"],
+        "disorder": dict(net.Disorder(**spec["disorder"]).__dict__),
+        "noise": {"relative": NOISE, "floor": FLOOR},
+        "width": spec["width"],
+        "rows": int(p.info["n_rows"]),
+        "row_spacing": float(p.row_spacing),
+        "in_row_spacing": float(p.row_step),
+        "notes": (
+            "per-grain Love stress at the grain's lattice site (realisation k drawn with seed [seed, k], noise "
+            "with seed [seed, 1000000]); "
+            "depth origin at the top row, where the force acts on the top-centre grain; "
+            "thickness = top row to base row; free sides; k_par = 1 (stiffness unit); fabric = "
+            "Fabric.from_contacts of the contacts of all realisations pooled "
+            "(fabricfit.validation.network.contacts)."
+        ),
+    }
+    data = ff.Profiles(
+        np.asarray(depth), np.asarray(xs), np.asarray(sigma), np.asarray(errors), scene, grain_diameter=1.0,
+        units={
             "length": "grain diameter",
             "force": "applied force P (= 1), per unit out-of-plane thickness; sigma_yy in P per grain diameter",
         },
-        "scene": {
-            "type": "layer",
-            "thickness": float(p.info["thickness"]),
-            "base": p.info["base"],
-            "force": 1.0,
-            "angle": 0.0,
-            "load_width": None,
-            "sensor_width": float(p.row_step),
-        },
-        "grain_diameter": 1.0,
-        "fabric": {
-            f: float(np.asarray(getattr(fab, f))) for f in ("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4")
-        },
-        "generator": {
-            "command": "python scripts/make_example_data.py",
-            "seed": spec["seed"],
-            "realisations": spec["realisations"],
-            "lattice": f"{spec['lattice']} at {spec['angle_deg']} deg",
-            "r": spec["r"],
-            "disorder": dict(net.Disorder(**spec["disorder"]).__dict__),
-            "noise": {"relative": NOISE, "floor": FLOOR},
-            "width": spec["width"],
-            "rows": int(p.info["n_rows"]),
-            "row_spacing": float(p.row_spacing),
-            "in_row_spacing": float(p.row_step),
-            "notes": (
-                "per-grain Love stress at the grain's lattice site (realisation k drawn with seed [seed, k], noise "
-                "with seed [seed, 1000000]); "
-                "depth origin at the top row, where the force acts on the top-centre grain; "
-                "thickness = top row to base row; free sides; k_par = 1 (stiffness unit); fabric = "
-                "Fabric.from_contacts of the contacts of all realisations pooled "
-                "(fabricfit.validation.network.contacts)."
-            ),
-        },
-    }
+        name=name, fabric=fab, meta={"description": spec["description"], "generator": generator},
+    )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{name}.csv").write_text("\n".join(lines) + "\n")
-    (out / f"{name}.json").write_text(json.dumps(side, indent=2) + "\n")
+    data.to_csv(out / f"{name}.csv", comments=comments)  # atomic: both files or neither
     return pooled
 
 

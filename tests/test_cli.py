@@ -98,7 +98,9 @@ def test_sample_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     (a,) = _halfplane_files(tmp_path, angles=(0.0,))
     before = sorted(os.listdir(tmp_path))
     out = tmp_path / "post.json"
-    assert main(["sample", a, "--family", "cubic", "--out", str(out)]) == 2
+    with pytest.raises(SystemExit) as stop:  # --family's choices: argparse's one line, exit status 2
+        main(["sample", a, "--family", "cubic", "--out", str(out)])
+    assert stop.value.code == 2
     assert main(["sample", a, "--draws", "0", "--out", str(out)]) == 2
     ridge_without_r = ["--family", "incompressible-orthotropic", "--coordinates", "ridge"]
     assert main(["sample", a, *ridge_without_r, "--out", str(out)]) == 2

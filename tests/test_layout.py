@@ -27,6 +27,7 @@ STAGES = {
     "planning": 6,
     "plot": 6,
     "cli": 7,
+    "__main__": 8,  # python -m fabricfit: the command line's entry
 }
 MAX_LINES = 400
 REASON = "Longer than 400 lines"
@@ -217,3 +218,53 @@ def _ruff():
 def test_ruff(args):
     out = subprocess.run([_ruff(), *args], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+SCENE_MODULES = {"fabricfit/scenes.py", "fabricfit/response/halfplane.py", "fabricfit/response/layer.py",
+                 "fabricfit/response/box.py"}  # fmt: skip
+KINDS = {"HalfPlane", "Layer", "Box"}
+
+
+def test_no_module_outside_the_scenes_asks_which_scene_or_base_it_holds():
+    """Scenes answer for themselves (issue 25): outside a scene's own module (and the independent solvers of
+    fabricfit.validation) no ``has_base``-style flag, no ``isinstance(scene, Layer)``, no switch on a scene kind
+    or a base name."""
+    bad = []
+    for path in _sources("fabricfit"):
+        rel = str(path.relative_to(ROOT))
+        if rel in SCENE_MODULES or rel.startswith("fabricfit/validation/"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in ("has_base", "kind") and isinstance(node.ctx, ast.Load):
+                if node.attr == "has_base":
+                    bad.append(f"{rel}:{node.lineno}: .has_base")
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "isinstance" and len(node.args) == 2:
+                names = [getattr(e, "id", getattr(e, "attr", None)) for e in ast.walk(node.args[1])]
+                if KINDS & set(names):
+                    bad.append(f"{rel}:{node.lineno}: isinstance against a scene kind")
+            if isinstance(node, ast.Compare):  # scene.kind == "layer", d["type"] == "layer", base == "no-slip"
+                sides = [node.left, *node.comparators]
+                consts = [c.value for c in sides if isinstance(c, ast.Constant)]
+                asks = any(
+                    (isinstance(c, ast.Attribute) and c.attr in ("kind", "base"))
+                    or (isinstance(c, ast.Subscript) and getattr(c.slice, "value", None) in ("type", "base"))
+                    for c in sides
+                )
+                if asks and any(c in ("no-slip", "frictionless", "layer", "halfplane", "box") for c in consts):
+                    bad.append(f"{rel}:{node.lineno}: compares with a scene kind or base name")
+    assert not bad, "\n".join(bad)
+
+
+def test_parameter_names_are_never_parsed_back():
+    """Names come from the parameter pytree's paths (fabricfit.inverse.params); no code splits or prefix-matches
+    one to learn what it is."""
+    bad = []
+    for path in _sources("fabricfit"):
+        rel = str(path.relative_to(ROOT))
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+                if node.func.attr in ("split", "startswith", "partition") and node.args:
+                    arg = node.args[0]
+                    if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and "[" in arg.value:
+                        bad.append(f"{rel}:{node.lineno}: .{node.func.attr}({arg.value!r})")
+    assert not bad, "\n".join(bad)

@@ -69,19 +69,18 @@ def test_rows1_2_a_fit_s_memory_grows_with_its_points_not_with_depths_times_posi
     assert b_jittered < 1.2 * b_shared, (b_shared, b_jittered)
 
 
-def test_rows1_2_the_leave_one_out_refits_run_in_chunks_under_the_memory_budget(monkeypatch):
+def test_rows1_2_the_leave_one_out_check_needs_no_memory_beyond_the_fit_s(monkeypatch):
+    """The refits were G batched solves (chunked under the budget); linearised at the optimum they are host linear
+    algebra on the fit's J: a budget the fit itself fits in is enough for the check of 40 depths."""
     from fabricfit.inverse import memory
     from fabricfit.inverse.problem import prepare
 
-    data = _jittered(6, 15, False)
-    full = ff.fit(data, n_starts=1, consistency=True).consistency
+    data = _jittered(40, 15, False)
     pb = prepare([data], "incompressible-orthotropic", fixed={}, nuisances=("force_scale",))
-    budget = (memory.BASE_BYTES + 4.5 * memory.pair_bytes(pb.model, pb.points)) / ff.guards.MEMORY_FRACTION
+    budget = (memory.BASE_BYTES + 1.5 * memory.pair_bytes(pb.model, pb.points)) / ff.guards.MEMORY_FRACTION
     monkeypatch.setenv("FABRICFIT_MEMORY", str(int(budget)))
-    assert memory.refit_chunk(pb.model, pb.points, 6) == 3  # 6 refits, at most 4 at once: two chunks of 3
-    chunked = ff.fit(data, n_starts=1, consistency=True).consistency
-    for key in ("statistic", "p_values", "chi2_drop_excess"):
-        np.testing.assert_allclose(chunked[key], full[key], rtol=1e-6, atol=1e-9)
+    c = ff.fit(data, n_starts=1, consistency=True).consistency
+    assert len(c["statistic"]) == 40 and c["consistent"] and c["refits"] == "linearised"
 
 
 def test_rows1_2_a_fit_beyond_the_memory_is_refused_up_front_with_its_size_and_the_way_out(
@@ -136,7 +135,7 @@ def test_row3_a_fit_is_scale_safe_in_the_weights(k):
 
 
 def test_row3_a_fit_without_finite_residuals_is_no_answer(tmp_path, capsys, monkeypatch):
-    status, notes = fit_status(False, float("inf"), 10, True, True)
+    status, notes = fit_status("max_steps", float("inf"), 10, True, True)
     assert status == "nonfinite" and "no start gave finite residuals" in notes[0]
     real = ff.inverse.fit
     data = _profiles(noise=0.002)
@@ -144,7 +143,7 @@ def test_row3_a_fit_without_finite_residuals_is_no_answer(tmp_path, capsys, monk
 
     def broken(*a, **k):  # a fit whose solve met only non-finite residuals
         r = real(*a, **k)
-        status, notes = fit_status(False, float("inf"), r.dof, True, True)
+        status, notes = fit_status("max_steps", float("inf"), r.dof, True, True)
         return ff.FitResult(**{**r.__dict__, "status": status, "converged": False, "warnings": notes})
 
     monkeypatch.setattr(ff.inverse, "fit", broken)
@@ -288,7 +287,10 @@ def test_rows8_9_sampler_flags_beyond_range_are_one_line_and_refused_up_front(tm
     assert code == 2 and len(err) == 1 and "seed must be an integer in [0, 2^63 - 1]" in err[0]
     t = time.perf_counter()
     code, err, _ = _cli(["sample", "--draws", "1000000000", "--out", str(tmp_path / "p.json")], capsys)
-    assert code == 2 and len(err) == 1 and "4 chains x 1000000000 draws needs about" in err[0] and "--draws" in err[0]
+    assert code == 2 and len(err) == 1 and "4 chains x (500 warmup + 1000000000 draws) needs about" in err[0]
+    assert "--draws" in err[0]
+    code, err, _ = _cli(["sample", "--warmup", "100000000", "--draws", "1", "--chains", "1"], capsys)
+    assert code == 2 and len(err) == 1 and "(100000000 warmup + 1 draws) needs about" in err[0]
     assert time.perf_counter() - t < 30  # before the fit and the chains
     assert os.listdir(tmp_path) == []
 
@@ -385,3 +387,122 @@ def test_notebook02_compare_is_known_fitted_error():
     known, fitted, err = r.compare(TRUTH)["kb1"]
     assert known == pytest.approx(0.15) and fitted == r.values["kb1"] and err == r.errors["kb1"]
     assert jax.numpy.isfinite(err)
+
+
+# ----------------------------------------------------------------------------- what a new user broke next
+def test_a_failed_fit_on_the_command_line_is_one_line_on_stderr(tmp_path, capfd):
+    """Python's warnings (FitFailedWarning, IdentifiabilityWarning, numpy's) went to stderr before the error line;
+    the report carries them. A subprocess: pytest's own capture would hide them."""
+    data = _profiles(noise=0.002).replace(scene=ff.HalfPlane(sensor_width=1e6))
+    path, _ = data.to_csv(tmp_path / "d.csv")
+    code = "import sys; from fabricfit.cli import main; sys.exit(main(sys.argv[1:]))"
+    args = ["fit", str(path), "--family", "incompressible-orthotropic"]
+    p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "the fit failed" in p.stderr and "[[Warning]]" in p.stdout
+
+
+def test_a_signal_during_the_imports_ends_the_command(tmp_path):
+    """The console script installs its handlers before importing JAX (fabricfit_launch): a Ctrl-C in the first
+    second was swallowed by a garbage-collection callback and the fit went on to write its outputs."""
+    code = "import sys; from fabricfit_launch import main; sys.argv[0] = 'fabricfit'; main()"
+    p = subprocess.Popen([sys.executable, "-c", code, "fit", "--out", "r.json"], cwd=tmp_path, stderr=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    err = p.communicate(timeout=60)[1]
+    assert p.returncode == 130 and err.strip().splitlines() == ["fabricfit: interrupted (Ctrl-C): nothing written"]
+    assert os.listdir(tmp_path) == []
+
+
+def test_weights_spanning_1e200_fit_without_overflow():
+    """Every error 1e100 times the data's peak but one 1e-100 times it (all inside the allowed range): a median
+    weight scale put the small one's weight at 1e201 and chi^2 overflowed (status nonfinite)."""
+    base = _profiles(noise=0.002)
+    peak = np.abs(base.sigma_yy).max()
+    e = np.full(base.n_points, 1e100 * peak)
+    e[5] = 1e-100 * peak
+    r = ff.fit(base.replace(sigma_err=e), n_starts=1, consistency=False)
+    assert r.status != "nonfinite" and np.isfinite(r.chi2)
+
+
+@pytest.mark.parametrize("k", [-306, -300])
+def test_data_and_errors_near_the_smallest_floats_fit_as_at_scale_one(k):
+    """sigma_yy and sigma_err x 10^k with subnormal errors: 1/sigma_err is not finite, so the weights are formed
+    after the data's scale is taken out."""
+    base = _profiles(noise=0.002)
+    ref = ff.fit(base, n_starts=1, consistency=False)
+    tiny = ff.fit(base.replace(sigma_yy=base.sigma_yy * 10.0**k, sigma_err=base.sigma_err * 10.0**k), n_starts=1,
+                  consistency=False)  # fmt: skip
+    np.testing.assert_allclose([tiny.values["kb1"], tiny.values["kb3"]], [ref.values["kb1"], ref.values["kb3"]],
+                               rtol=1e-5)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "arrays, match",
+    [
+        (dict(sigma_yy=[1.0, True, 0.5, 0.2]), "sigma_yy holds booleans"),
+        (dict(sigma_err=[0.1, np.True_, 0.1, 0.1]), "sigma_err holds booleans"),
+        (dict(sigma_yy=np.ma.masked_array([1.0, 0.8, 0.5, 0.2], [0, 1, 0, 0])), "masked array"),
+    ],
+    ids=["bool in a list", "numpy bool in a list", "masked"],
+)
+def test_booleans_in_lists_and_masked_arrays_are_refused(arrays, match):
+    args = dict(depth=1.0, x=[-1.0, 0.0, 1.0, 2.0], sigma_yy=[1.0, 0.8, 0.5, 0.2], sigma_err=[0.1] * 4)
+    with pytest.raises(ValueError, match=match):
+        ff.Profiles.from_arrays(**{**args, **arrays}, scene=ff.HalfPlane())
+
+
+def test_a_profile_interval_does_not_depend_on_how_coarsely_it_is_scanned():
+    """The crossing interpolated in sqrt(chi^2 - min) is exact for a quadratic profile: where the profile is
+    quadratic over the scan (errors small against the curvature of the model: 0.1 % here, kb1 +/- 0.007), two
+    values bound the same interval as 21 (a linear interpolation of chi^2 made it 3-5 x too narrow). At 1 %
+    errors the profile over +/- 4 sigma is not quadratic and a 2-value scan is off by 0.2 of the width: scan
+    finer there (the default is 21)."""
+    data = _profiles(noise=0.0002, err=0.001)
+    fine = ff.profile(data, "kb1", n_values=21).interval()
+    coarse = ff.profile(data, "kb1", n_values=2).interval()
+    np.testing.assert_allclose(coarse, fine, rtol=0, atol=0.05 * (fine[1] - fine[0]))
+    with pytest.raises(ValueError, match="width must be a finite number > 0"):
+        ff.profile(data, "kb1", width=-1.0)
+
+
+def test_a_sidecar_integer_beyond_float_is_one_line_naming_the_file(tmp_path, capsys):
+    path, side = _profiles().to_csv(tmp_path / "d.csv")
+    for digits in (400, 5000):
+        d = json.loads(side.read_text())
+        text = json.dumps(d).replace('"force": 1.0', '"force": 1' + "0" * digits)
+        side.write_text(text)
+        with pytest.raises(ValueError, match=r"^d\.json"):
+            ff.Profiles.from_csv(path)
+        code, err, _ = _cli(["fit", str(path)], capsys)
+        assert code == 2 and len(err) == 1 and "d.json" in err[0]
+
+
+def test_flag_errors_are_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["sample", "--seed", "1.5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exc.value.code == 2 and len(err) == 1 and "invalid int value: '1.5'" in err[0]
+
+
+def test_an_output_may_not_overwrite_the_input_or_its_sidecar(tmp_path, capsys):
+    path, side = _profiles(noise=0.002).to_csv(tmp_path / "base.csv")
+    before = side.read_text()
+    code, err, _ = _cli(["fit", str(path), "--out", str(side)], capsys)
+    assert code == 2 and len(err) == 1 and "is an input" in err[0] and side.read_text() == before
+
+
+def test_vacuous_settings_and_checks_are_refused_or_skipped():
+    data = _profiles(noise=0.002)
+    with pytest.raises(ValueError, match="max_steps must be an integer >= 1"):
+        ff.fit(data, max_steps=0)
+    with pytest.raises(ValueError, match="n_starts must be an integer >= 1"):
+        ff.fit(data, n_starts=True)
+    with pytest.raises(ValueError, match="consistency must be True, False or None"):
+        ff.fit(data, consistency="no")
+    with pytest.raises(ValueError, match="fixed kb3 is a boolean"):
+        ff.fit(data, fixed={"kb3": True})
+    one = ff.Profiles.from_arrays(2.0, X, np.asarray(ff.sigma_yy(TRUTH, ff.HalfPlane(), X, 2.0)), 0.01,
+                                  scene=ff.HalfPlane())  # fmt: skip
+    assert ff.fit(one, n_starts=1, consistency=True).consistency == {}  # one depth: nothing to compare

@@ -31,7 +31,8 @@ def test_force_vector_widths_and_depth_limit():
     np.testing.assert_allclose([fx, fy], [1.0, np.sqrt(3.0)], rtol=1e-15)
     assert s.widths == (0.2,) and ff.HalfPlane(load_width=0.1, sensor_width=0.2).widths == (0.1, 0.2)
     assert np.isinf(s.depth_limit) and ff.Layer(thickness=2.5).depth_limit == 2.5
-    assert ff.Layer().has_base and not ff.HalfPlane().has_base and BASES == ("no-slip", "frictionless")
+    assert list(BASES) == ["no-slip", "frictionless"] and ff.Layer().base == "no-slip"
+    assert isinstance(ff.Layer(base="frictionless").base, ff.scenes.Frictionless)
 
 
 @pytest.mark.parametrize("width", [0.0, -1.0])
@@ -69,7 +70,7 @@ def test_scene_from_dict_errors(d, match):
 
 
 def test_check_scene():
-    with pytest.raises(TypeError, match="HalfPlane or fabricfit.Layer"):
+    with pytest.raises(TypeError, match="fabricfit.HalfPlane, fabricfit.Layer or fabricfit.Box"):
         check_scene("layer")
     with pytest.raises(ValueError, match=r"scene\.thickness must be > 0"):
         check_scene(ff.Layer(thickness=-1.0))
@@ -83,3 +84,44 @@ def test_check_scene():
 def test_batched_scene_has_no_dictionary():
     with pytest.raises(ValueError, match="force must be a scalar"):
         ff.HalfPlane(force=np.ones(2)).to_dict()
+
+
+def test_named_fields_take_their_registry_on_the_command_line():
+    """A scene's ``choices`` (field -> registry) make the flag's choices: --base lists every registered base, and
+    on the command line a named field defaults to the field's own value."""
+    import argparse
+
+    from fabricfit.cli import add_scene_arguments
+    from fabricfit.cli.commands import scene_from_flags
+    from fabricfit.scenes import BASES
+
+    parser = argparse.ArgumentParser()
+    add_scene_arguments(parser)
+    base = next(a for a in parser._actions if a.dest == "base")
+    assert list(base.choices) == list(BASES)
+    thickness = next(a for a in parser._actions if a.dest == "thickness")
+    assert thickness.type is float
+    assert scene_from_flags("layer", {"thickness": 2.0}) == ff.Layer(thickness=2.0, base="no-slip")
+    with pytest.raises(ValueError, match="--scene box needs --width"):
+        scene_from_flags("box", {"thickness": 2.0})
+
+
+def test_python_dash_m_fabricfit_runs_the_command_line():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "fabricfit", "--help"], capture_output=True, text=True, check=False)
+    assert out.returncode == 0 and "fit" in out.stdout
+
+
+def test_a_concrete_fabric_closed_over_by_a_jitted_function_is_checked_not_converted():
+    """jit(lambda t: sigma_yy(f, Layer(thickness=t), ...)) with f concrete raised TracerArrayConversionError in
+    the eager admissibility check; it is checked at trace time instead."""
+    import jax
+
+    f = ff.Fabric.with_ratio(0.3, kb1=0.15, kb3=-0.12)
+    x, d = np.linspace(-1, 1, 5), np.array([0.5])
+    got = jax.jit(lambda t: ff.sigma_yy(f, ff.Layer(thickness=t), x, d, n_k=64, tail=30.0))(1.5)
+    np.testing.assert_allclose(got, ff.sigma_yy(f, ff.Layer(thickness=1.5), x, d, n_k=64, tail=30.0), rtol=1e-12)
+    got = jax.jit(lambda a: ff.sigma_yy(f, ff.HalfPlane(angle=a), x, d))(0.1)
+    np.testing.assert_allclose(got, ff.sigma_yy(f, ff.HalfPlane(angle=0.1), x, d), rtol=1e-12)

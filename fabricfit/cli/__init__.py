@@ -5,27 +5,38 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
-from ..inverse import SOLVERS
+from ..fabric import FAMILIES
+from ..inverse import NUISANCES, SOLVERS
 from ..inverse.chains import CHAIN_METHODS
+from ..inverse.joint import SHAREABLE
 from ..inverse.sampling import COORDINATES
-from .commands import DEFAULT_EXAMPLE, FAMILY_HELP, JOINT_EXAMPLE, figure1, fit, sample
+from ..scenes import SCENES
+from .commands import DEFAULT_EXAMPLE, JOINT_EXAMPLE, family_help, figure1, fit, sample, scene_flags
 from .process import SIGNALS, signals_handled
 
 __all__ = ["JOINT_EXAMPLE", "SIGNALS", "build_parser", "main"]
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the usage is one ``--help`` away), exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="fabricfit",
         description="Stress response of 2D granular packings from their contact fabric (da Silveira, Vidalenc & Gay).",
     )
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
-    common = argparse.ArgumentParser(add_help=False)
+    common = OneLineParser(add_help=False)
     common.add_argument(
         "--debug", action="store_true", default=argparse.SUPPRESS, help="show the traceback of an unexpected error"
     )
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     f1 = sub.add_parser(
         "figure1",
         parents=[common],
@@ -60,10 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument(
         "--share",
         action="append",
-        choices=["force_scale", "offset"],
+        choices=list(SHAREABLE),
         help="in a joint fit, one parameter for every dataset instead of one each (repeatable)",
     )
-    ft.add_argument("--family", default="orthotropic", help=FAMILY_HELP)
+    ft.add_argument("--family", default=None, choices=list(FAMILIES), help=family_help())
     ft.add_argument(
         "--free",
         default=None,
@@ -79,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument(
         "--nuisance",
         action="append",
-        choices=["force_scale", "offset", "baseline", "none"],
+        choices=[*NUISANCES, "none"],
         help="nuisance parameters to fit (repeatable; default force_scale; 'none' for none)",
     )
     ft.add_argument(
@@ -89,24 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="optimiser (default lm: Levenberg-Marquardt, measured fastest: see README)",
     )
     ft.add_argument("--starts", type=int, default=4, help="deterministic multi-starts (default 4)")
-    ft.add_argument(
-        "--scene",
-        choices=["halfplane", "layer"],
-        default=None,
-        help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)",
-    )
-    ft.add_argument("--thickness", type=float, default=None, help="layer thickness (with --scene layer)")
-    ft.add_argument("--base", choices=["no-slip", "frictionless"], default=None, help="layer base (with --scene layer)")
-    ft.add_argument("--force", type=float, default=None, help="nominal force P")
-    ft.add_argument("--angle", type=float, default=None, help="force angle from the vertical (radians)")
-    ft.add_argument("--load-width", dest="load_width", type=float, default=None, help="load footprint width")
-    ft.add_argument("--sensor-width", dest="sensor_width", type=float, default=None, help="sensor (grain) width")
+    add_scene_arguments(ft)
     ft.add_argument(
         "--consistency",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="the leave-one-out check over the depths or datasets (default: on for half-planes, off for layers; "
-        "--no-consistency skips it, --consistency runs it for layers too)",
+        help="the leave-one-out check over the depths or datasets (default: on; --no-consistency skips it)",
     )
     ft.add_argument("--out", default=None, help="write the result as JSON here")
     ft.add_argument(
@@ -122,11 +121,11 @@ def build_parser() -> argparse.ArgumentParser:
         f"example {DEFAULT_EXAMPLE!r}.",
     )
     sp.add_argument("data", nargs="*", default=None, help="CSV file(s) with their JSON sidecars (default: the example)")
-    sp.add_argument("--family", default="orthotropic", help=FAMILY_HELP)
+    sp.add_argument("--family", default=None, choices=list(FAMILIES), help=family_help())
     sp.add_argument(
         "--nuisance",
         action="append",
-        choices=["force_scale", "offset", "baseline", "none"],
+        choices=[*NUISANCES, "none"],
         help="nuisance parameters (repeatable; default force_scale; 'none' for none)",
     )
     sp.add_argument("--draws", type=int, default=1000, help="draws per chain after warmup (default 1000)")
@@ -142,26 +141,40 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--chain-method", choices=CHAIN_METHODS, default="auto",
                     help="chains vmapped or one after another; auto (default): one after another on a CPU")  # fmt: skip
-    for flag in ("thickness", "force", "angle", "load_width", "sensor_width"):
-        sp.set_defaults(**{flag: None})
-    sp.set_defaults(scene=None, base=None)
+    sp.set_defaults(scene=None, **dict.fromkeys(scene_flags()))
     sp.add_argument("--out", default=None, help="write the posterior (summaries and draws) as JSON here")
     sp.add_argument("--plot", default=None, help="write a corner plot here (.png, .pdf or .svg)")
     sp.set_defaults(func=sample)
     return p
 
 
+def add_scene_arguments(parser) -> None:
+    """``--scene KIND`` and every scene kind's flags, from the registry (:func:`.commands.scene_flags`)."""
+    parser.add_argument(
+        "--scene",
+        choices=list(SCENES),
+        default=None,
+        help="describe the scene with the flags below, replacing the sidecar's (needed for a CSV without sidecar)",
+    )
+    for field, (text, kinds, named) in scene_flags().items():
+        only = "" if len(kinds) == len(SCENES) else f" (with --scene {'|'.join(kinds)})"
+        kw = dict(choices=named) if named else dict(type=float)
+        parser.add_argument("--" + field.replace("_", "-"), dest=field, default=None, help=text + only, **kw)
+
+
 def main(argv=None) -> int:
     """Run the command line: every failure is one line on stderr and exit status 2 (``--debug`` shows the
     traceback of an unexpected one); SIGINT, SIGTERM and SIGHUP leave no file behind (128 + signal)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # --help: SystemExit(0); a bad flag: one line and SystemExit(2)
     if args.command is None:
         parser.print_help()
         return 0
     debug = args.debug or os.environ.get("FABRICFIT_DEBUG", "") not in ("", "0")
     try:
-        with signals_handled():
+        with signals_handled(), warnings.catch_warnings():
+            if not debug:  # the reports carry every warning (identifiability, failures, misfits, R-hat): one place
+                warnings.simplefilter("ignore")
             return args.func(args)
     except (ValueError, OSError) as exc:
         if debug:

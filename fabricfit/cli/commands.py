@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 from ..inverse.analysis import FAILED
+from ..inverse.params import DEFAULT_NUISANCES
+from ..scenes import SCENES, Base
 from .process import checked_outputs, interruptible, write_outputs
 
 
@@ -24,6 +27,8 @@ def figure1(args) -> int:
     fmt = args.out.rsplit(".", 1)[-1].lower() if "." in args.out else ""
     if fmt not in ("png", "pdf", "svg"):
         raise ValueError(f"--out must end in .png, .pdf or .svg, got {args.out!r}")
+    if not 10 <= args.dpi <= 2400:
+        raise ValueError(f"--dpi must lie in [10, 2400], got {args.dpi}")
     fig = figure1()
     with atomic_path(args.out) as tmp:
         fig.savefig(tmp, dpi=args.dpi, format=fmt)
@@ -34,7 +39,13 @@ def figure1(args) -> int:
 DEFAULT_EXAMPLE = "square45_r0.1"
 # one packing, two scenes, one load cell (fabricfit fit --joint-example)
 JOINT_EXAMPLE = ("square45_r0.1_frictionless", "square45_r0.1_h70")
-FAMILY_HELP = "incompressible-orthotropic, orthotropic (default), rotated or general"
+
+
+def family_help() -> str:
+    """--family's help, from the scene registry: each kind's default family (:func:`fabricfit.inverse.api.
+    default_family`: the family its data can determine; a joint fit takes the richest)."""
+    each = ", ".join(f"{cls.default_family} for a {kind}" for kind, cls in SCENES.items())
+    return f"the fabric family (default: the one the data can determine, {each}; a joint fit the richest)"
 
 
 def _parse_fixed(items):
@@ -50,14 +61,15 @@ def _parse_fixed(items):
     return fixed
 
 
-def _fixed_from_args(args):
-    """--fix values, and with --free every family parameter not listed held at its --fix value."""
+def _fixed_from_args(args, family_name):
+    """--fix values, and with --free every family parameter of ``family_name`` not listed held at its --fix
+    value."""
     from ..fabric import family
 
     fixed = _parse_fixed(args.fix)
     if args.free is None:
         return fixed
-    fam = family(args.family)
+    fam = family(family_name)
     free = [n.strip() for n in args.free.split(",") if n.strip()]
     for n in free:
         if n not in fam.params:
@@ -72,29 +84,43 @@ def _fixed_from_args(args):
 
 def _scene_from_args(args):
     """The scene the flags describe (None without --scene: the data's sidecar scene is used)."""
-    from ..scenes import HalfPlane, Layer
+    return scene_from_flags(args.scene, {k: getattr(args, k, None) for k in scene_flags()})
 
-    if args.scene is None:
-        for flag in ("thickness", "base", "force", "angle", "load_width", "sensor_width"):
-            if getattr(args, flag) is not None:
-                raise ValueError(
-                    f"--{flag.replace('_', '-')} needs --scene halfplane|layer (which then replaces the sidecar's "
-                    "scene)"
-                )
+
+def scene_flags() -> dict:
+    """Every registered kind's command-line fields: field -> (help, the kinds that take it, its named values or
+    None for a number), in the kinds' order (``fabricfit fit --scene KIND`` and the flags are built from this)."""
+    out: dict = {}
+    for kind, cls in SCENES.items():
+        for field, help_text in cls.flags.items():
+            named = list(cls.choices[field]) if field in cls.choices else None
+            out.setdefault(field, (help_text, [], named))[1].append(kind)
+    return out
+
+
+def scene_from_flags(kind, values: dict):
+    """The scene the command line's flags describe: ``kind`` (``--scene``; None: no scene, and then no scene
+    flag may be given) and ``values`` (field -> value or None). One-line ValueError in the flags' own words
+    for a flag the kind does not take or a required one missing; defaults for the rest."""
+    given = {k: v for k, v in values.items() if v is not None}
+    flag = lambda k: "--" + k.replace("_", "-")  # noqa: E731
+    if kind is None:
+        if given:
+            k = next(iter(given))
+            raise ValueError(f"{flag(k)} needs --scene {'|'.join(SCENES)} (which then replaces the sidecar's scene)")
         return None
-    common = dict(
-        force=args.force if args.force is not None else 1.0,
-        angle=args.angle or 0.0,
-        load_width=args.load_width,
-        sensor_width=args.sensor_width,
-    )
-    if args.scene == "halfplane":
-        if args.thickness is not None or args.base is not None:
-            raise ValueError("--thickness and --base describe a layer: use --scene layer")
-        return HalfPlane(**common)
-    if args.thickness is None:
-        raise ValueError("--scene layer needs --thickness")
-    return Layer(thickness=args.thickness, base=args.base or "no-slip", **common)
+    cls = SCENES[kind]
+    for k in given:
+        if k not in cls.flags:
+            takes = [c for c, sc in SCENES.items() if k in sc.flags]
+            raise ValueError(f"{flag(k)} describes a {' or a '.join(takes)}: use --scene {'|'.join(takes)}")
+    defaults = {f.name: f.default for f in dataclasses.fields(cls)}
+    for k in cls.required:
+        if k not in given and k not in cls.choices:  # a named value defaults to the field's own
+            raise ValueError(f"--scene {kind} needs {flag(k)}")
+    d = {"type": kind, **{k: defaults[k] for k in cls.keys}, **given}
+    d = {k: (v.name if isinstance(v, Base) else v) for k, v in d.items()}
+    return cls.from_dict(d, f"--scene {kind}")
 
 
 def _datasets_from_args(args):
@@ -131,7 +157,7 @@ def sample(args) -> int:
 
     outputs = checked_outputs(args)
     datasets, data = _datasets_from_args(args)
-    nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
+    nuisances = tuple(n for n in (args.nuisance or DEFAULT_NUISANCES) if n != "none")
 
     def work():
         post = sample(data, args.family, draws=args.draws, chains=args.chains, warmup=args.warmup, seed=args.seed,
@@ -153,18 +179,20 @@ def sample(args) -> int:
 
 def fit(args) -> int:
     from ..inverse import fit
+    from ..inverse.api import default_family
 
     outputs = checked_outputs(args)  # before the work: nothing is computed for an output that cannot be written
     datasets, data = _datasets_from_args(args)
-    nuisances = tuple(n for n in (args.nuisance or ["force_scale"]) if n != "none")
-    fixed = _fixed_from_args(args)
+    nuisances = tuple(n for n in (args.nuisance or DEFAULT_NUISANCES) if n != "none")
+    family_name = args.family if args.family is not None else default_family(data)  # the one rule of fit()
+    fixed = _fixed_from_args(args, family_name)
     shared = tuple(args.share or (("force_scale",) if args.joint_example else ()))  # the pair's one load cell
     if shared and len(datasets) == 1:
         raise ValueError("--share needs several datasets (a joint fit)")
 
     def work():
         result = fit(
-            data, args.family, fixed=fixed, nuisances=nuisances, shared=shared, solver=args.solver,
+            data, family_name, fixed=fixed, nuisances=nuisances, shared=shared, solver=args.solver,
             n_starts=args.starts, consistency=args.consistency,
         )  # fmt: skip
         fig = None

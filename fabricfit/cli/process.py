@@ -68,11 +68,22 @@ def signals_handled():
 
 
 def checked_outputs(args) -> list:
-    """The --out and --plot paths, checked writable (and the figure's format) before any work."""
+    """The --out and --plot paths, checked writable (and the figure's format) before any work, and never one of
+    the input files or their sidecars (a result written over its own data)."""
+    import pathlib
+
     from ..io import check_destinations
 
     outputs = [p for p in (args.out, args.plot) if p]
     check_destinations(*outputs)
+    inputs = {}
+    for d in getattr(args, "data", None) or []:
+        for q in (pathlib.Path(d), pathlib.Path(d).with_suffix(".json")):
+            inputs.setdefault(os.path.realpath(q), f"{d}" if q.suffix != ".json" or str(q) == d else f"{q}, the "
+                              f"sidecar of {d}")  # fmt: skip
+    for p in outputs:
+        if os.path.realpath(p) in inputs:
+            raise ValueError(f"{p}: is an input ({inputs[os.path.realpath(p)]}): choose another output name")
     if args.plot and not args.plot.lower().endswith((".png", ".pdf", ".svg")):
         raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
     return outputs
@@ -83,11 +94,15 @@ def write_outputs(args, outputs, text: str, fig) -> int:
     from ..io import atomic_paths
 
     with atomic_paths(*outputs) as tmps:
-        if args.out:
-            with open(tmps[args.out], "w") as fh:
-                fh.write(text)
-        if fig is not None:
-            fig.savefig(tmps[args.plot], dpi=130, format=args.plot.rsplit(".", 1)[-1].lower())
+        for path in outputs:  # an error names the file (a full disk: "r.json: No space left on device")
+            try:
+                if path == args.out:
+                    with open(tmps[path], "w") as fh:
+                        fh.write(text)
+                elif fig is not None:
+                    fig.savefig(tmps[path], dpi=130, format=path.rsplit(".", 1)[-1].lower())
+            except OSError as exc:
+                raise ValueError(f"{path}: cannot write it ({exc.strerror or exc})") from None
     for path in outputs:
         print(f"wrote {path}")
     return 0

@@ -51,7 +51,25 @@ def phi_period(values: dict, fixed: dict | None = None) -> float:
 class Family:
     """A fabric family: ``params`` (names) with ``neutral_values`` (the neutral start), ``fabric(p)``
     (dict of physical values -> Fabric), and ``to_physical`` / ``from_physical`` between
-    unconstrained reals (one per name) and the values. Hashable: a static part of a jitted model."""
+    unconstrained reals (one per name) and the values. Hashable: a static part of a jitted model.
+
+    To add a family: subclass as a frozen dataclass, implement :meth:`fabric`, :meth:`to_physical`,
+    :meth:`from_physical` (and :meth:`project` if ``can_project``), override :attr:`axis_symmetric`,
+    :meth:`admissible_range`, :meth:`log_prior`, :meth:`canonical` where they differ, and add an instance to
+    :data:`FAMILIES` (the fitter, the sampler, the designer and the command line take it from there).
+
+    Attributes
+    ----------
+    name : str
+        Its name in ``fit(data, name)``, ``--family`` and results.
+    params : tuple of str
+        The parameter names, in vector order.
+    neutral_values : tuple of float
+        The neutral (isotropic) values: the first start of every fit.
+    can_fix, can_project : bool
+        Whether single parameters may be held fixed, and whether a cheap Euclidean projection onto the
+        admissible set exists (the projected solver needs it).
+    """
 
     name: str
     params: tuple[str, ...]
@@ -72,6 +90,17 @@ class Family:
         return False
 
     def fabric(self, p: dict) -> Fabric:  # pragma: no cover - abstract
+        """The fabric of the parameter values.
+
+        Parameters
+        ----------
+        p : dict
+            name -> value (every name of ``params``; values may be traced or batched).
+
+        Returns
+        -------
+        Fabric
+        """
         raise NotImplementedError
 
     def _values(self, f: Fabric) -> dict:
@@ -88,9 +117,38 @@ class Family:
         return values
 
     def to_physical(self, z: dict, fixed: dict | None = None) -> dict:  # pragma: no cover - abstract
+        """The admissibility bijection: unconstrained reals -> admissible values (every z gives an admissible
+        fabric, so a solver in z never leaves the admissible set).
+
+        Parameters
+        ----------
+        z : dict
+            name -> unconstrained real, for every name of ``params``.
+        fixed : dict, optional
+            The held values (name -> value); a free parameter's range may depend on them.
+
+        Returns
+        -------
+        dict
+            name -> physical value.
+        """
         raise NotImplementedError
 
     def from_physical(self, p: dict, fixed: dict | None = None) -> dict:  # pragma: no cover - abstract
+        """The inverse of :meth:`to_physical`, for values strictly inside the admissible set.
+
+        Parameters
+        ----------
+        p : dict
+            name -> physical value.
+        fixed : dict, optional
+            The held values, as for :meth:`to_physical`.
+
+        Returns
+        -------
+        dict
+            name -> unconstrained real.
+        """
         raise NotImplementedError
 
     def admissible_range(self, name: str, values: dict | None = None, fixed: dict | None = None):
@@ -98,6 +156,20 @@ class Family:
         return -np.inf, np.inf, False
 
     def project(self, q: dict, fixed: dict | None = None) -> dict:  # pragma: no cover - abstract
+        """The Euclidean projection of values ``q`` onto the admissible set (the projected solver's step).
+
+        Parameters
+        ----------
+        q : dict
+            name -> value, possibly inadmissible.
+        fixed : dict, optional
+            The held values.
+
+        Returns
+        -------
+        dict
+            name -> the nearest admissible value.
+        """
         raise NotImplementedError
 
     def log_prior(self, p: dict):
@@ -119,6 +191,8 @@ class Family:
         if fixed and not self.can_fix:
             raise ValueError(f"the {self.name} family cannot fix single moments; choose a narrower family")
         for n, v in fixed.items():
+            if isinstance(v, (bool, np.bool_)):
+                raise ValueError(f"fixed {n} is a boolean ({v}), not a number")
             v = float(v)
             if not np.isfinite(v):
                 raise ValueError(f"fixed {n} is not finite: {v}")

@@ -10,12 +10,14 @@ admissible set is the whole space, and ``posterior`` its :class:`Posterior`;
 
 from .analysis import FitFailedWarning, IdentifiabilityWarning
 from .api import fit, fit_many
-from .model import NUISANCES, Model, build_model
+from .borrowed import LBFGS, Adam, OptimistixLM, ProjectedAdam
+from .model import Model, build_model
+from .params import NUISANCES
 from .posterior import Posterior
 from .profile import LikelihoodProfile, profile
 from .result import FitResult
 from .sampling import sample
-from .solvers import LBFGS, SOLVERS, Adam, LevenbergMarquardt, OptimistixLM, ProjectedAdam, Solver, as_solver
+from .solvers import RESULTS, SOLVERS, LevenbergMarquardt, Solver, as_solver
 
 __all__ = [
     "LBFGS",
@@ -31,6 +33,7 @@ __all__ = [
     "OptimistixLM",
     "Posterior",
     "ProjectedAdam",
+    "RESULTS",
     "Solver",
     "as_solver",
     "build_model",

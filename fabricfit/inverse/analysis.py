@@ -51,19 +51,7 @@ def undetermined(names, rel, vt, norms, identify_tol, scenes):
     directional compliance, whatever the force angle; a no-slip base separates kb3 from r, a frictionless
     one does not)."""
     scenes = scenes if isinstance(scenes, (list, tuple)) else (scenes,)
-    if any(sc.has_base and sc.base == "no-slip" for sc in scenes):
-        advice = (
-            "fix one of these parameters, or add depths nearer the base (where the base's reflection separates them)"
-        )
-    elif any(sc.has_base for sc in scenes):
-        advice = (
-            "fix one of these parameters, or add data over a no-slip base (a frictionless base does not separate them)"
-        )
-    else:
-        advice = (
-            "fix one of these parameters, or add finite-depth data over a no-slip base (half-plane profiles do not "
-            "separate them at any force angle)"
-        )
+    advice = max(sc.undetermined_advice() for sc in scenes)[1]  # each scene's own words, the strongest
     out = []
     for s, v in zip(rel, vt):
         if s < identify_tol:
@@ -229,13 +217,14 @@ def may_be_misfit(chi2: float, dof: int) -> bool:
     return 0.5 * math.erfc(z / math.sqrt(2.0)) < 1e-4
 
 
-def fit_status(converged: bool, chi2: float, dof: int, has_err: bool, starts_agree: bool) -> tuple[str, list[str]]:
-    """(status, warnings) of a fit from its diagnostics: ``"nonfinite"`` when no start reached finite
-    residuals (the values are the start: no answer), ``"failed"`` when the starts disagree and chi^2 is far
-    beyond the measured errors (no start found the data's minimum: the model, the scene or the data are wrong),
-    else ``"converged"`` or ``"max_steps"``; a chi^2 far beyond the measured errors (upper-tail p < MISFIT_P)
-    is a warning in itself."""
-    if not np.isfinite(chi2):
+def fit_status(result: str, chi2: float, dof: int, has_err: bool, starts_agree: bool) -> tuple[str, list[str]]:
+    """(status, warnings) of a fit from its best start's solver result (a :class:`~fabricfit.inverse.solvers.
+    RESULTS` name) and its diagnostics: ``"nonfinite"`` when no start reached finite residuals (the values are the
+    start: no answer), ``"failed"`` when the starts disagree and chi^2 is far beyond the measured errors (no start
+    found the data's minimum: the model, the scene or the data are wrong), else the solver's ``"converged"``,
+    ``"max_steps"`` or ``"stalled"``; a chi^2 far beyond the measured errors (upper-tail p < MISFIT_P) is a
+    warning in itself."""
+    if not np.isfinite(chi2) or result == "nonfinite":
         return "nonfinite", [
             "the fit failed: no start gave finite residuals (chi^2 = inf): the values are the start point, not an "
             "answer; check the uncertainties (sigma_err far smaller than the data overflow chi^2) and the scene"
@@ -256,20 +245,37 @@ def fit_status(converged: bool, chi2: float, dof: int, has_err: bool, starts_agr
             "chi^2 below): no fabric of this family describes these data in this scene",
         )
         return "failed", out
-    return ("converged" if converged else "max_steps"), out
+    if result == "stalled":
+        out.append("the solver stalled: no step lowered chi^2 further (a flat or non-smooth chi^2 near this point)")
+    return result, out
 
 
-def sign_warnings(names, values) -> list[str]:
-    """Warnings for fitted force scales below zero: the model is compression-positive, so data in a
-    tension-positive convention fit a negative force."""
+def sign_warnings(layout, values: dict) -> list[str]:
+    """Warnings for fitted force scales below zero (``values``: name -> value): the model is compression-positive,
+    so data in a tension-positive convention fit a negative force."""
     out = []
-    for n, v in zip(names, values):
-        if n.split("[")[0] == "force_scale" and v < 0:
+    for e in layout.entries:
+        n, v = e.name, values[e.name]
+        if e.kind == "force_scale" and v < 0:
             out.append(
                 f"{n} = {v:.6g} < 0: the data have the opposite sign to the model, whose stresses are "
                 "compression-positive (a force pushing into the packing gives sigma_yy > 0); if your data are "
                 "tension-positive, multiply sigma_yy by -1"
             )
+    return out
+
+
+def scene_warnings(model, layout, values: dict) -> list[str]:
+    """Each dataset's scene's own words on its fitted offset (:meth:`Scene.offset_note
+    <fabricfit.scenes.Scene.offset_note>`: e.g. a load moved beyond a box's wall, which the box cannot tell from
+    its mirror image); ``values``: name -> value."""
+    from .joint import is_joint, parts_of
+
+    out = []
+    for i, part in enumerate(parts_of(model)):
+        name = layout.dataset_names(model.labels[i] if is_joint(model) else None).get("offset")
+        note = part.scene.offset_note(float(values[name])) if name in values else ""
+        out += [f"{name}: {note}"] if note else []
     return out
 
 

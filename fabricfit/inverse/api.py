@@ -6,49 +6,94 @@ import inspect
 import re
 import warnings
 
+from ..fabric import family as family_of
+from ..scenes import Scene
 from .analysis import FAILED, FitFailedWarning, IdentifiabilityWarning
 from .batching import fit_datasets
+from .params import DEFAULT_NUISANCES
 from .result import FitResult
 from .solvers import Solver
 
 
+def default_family(data) -> str:
+    """The family a fit of ``data`` uses unless told: the richest of its scenes' own defaults
+    (:attr:`Scene.default_family <fabricfit.scenes.Scene.default_family>`: ``incompressible-orthotropic`` for a
+    half-plane, whose sigma_yy cannot separate kb3 from r; ``orthotropic`` for a layer or a box, whose base
+    can). ``data``: a dataset, a list of them (a joint fit) or a list of such groups; or scenes (a design's
+    candidates)."""
+    scene_of = lambda d: d if isinstance(d, Scene) else getattr(d, "scene", None)  # noqa: E731
+    scenes = []
+    for d in data if isinstance(data, (list, tuple)) else [data]:
+        scenes += [scene_of(g) for g in d] if isinstance(d, (list, tuple)) else [scene_of(d)]
+    names = [s.default_family for s in scenes if isinstance(s, Scene)] or [Scene.default_family]
+    return max(names, key=lambda n: len(family_of(n).params))
+
+
 def fit(
     data,
-    family: str = "incompressible-orthotropic",
+    family: str | None = None,
     *,
     fixed: dict | None = None,
-    nuisances=("force_scale",),
+    nuisances=DEFAULT_NUISANCES,
     shared=(),
     scene=None,
     solver: str | Solver = "lm",
     n_starts: int = 4,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
-    max_steps: int = 200,
-    learning_rate: float = 0.05,
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_steps: int | None = None,
+    learning_rate: float | None = None,
     model_rtol: float = 1e-8,
     identify_tol: float = 1e-2,
     consistency: bool | None = None,
 ) -> FitResult:
-    """Fit ``family`` (+ nuisances) to the sigma_yy profiles of ``data`` (a :class:`fabricfit.Profiles`),
-    or jointly to a list of them: one fabric shared by every dataset, each with its own scene and, by
-    default, its own nuisances (``force_scale[name]``, ``offset[name]``, ``baseline[name, d]``);
-    ``shared=("force_scale",)`` (or ``"offset"``) makes one parameter serve them all. ``scene``
-    overrides the datasets' scenes (one Scene for all, or one per dataset). The result's ``datasets``
-    lists each dataset's scene and its own chi^2 (:mod:`fabricfit.inverse.joint`).
+    """Fit a fabric family (+ nuisances) to the sigma_yy profiles of ``data``.
 
-    Runs ``n_starts`` deterministic starts (the neutral fabric first) with ``solver``, a
-    :mod:`fabricfit.inverse.solvers` object (:class:`~fabricfit.inverse.LevenbergMarquardt`,
-    ``LBFGS``, ``Adam``, ``ProjectedAdam``, each carrying its own tolerances) or its name ("lm",
-    "lbfgs", "adam", "projected-adam"; a name takes ``rtol``, ``atol``, ``max_steps`` and
-    ``learning_rate`` from the keywords, an object ignores them), keeps
-    the best, and reports whether the starts agreed. ``fixed`` holds family parameters at given
-    values (the rest are free). See :mod:`fabricfit.inverse.analysis` for the uncertainty and identifiability
-    analysis; a direction the data do not determine raises an :class:`IdentifiabilityWarning`.
-    ``consistency`` runs the leave-one-out check over the depths (or the datasets of a joint fit;
-    :mod:`fabricfit.inverse.consistency`): None (default) on half-plane fits, where it costs
-    milliseconds, off for layers unless True; its verdict is ``result.consistency`` and a warning.
+    sigma_model(x, y) = s sigma_yy(fabric(p), scene, x - x0, y) + b_depth, weighted by 1/sigma_err; ``n_starts``
+    deterministic starts (the neutral fabric first), the best kept, the agreement of the starts reported.
+
+    Parameters
+    ----------
+    data : Profiles or list of Profiles
+        One dataset (:class:`fabricfit.Profiles`, or any :class:`~fabricfit.inverse.measurements.Measurements`),
+        or a list fitted jointly: one fabric for all, each dataset with its own scene and, by default, its own
+        nuisances (``force_scale[name]``, ``offset[name]``, ``baseline[name, d]``).
+    family : str, optional
+        ``"incompressible-orthotropic"``, ``"orthotropic"``, ``"rotated"`` or ``"general"``
+        (:data:`fabricfit.FAMILIES`); default :func:`default_family`: ``incompressible-orthotropic`` for
+        half-plane data, ``orthotropic`` as soon as one dataset has a base (a layer or a box).
+    fixed : dict, optional
+        Family parameters held at given values (the rest are free).
+    nuisances : tuple of str
+        Of ``"force_scale"`` (default), ``"offset"`` (a lateral shift of the load), ``"baseline"`` (per depth).
+    shared : tuple of str
+        In a joint fit, the nuisances one parameter serves for all datasets (``("force_scale",)``: one load cell).
+    scene : Scene or list of Scene, optional
+        Replaces the datasets' scenes (one for all, or one per dataset).
+    solver : str or Solver
+        A :mod:`fabricfit.inverse.solvers` object (carrying its own tolerances) or its name (``"lm"``, the
+        default, ``"lbfgs"``, ``"adam"``, ``"projected-adam"``, ``"optimistix-lm"``), built with ``rtol``,
+        ``atol``, ``max_steps`` and ``learning_rate`` where given (None: the solver's own defaults).
+    n_starts : int
+        Deterministic starts.
+    model_rtol : float
+        The accuracy a scene's spectral part is resolved to (:meth:`Scene.resolution
+        <fabricfit.scenes.Scene.resolution>`).
+    identify_tol : float
+        A direction whose relative singular value is below this is reported as poorly determined
+        (:mod:`fabricfit.inverse.analysis`; an :class:`IdentifiabilityWarning`).
+    consistency : bool, optional
+        The leave-one-out check over the depths (or the datasets of a joint fit;
+        :mod:`fabricfit.inverse.consistency`; its refits are linearised at the optimum: milliseconds, no
+        compilation, in every scene). None (the default): on; False skips it.
+
+    Returns
+    -------
+    FitResult
+        Values, errors, covariance, diagnostics; ``status`` ``"converged"``, ``"max_steps"``, ``"nonfinite"`` or
+        ``"failed"`` (the last two with a :class:`FitFailedWarning` and no uncertainties).
     """
+    family = default_family(data) if family is None else family
     (res,) = fit_datasets(
         [data],
         family,
@@ -77,7 +122,7 @@ def fit(
 
 def fit_many(
     datasets,
-    family: str = "incompressible-orthotropic",
+    family: str | None = None,
     *,
     n_starts: int = 1,
     batch_size: int = 64,
@@ -91,14 +136,16 @@ def fit_many(
     The datasets must share depths, positions, scene and whether they carry uncertainties (their
     sigma_yy and sigma_err may differ). They are solved ``batch_size`` at a time by one vmapped,
     jitted solver (compiled once: the last batch is padded; at most 512 per CPU device), with a tqdm progress bar
-    over the
-    batches (``progress=None``: shown when stderr is a terminal). With several JAX devices
+    over the batches (``progress=None``: shown when stderr is a terminal). With several JAX devices
     (GPUs, ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` on CPU, or the processes of a
     ``jax.distributed`` cluster) each batch is rounded up to a multiple of the device count and
     split across them (:mod:`jax.sharding`); results equal the single-device run's. The model (scene, family,
-    resolution) is built from the first dataset. Identifiability warnings are issued once, with
-    the number of fits they concern. ``options`` are :func:`fit`'s keyword arguments, with its defaults.
+    resolution) is built from the first dataset; ``family`` defaults as in :func:`fit`. Identifiability warnings
+    are issued once, with the number of fits they concern. ``options`` are :func:`fit`'s keyword arguments, with
+    its defaults.
     """
+    datasets = list(datasets)
+    family = default_family(datasets[:1]) if family is None else family
     defaults = {k: p.default for k, p in inspect.signature(fit).parameters.items() if p.kind is p.KEYWORD_ONLY}
     unknown = sorted(set(options) - set(defaults))
     if unknown:

@@ -19,16 +19,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import Fabric, family
-from ..response import spectral_resolution
 from . import joint
-from .analysis import FAILED, analyse, fabric_derivatives, fit_status, no_uncertainties, sign_warnings
+from .analysis import (
+    FAILED,
+    analyse,
+    fabric_derivatives,
+    fit_status,
+    no_uncertainties,
+    scene_warnings,
+    sign_warnings,
+)
 from .consistency import leave_one_out, point_groups, verdict, wants_consistency
 from .joint import dataset_chi2, dataset_info, part_points, parts_of
-from .memory import check_solve_memory, refit_chunk
+from .memory import check_solve_memory
 from .model import start_vectors
-from .problem import prepare, unscale, weight_scales, with_weight_scale
+from .problem import prepare, unscaled, weight_scales, with_weight_scale
 from .result import FitResult, versions
-from .solvers import as_solver, check_solver
+from .solvers import RESULTS, as_solver, check_solver
 
 CPU_MAX_BATCH = 512  # fits per device in one vmapped solve on the CPU backend (larger ones stall XLA:CPU)
 
@@ -53,7 +60,8 @@ def solve_batch(model, z0, points, target, weights, solver, n_starts=0):
         p = model.physical(sol.z)
         d = fabric_derivatives(model, p)
         return dict(
-            z=sol.z, p=p, converged=sol.converged, steps=sol.steps, chi2=sol.chi2, J=sol.jacobian, r=sol.residuals,
+            z=sol.z, p=p, converged=sol.converged, result=sol.result, steps=sol.steps, chi2=sol.chi2, J=sol.jacobian,
+            r=sol.residuals,
             signature=jnp.concatenate([d["moments"], p[nf:]]), **d,
         )  # fmt: skip
 
@@ -100,7 +108,7 @@ def solve_in_passes(model, z, points, targets, weights, solver, n_starts=0):
     targets_np, weights_np = to_host(targets), to_host(weights)
     chunk = max(8, n_pairs // 8)
     for _ in range(-(-max_steps // LM_PASS_STEPS) - 1):
-        todo = np.flatnonzero(~out["converged"].reshape(-1))
+        todo = np.flatnonzero(out["result"].reshape(-1) == int(RESULTS.max_steps))  # stalled or nonfinite: done
         if todo.size == 0:
             break
         for start in range(0, todo.size, chunk):
@@ -155,13 +163,16 @@ def to_host(a) -> np.ndarray:
 
 def fit_batch(
     model, points, targets, weights, has_err, solver, model_rtol, identify_tol, n_starts, t_setup, consistency=False,
-    weight_scale=None, notes=None,
+    weight_scale=None, notes=None, data_scale=None,
 ):  # fmt: skip
     """Solve and analyse a batch of datasets that share ``model`` and ``points``: (model, FitResults); the
     returned model carries the resolution a layer's optima needed (later batches start from it). With
-    ``consistency`` every fit is followed by its leave-one-out refits (:mod:`~fabricfit.inverse.consistency`).
+    ``consistency`` every fit is followed by its linearised leave-one-out refits
+    (:mod:`~fabricfit.inverse.consistency`).
     ``weight_scale`` (B,): the power of two each row's weights were divided by (:func:`~fabricfit.inverse.problem.
-    weight_scales`; the solve's r, J and chi^2 are brought back by it); ``notes``: warnings per row."""
+    weight_scales`; the solve's r, J and chi^2 are brought back by it); ``notes``: warnings per row; ``data_scale``
+    (B,): the power of two each row's data were divided by (:func:`~fabricfit.inverse.problem.data_scales`; each
+    result is brought back to the data's units before it is built)."""
     B = targets.shape[0]
     ws = np.ones(B) if weight_scale is None else np.asarray(weight_scale, dtype=float)
     n_points = sum(g.n_points for g in part_points(model, points))
@@ -181,18 +192,12 @@ def fit_batch(
     out, best = solved(None)
     rows = np.arange(B)
     parts, finer = list(parts_of(model)), False
+    optima = Fabric(*np.moveaxis(out["moments"][rows, best], -1, 0))  # host arrays: no eager JAX op
     for i, (part, g) in enumerate(zip(parts, part_points(model, points))):
-        if not part.scene.has_base:
-            continue
-        # an optimum may need a finer resolution than the start did
-        need, tail = part.n_k, part.tail
-        x_np, d_np = np.asarray(g.x), np.asarray(g.depths)
-        for moments in out["moments"][rows, best]:
-            n_b, t_b = spectral_resolution(Fabric.from_array(moments), part.scene, x_np, d_np, model_rtol)
-            if n_b > need:
-                need, tail = n_b, t_b
-        if need > part.n_k:
-            parts[i], finer = dataclasses.replace(part, n_k=need, tail=tail), True
+        # an optimum may need a finer resolution than the start did (the scene's own rule)
+        r = part.scene.refine(part.resolution, optima, np.asarray(g.x), np.asarray(g.depths), model_rtol)
+        if r.n_k > part.resolution.n_k:
+            parts[i], finer = dataclasses.replace(part, resolution=r), True
     if finer:
         model = joint.with_parts(model, parts)
         out, best = solved(jax.device_put(out["z"]))
@@ -217,7 +222,7 @@ def fit_batch(
             "total": t_setup + (t3 - t1) / B,
         },
         depths=[float(v) for v in np.asarray(part_points(model, points)[0].depths)],
-        resolution={"n_k": int(parts[0].n_k), "tail": float(parts[0].tail)},
+        resolution=parts[0].resolution.to_dict(),
     )
     per_dataset = dataset_chi2(model, points, at_best["r"], len(p_best[0]))
     sig, chis = out["signature"], out["chi2"]
@@ -225,60 +230,44 @@ def fit_batch(
     close = np.abs(sig - sig_best[:, None, :]) <= 1e-4 * (1 + np.abs(sig_best[:, None, :]))
     agree = np.all(np.isfinite(chis), axis=1) & np.all(close, axis=(1, 2))
     converged, steps = at_best["converged"], at_best["steps"]
-    checks = [{}] * B
-    if consistency:
-        t_host, w_host = to_host(targets), to_host(weights)
-        chunk = refit_chunk(model, points, len(point_groups(model, points)[1]))
-        checks = [
-            leave_one_out(model, points, t_host[b], w_host[b], at_best["z"][b], p_best[b], at_best["J"][b],
-                          at_best["chi2"][b], has_err, solver, scaled_solve(ws[b]), chunk=chunk)
-            for b in range(B)
-        ]  # fmt: skip
-        for c in checks:
-            c["seconds"] = (time.perf_counter() - t3) / B
+    codes = [RESULTS(int(c)).name for c in at_best["result"]]
+    statuses = [fit_status(codes[b], r["chi2"], r["dof"], has_err, bool(agree[b])) for b, r in enumerate(results)]
+    checks = [{} for _ in range(B)]
+    n_groups = len(point_groups(model, points)[1])
+    if consistency and n_groups >= 2:  # the check compares groups: one depth (or dataset) has nothing to compare
+        for b in range(B):
+            if statuses[b][0] in FAILED:  # no answer: nothing to check
+                continue
+            t_b = time.perf_counter()
+            checks[b] = leave_one_out(model, points, at_best["J"][b], at_best["r"][b], at_best["chi2"][b], has_err)
+            checks[b]["seconds"] = time.perf_counter() - t_b
+    layout, info = model.layout, dataset_info(model, points)
+    c_data = np.ones(B) if data_scale is None else np.asarray(data_scale, dtype=float)
     fits = []
     for b, result in enumerate(results):
-        status, notes_b = fit_status(bool(converged[b]), result["chi2"], result["dof"], has_err, bool(agree[b]))
+        status, notes_b = statuses[b]
         if status in FAILED:
             result = no_uncertainties(result)
-        res = FitResult(
-            status=status,
-            converged=bool(converged[b]) and status == "converged",
-            steps=int(steps[b]),
-            starts_agree=bool(agree[b]),
-            datasets=[{**info, **chi[b]} for info, chi in zip(dataset_info(model, points), per_dataset)],
-            consistency=checks[b],
-            **copy_shared(shared),
-            **result,
-        )
-        res.warnings[:0] = (
-            notes_b + list(notes[b] if notes is not None else []) + sign_warnings(res.names, fitted_values(res))
-        )
-        if verdict(checks[b]):
-            res.warnings.append(verdict(checks[b]))
+        if c_data[b] != 1.0:
+            result = unscaled(result, layout, float(c_data[b]), has_err)
+        warned = notes_b + list(notes[b] if notes is not None else []) + sign_warnings(layout, result["values"])
+        warned += scene_warnings(model, layout, result["values"])
+        warned += result["warnings"] + ([verdict(checks[b])] if verdict(checks[b]) else [])
         if not agree[b]:
-            res.warnings.append(
-                "the starts did not agree: the best of them is reported; the problem may have several minima"
+            warned.append("the starts did not agree: the best of them is reported; the problem may have several minima")
+        fits.append(
+            FitResult(
+                status=status,
+                converged=bool(converged[b]) and status == "converged",
+                steps=int(steps[b]),
+                starts_agree=bool(agree[b]),
+                datasets=[{**i, **chi[b]} for i, chi in zip(info, per_dataset)],
+                consistency=checks[b],
+                **copy_shared(shared),
+                **{**result, "warnings": warned},
             )
-        fits.append(res)
+        )
     return model, fits
-
-
-def fitted_values(res) -> list[float]:
-    """The fitted values in parameter order."""
-    return [res.values[n] for n in res.names]
-
-
-def scaled_solve(w: float):
-    """:func:`solve_in_passes` for one dataset's refits whose weights were divided by ``w``: results brought back."""
-    if w == 1.0:
-        return solve_in_passes
-
-    def solve(*args, **kw):
-        out = solve_in_passes(*args, **kw)
-        return with_weight_scale(out, np.full(out["chi2"].shape[0], w))
-
-    return solve
 
 
 def copy_shared(shared):
@@ -348,6 +337,7 @@ def fit_datasets(
             t = np.concatenate([targets[start:stop], np.repeat(targets[stop - 1 : stop], bs - (stop - start), axis=0)])
             w = np.concatenate([weights[start:stop], np.repeat(weights[stop - 1 : stop], bs - (stop - start), axis=0)])
             ws = np.concatenate([wsc[start:stop], np.repeat(wsc[stop - 1 : stop], bs - (stop - start))])
+            cs = np.concatenate([scales[start:stop], np.repeat(scales[stop - 1 : stop], bs - (stop - start))])
             notes = pb.notes[start:stop] + [[]] * (bs - (stop - start))
             model, res = fit_batch(
                 model,
@@ -363,10 +353,8 @@ def fit_datasets(
                 consistency=wants_consistency(consistency, model),
                 weight_scale=ws,
                 notes=notes,
+                data_scale=cs,
             )
             out += res[: stop - start]
             bar.update(stop - start)
-    for r, c in zip(out, scales):
-        if c != 1.0:
-            unscale(r, float(c), has_err)
     return out

@@ -1,9 +1,12 @@
 """Does one fabric describe every part of the data? Leave-one-out refits, the model-error signal.
 
 A fit with G >= 2 groups of points — the depths of one dataset, or the datasets of a joint fit — is
-refitted G times, group g left out (its weights set to zero: the same compiled solve, batched over g,
-started at the full optimum). Under the model (Gaussian errors, a locally linear model) the shift of
-the family parameters Delta_g = p_(-g) - p has covariance C_(-g) - C (nested least squares), so
+refitted G times, group g left out, each refit the Gauss-Newton least-squares problem linearised at the
+full optimum (r + J delta, J = dr/dp there): host linear algebra on the fit's own r and J, no solve and
+no compilation, so the check costs the same for a half-plane and a layer. With delta = -(J^T J)^+ J^T r
+the linearised full fit and delta_(-g) the same without group g's rows, the shift of the family
+parameters Delta_g = delta_(-g) - delta has, under the model (Gaussian errors, a locally linear model),
+covariance C_(-g) - C (nested least squares), so
 
     T_g = Delta_g^T (C_(-g) - C)^+ Delta_g  ~  chi^2 with k_g = rank(C_(-g) - C) degrees of freedom,
 
@@ -16,20 +19,21 @@ compared (a left-out group takes its own nuisances along).
 
 from __future__ import annotations
 
-import jax
 import numpy as np
 
-from .joint import is_joint, part_points, parts_of
+from .joint import is_joint, part_points
 
 DEFAULT_ALPHA = 0.01  # measured false-alarm rate at 0.05 was 7 % (the tests are not independent and slightly liberal)
 RANK_TOL = 1e-9  # eigenvalues of C_(-g) - C below this fraction of the largest of C_(-g) are dropped
 
 
 def wants_consistency(setting, model) -> bool:
-    """Whether to run the leave-one-out check: ``setting`` True/False, or None (auto: when every scene is a
-    half-plane, where the refits cost milliseconds; a layer's cost a batched layer solve: ask for them)."""
+    """Whether to run the leave-one-out check: ``setting`` True/False, or None (the default: on, in every scene;
+    its linearised refits cost host linear algebra on the fit's Jacobian)."""
     if setting is None:
-        return not any(m.scene.has_base for m in parts_of(model))
+        return True
+    if not isinstance(setting, (bool, np.bool_)):
+        raise ValueError(f"consistency must be True, False or None (each scene's default), got {setting!r}")
     return bool(setting)
 
 
@@ -70,35 +74,39 @@ def nested_covariances(J, groups, chi2, has_err):
     return pinv(JtJ), np.stack([pinv(JtJ - J[idx].T @ J[idx]) for idx in groups])
 
 
-def leave_one_out(
-    model, points, target, weights, z, p, J, chi2, has_err, solver, solve, alpha=DEFAULT_ALPHA, chunk=None
-) -> dict:
-    """The consistency of one fit (host arrays: target and weights (m,), its optimum z and p (n,), J (m, n),
-    chi2): the G refits by ``solve`` (:func:`~fabricfit.inverse.batching.solve_in_passes`), ``chunk`` of them at
-    a time (default all; the caller sizes it to its memory budget: each refit holds its own weights and
-    Jacobian), T_g, P_g and the verdict, as the ``consistency`` field of a FitResult."""
+def linearised_refits(J, r, groups) -> tuple[np.ndarray, np.ndarray]:
+    """(Delta (G, n), chi2 drop (G,)): per group g, the linearised refit without g's rows minus the linearised
+    full fit, delta_(-g) - delta with delta = -(J^T J)^+ J^T r (zero at an interior optimum, where J^T r = 0), and
+    chi^2 - chi^2_(-g) between the two linearised fits, sum_i (r + J delta)_i^2 - sum_(i not in g) (r + J
+    delta_(-g))_i^2 (the refits' drop; at an optimum on the admissible boundary the common outward step delta
+    cancels from both). Host arrays: J (m, n), r (m,), groups a list of row indices."""
+    pinv = lambda A: np.linalg.pinv(A, rcond=1e-15, hermitian=True)  # noqa: E731
+    JtJ, Jtr = J.T @ J, J.T @ r
+    delta = -pinv(JtJ) @ Jtr
+    chi2_full = float(np.sum((r + J @ delta) ** 2))
+    shifts, drops = [], []
+    for idx in groups:
+        keep = np.ones(r.size, dtype=bool)
+        keep[idx] = False
+        d_g = -pinv(JtJ - J[idx].T @ J[idx]) @ (Jtr - J[idx].T @ r[idx])
+        shifts.append(d_g - delta)
+        drops.append(chi2_full - float(np.sum((r[keep] + J[keep] @ d_g) ** 2)))
+    return np.stack(shifts), np.asarray(drops)
+
+
+def leave_one_out(model, points, J, r, chi2, has_err, alpha=DEFAULT_ALPHA) -> dict:
+    """The consistency of one fit (host arrays: its weighted residuals r (m,) and their Jacobian J (m, n) in
+    the physical parameters at the optimum, chi2): the G linearised refits (:func:`linearised_refits`), T_g,
+    P_g and the verdict, as the ``consistency`` field of a FitResult."""
     from scipy.stats import chi2 as chi2_dist  # scipy.stats takes 0.5 s to import: only when a check runs
 
     kind, labels, groups = point_groups(model, points)
     G, nf = len(groups), len(model.free)
-    chunk = G if chunk is None else max(1, min(int(chunk), G))
-    target, weights, z = np.asarray(target), np.asarray(weights), np.asarray(z)
-    parts = []
-    for start in range(0, G, chunk):  # each chunk padded to `chunk` refits: one compiled shape
-        ids = np.minimum(np.arange(start, start + chunk), G - 1)
-        w = np.repeat(weights[None], chunk, axis=0)
-        for row, g in enumerate(ids):
-            w[row, groups[g]] = 0.0
-        t = np.broadcast_to(target[None], w.shape)
-        z0 = np.broadcast_to(z[None, None], (chunk, 1, z.size))
-        got = solve(model, jax.device_put(z0), points, jax.device_put(t), jax.device_put(w), solver)
-        keep = slice(0, min(chunk, G - start))
-        parts.append(dict(chi2=got["chi2"][keep, 0], p=got["p"][keep, 0], converged=got["converged"][keep, 0]))
-        del got, w
-    out = {k: np.concatenate([c[k] for c in parts]) for k in parts[0]}
+    J, r = np.asarray(J, dtype=float), np.asarray(r, dtype=float)
+    shift, drop = linearised_refits(J, r, groups)
     C, C_loo = nested_covariances(np.asarray(J), groups, float(chi2), has_err)
     C, C_loo = C[:nf, :nf], C_loo[:, :nf, :nf]
-    shift = out["p"][:, :nf] - np.asarray(p)[None, :nf]
+    shift = shift[:, :nf]
     stats, dofs, pvals, z_shift = [], [], [], []
     for g in range(G):
         D = C_loo[g] - C
@@ -118,7 +126,7 @@ def leave_one_out(
     # (a shift T_g is large for every group when one contaminates the full fit; the chi^2 drop is not)
     sizes = np.array([idx.size for idx in groups], dtype=float)
     unit = 1.0 if has_err else float(chi2) / max(sizes.sum() - np.asarray(J).shape[-1], 1.0)  # sigma^2 estimate
-    excess = ((float(chi2) - out["chi2"]) / unit - sizes) / np.sqrt(2 * sizes)
+    excess = (drop / unit - sizes) / np.sqrt(2 * sizes)
     worst = int(np.argmax(excess))
     return dict(
         groups=kind,
@@ -132,7 +140,7 @@ def leave_one_out(
         worst=labels[worst],
         chi2_drop_excess=[float(v) for v in excess],
         shift_over_sigma=z_shift,
-        converged=[bool(c) for c in out["converged"]],
+        refits="linearised",
         parameters=list(model.free),
     )
 

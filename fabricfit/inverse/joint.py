@@ -24,23 +24,24 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..scenes import Scene
+from ..scenes import Scene, kinds_in_words
+from .measurements import Measurements
+from .params import Layout, neutral_of, template
 
 SHAREABLE = ("force_scale", "offset")  # baselines belong to one dataset's depths
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["parts"], meta_fields=["labels", "shared", "index"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["parts"], meta_fields=["labels", "shared"])
 @dataclasses.dataclass(frozen=True)
 class JointModel:
     """One fabric fitted to several datasets: ``parts`` (a :class:`Model` per dataset, all of one family
-    with the same free and fixed parameters), ``labels`` (the datasets' names in parameter names),
-    ``shared`` (the nuisance kinds one parameter serves for all) and ``index`` (for each part, where its
-    own vector lies in the joint one)."""
+    with the same free and fixed parameters), ``labels`` (the datasets' names in parameter names) and
+    ``shared`` (the nuisance kinds one parameter serves for all). Its vector is the pytree
+    ``{"family": ..., "shared": ..., "datasets": {label: its own nuisances}}`` (:mod:`~fabricfit.inverse.params`)."""
 
     parts: tuple
     labels: tuple[str, ...]
     shared: tuple[str, ...]
-    index: tuple[tuple[int, ...], ...]
 
     @property
     def family(self):
@@ -55,20 +56,25 @@ class JointModel:
         return self.parts[0].fixed
 
     @property
+    def layout(self) -> Layout:
+        """The joint vector's layout: family, shared nuisances, then each dataset's own (from the tree paths)."""
+        return _joint_layout(self.free, self.shared, self.labels, tuple(m.nuisances for m in self.parts),
+                             tuple(m.n_depths for m in self.parts))  # fmt: skip
+
+    @property
     def names(self) -> tuple[str, ...]:
         """Free parameter names in vector order: family, shared nuisances, then each dataset's own."""
-        out = list(self.free) + [n for n in SHAREABLE if n in self.shared]
-        for label, m in zip(self.labels, self.parts):
-            for n in m.names[len(m.free) :]:
-                kind = n.split("[")[0]
-                if kind in self.shared:
-                    continue
-                out.append(f"{kind}[{label}]" if kind != "baseline" else f"baseline[{label}, {n[9:-1]}]")
-        return tuple(out)
+        return self.layout.names
 
     def part_vector(self, p, i: int):
         """Dataset i's own physical vector (its Model's layout) from the joint vector."""
-        return p[np.asarray(self.index[i])]
+        tree = self.layout.unravel(p)
+        own = {**tree["shared"], **tree["datasets"][self.labels[i]]}
+        part = self.parts[i].layout
+        mine = part.zeros()
+        mine["family"] = tree["family"]
+        mine["nuisance"] = type(mine["nuisance"])((k, own[k]) for k in mine["nuisance"])
+        return part.ravel(mine)
 
     def physical(self, z):
         return self.parts[0].physical(z)  # the family transform of the leading entries; nuisances as they are
@@ -88,10 +94,12 @@ class JointModel:
         return jnp.concatenate([m.predict(self.part_vector(p, i), g) for i, (m, g) in enumerate(parts)])
 
     def neutral_vector(self):
-        out = jnp.zeros(len(self.names))
-        for i, m in enumerate(self.parts):
-            out = out.at[np.asarray(self.index[i])].set(m.neutral_vector())
-        return out
+        return neutral_of(self.layout, self.family)
+
+
+@functools.lru_cache(maxsize=256)
+def _joint_layout(free, shared, labels, nuisances, depths) -> Layout:
+    return Layout.of(template(free, (), list(depths), shared, labels, list(nuisances)))
 
 
 def joint_model(parts, labels, shared=()) -> JointModel:
@@ -104,25 +112,7 @@ def joint_model(parts, labels, shared=()) -> JointModel:
             )
         if any(n not in m.nuisances for m in parts):
             raise ValueError(f"shared={n!r} is not a fitted nuisance: add it to nuisances=")
-    nf = len(parts[0].free)
-    k = nf
-    shared_at = {}
-    for n in SHAREABLE:
-        if n in shared:
-            shared_at[n] = k
-            k += 1
-    index = []
-    for m in parts:
-        idx = list(range(nf))
-        for n in m.names[nf:]:
-            kind = n.split("[")[0]
-            if kind in shared_at:
-                idx.append(shared_at[kind])
-            else:
-                idx.append(k)
-                k += 1
-        index.append(tuple(idx))
-    return JointModel(tuple(parts), tuple(labels), shared, tuple(index))
+    return JointModel(tuple(parts), tuple(labels), shared)
 
 
 def parts_of(model) -> tuple:
@@ -150,7 +140,7 @@ def is_joint(model) -> bool:
 # ------------------------------------------------------------------ the datasets of a fit
 def check_dataset(data, i=0) -> None:
     """One-line errors for what a fit cannot use: not a dataset (TypeError), or data without signal."""
-    if not all(hasattr(data, k) for k in ("grid", "sigma_yy", "depth", "x", "scene")):
+    if not isinstance(data, Measurements):
         hint = " (read a file with fabricfit.Profiles.from_csv(path))" if isinstance(data, (str, os.PathLike)) else ""
         raise TypeError(f"dataset {i} must be a fabricfit.Profiles{hint}, got {type(data).__name__}")
     if not np.any(np.asarray(data.sigma_yy) != 0):
@@ -158,10 +148,11 @@ def check_dataset(data, i=0) -> None:
 
 
 def data_arrays(data):
-    """(target, weights) of one dataset: sigma_yy and 1/sigma_err (ones without uncertainties)."""
+    """(target, errors) of one dataset: sigma_yy and sigma_err (ones without uncertainties); the weights are
+    1/errors, formed after the data's scale is taken out (a sigma_err of 1e-309 has no finite reciprocal)."""
     target = np.asarray(data.sigma_yy, dtype=float)
-    weights = 1.0 / np.asarray(data.sigma_err, dtype=float) if data.sigma_err is not None else np.ones_like(target)
-    return target, weights
+    errors = np.asarray(data.sigma_err, dtype=float) if data.sigma_err is not None else np.ones_like(target)
+    return target, errors
 
 
 def as_groups(datasets) -> list[tuple]:
@@ -227,7 +218,7 @@ def group_scenes(group, scene) -> tuple:
             raise ValueError(f"scene= gives {len(scene)} scenes for {len(group)} datasets")
         return tuple(scene)
     if not isinstance(scene, Scene):
-        raise ValueError("scene must be a HalfPlane or Layer (or one per dataset)")
+        raise ValueError(f"scene must be a scene ({kinds_in_words()}), or one per dataset")
     return (scene,) * len(group)
 
 
@@ -238,7 +229,7 @@ def group_labels(group) -> tuple[str, ...]:
 
 
 def group_arrays(group):
-    """(target, weights) of a group: its datasets' rows one after the other."""
+    """(target, errors) of a group: its datasets' rows one after the other."""
     t, w = zip(*(data_arrays(d) for d in group))
     return np.concatenate(t), np.concatenate(w)
 
@@ -246,19 +237,18 @@ def group_arrays(group):
 def dataset_info(model, points) -> list[dict]:
     """What a result records of each dataset: its label, scene, depths, resolution and which joint
     parameters its own force scale, offset and baselines are (``parameters``: own name -> joint name)."""
-    names = model.names
+    layout = model.layout
     out = []
     for i, (part, g) in enumerate(zip(parts_of(model), part_points(model, points))):
-        idx = model.index[i] if is_joint(model) else range(len(names))
-        own = part.names
+        label = model.labels[i] if is_joint(model) else None
         out.append(
             dict(
-                label=model.labels[i] if is_joint(model) else "0",
+                label="0" if label is None else label,
                 scene=part.scene.to_dict(),
                 depths=[float(v) for v in np.asarray(g.depths)],
                 n_points=g.n_points,
-                resolution={"n_k": int(part.n_k), "tail": float(part.tail)},
-                parameters={own[j]: names[k] for j, k in enumerate(idx) if j >= len(part.free)},
+                resolution=part.resolution.to_dict(),
+                parameters=layout.dataset_names(label),
             )
         )
     return out

@@ -1,5 +1,4 @@
-"""How much memory a batched solve takes, so that a fit too large is refused before it allocates and the
-leave-one-out refits run in chunks that fit.
+"""How much memory a batched solve takes, so that a fit too large is refused before it allocates.
 
 A Levenberg-Marquardt solve of P (dataset, start) pairs over N points and n free parameters holds, per pair,
 the residuals and two Jacobians (physical and unconstrained), the QR factors of the damped system and the
@@ -10,14 +9,12 @@ field's amplitudes at every depth and wavenumber node and one chunk of the point
 
 from __future__ import annotations
 
-import os
-
-from ..guards import MEMORY_FRACTION, SMALL_BYTES, available_memory, check_memory
+from ..guards import check_memory
 from ..response.layer import POINT_CHUNK
 from .joint import parts_of
 
 BYTES_PER_POINT_COLUMN = 8 * 12  # c_point: float64 words per point and Jacobian column (measured: ~9, see above)
-BASE_BYTES = 64 << 20  # the compiled program and its small buffers
+BASE_BYTES = 16 << 20  # the compiled program and its small buffers (beyond the process's own baseline)
 
 
 def pair_bytes(model, points) -> float:
@@ -28,26 +25,13 @@ def pair_bytes(model, points) -> float:
     total = 0.0
     for part, pts in zip(parts, per):
         total += pts.n_points * n * BYTES_PER_POINT_COLUMN
-        if part.n_k:  # a layer: amplitudes (n_k, 3, D) and a synthesis chunk (n_k, 3, chunk), complex, per tangent
+        n_k = part.resolution.n_k
+        if n_k:  # a spectral part: amplitudes (n_k, 3, D) and a synthesis chunk (n_k, 3, chunk), complex, per tangent
             depths = len(pts.depths)
-            total += part.n_k * 3 * (depths + min(pts.n_points, POINT_CHUNK)) * 16 * n * 4
+            total += n_k * 3 * (depths + min(pts.n_points, POINT_CHUNK)) * 16 * n * 4
     return total
 
 
 def check_solve_memory(model, points, pairs: int, what: str, way_out: str) -> None:
     """One-line ValueError before a solve of ``pairs`` pairs that would not fit in the memory available."""
     check_memory(BASE_BYTES + pairs * pair_bytes(model, points), what, way_out)
-
-
-MAX_REFIT_CHUNK = 64  # refits per batched solve: larger batches are no faster on a CPU, only larger
-
-
-def refit_chunk(model, points, n_refits: int) -> int:
-    """How many leave-one-out refits to solve at once: at most MAX_REFIT_CHUNK and as many as fit in
-    MEMORY_FRACTION of the memory available (at least one), in equal chunks (65 refits: two of 33)."""
-    per = max(pair_bytes(model, points), 1.0)
-    most = min(n_refits, MAX_REFIT_CHUNK)
-    if most * per + BASE_BYTES > SMALL_BYTES or os.environ.get("FABRICFIT_MEMORY"):
-        most = int(max(1, min(most, (MEMORY_FRACTION * available_memory() - BASE_BYTES) // per)))
-    chunks = -(-n_refits // most)
-    return -(-n_refits // chunks)

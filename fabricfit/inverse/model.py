@@ -17,25 +17,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import Fabric, Family, family
-from ..guards import is_concrete
-from ..response import Points, spectral_resolution, stress_points
-from ..scenes import Scene
-
-NUISANCES = ("force_scale", "offset", "baseline")
-MIN_LAYER_N_K = 256  # the fewest wavenumber nodes a layer fit starts from
+from ..response import Points, stress_points
+from ..scenes import Resolution, Scene, kinds_in_words
+from .params import DEFAULT_NUISANCES, Layout, check_nuisances, neutral_of, template
 
 
 @functools.partial(
     jax.tree_util.register_dataclass,
-    data_fields=["scene", "fixed"],
-    meta_fields=["family", "free", "nuisances", "n_depths", "n_k", "tail", "method"],
+    data_fields=["scene", "fixed", "resolution"],
+    meta_fields=["family", "free", "nuisances", "n_depths", "route"],
 )
 @dataclasses.dataclass(frozen=True)
 class Model:
     """What is fitted: the scene, the family, which parameters are free, the nuisances, the resolution.
 
-    A pytree (scene and fixed values are leaves, the rest static), so the jitted solvers compile
-    once per problem shape and are reused for every dataset of that shape.
+    A pytree (the scene's leaves, the fixed values and the resolution's tail are leaves, the rest static), so
+    the jitted solvers compile once per problem shape and are reused for every dataset of that shape.
+    ``resolution`` is the scene's own (:meth:`~fabricfit.scenes.Scene.fit_resolution`), ``route`` the one it
+    chooses for the family (:meth:`~fabricfit.scenes.Scene.route_for`).
     """
 
     family: Family
@@ -44,65 +43,56 @@ class Model:
     fixed: dict
     nuisances: tuple[str, ...]
     n_depths: int
-    n_k: int = 0
-    tail: float = 0.0
-    method: str = "closed"  # the half-plane route (see fast_route)
+    resolution: Resolution = Resolution()
+    route: str = "closed"
+
+    @property
+    def layout(self) -> Layout:
+        """The parameter vector's layout (:mod:`fabricfit.inverse.params`): the family's free parameters, then the
+        nuisances, from the pytree ``{"family": ..., "nuisance": ...}``."""
+        return _layout(self.free, self.nuisances, self.n_depths)
 
     @property
     def names(self) -> tuple[str, ...]:
-        """Free parameter names in vector order: family parameters, then nuisances."""
-        out = list(self.free)
-        if "force_scale" in self.nuisances:
-            out.append("force_scale")
-        if "offset" in self.nuisances:
-            out.append("offset")
-        if "baseline" in self.nuisances:
-            out += [f"baseline[{d}]" for d in range(self.n_depths)]
-        return tuple(out)
+        """Free parameter names in vector order (from the layout's tree paths)."""
+        return self.layout.names
 
     def unpack(self, p):
         """Physical vector -> (family dict incl. fixed values, scale, offset, baselines)."""
-        vals = dict(self.fixed)
-        i = 0
-        for n in self.free:
-            vals[n] = p[i]
-            i += 1
-        scale, offset = 1.0, 0.0
-        if "force_scale" in self.nuisances:
-            scale = p[i]
-            i += 1
-        if "offset" in self.nuisances:
-            offset = p[i]
-            i += 1
-        base = p[i : i + self.n_depths] if "baseline" in self.nuisances else jnp.zeros(self.n_depths)
-        return vals, scale, offset, base
+        tree = self.layout.unravel(p)
+        nu = tree["nuisance"]
+        base = nu["baseline"] if "baseline" in nu else np.zeros(self.n_depths)
+        return {**self.fixed, **tree["family"]}, nu.get("force_scale", 1.0), nu.get("offset", 0.0), base
 
-    def _stack_free(self, d):
-        return jnp.stack([d[n] for n in self.free]) if self.free else jnp.zeros(0)
+    def _family_map(self, fn, v):
+        """``v`` with its family entries mapped by ``fn`` (a dict of the free values -> a dict) and the rest as they
+        are: the family entries lead every layout's vector (a single or a joint fit's, :mod:`.params`)."""
+        nf = len(self.free)
+        out = fn({n: v[i] for i, n in enumerate(self.free)})
+        head = jnp.stack([out[n] for n in self.free]) if nf else jnp.zeros(0, jnp.result_type(v))
+        return jnp.concatenate([head.astype(jnp.result_type(head, v)), v[nf:]])
 
     def physical(self, z):
         """Unconstrained vector -> physical vector (family transform; nuisances are unconstrained)."""
-        nf = len(self.free)
-        zf = {n: z[i] for i, n in enumerate(self.free)}
         # fixed family parameters enter the transform at their own unconstrained values
         zfix = self.family.from_physical({**self.family.neutral, **self.fixed})
-        full = {n: zf.get(n, zfix[n]) for n in self.family.params}
-        p = self.family.to_physical(full, self.fixed)
-        return jnp.concatenate([self._stack_free(p), z[nf:]])
+
+        def transform(zf):
+            return self.family.to_physical({n: zf.get(n, zfix[n]) for n in self.family.params}, self.fixed)
+
+        return self._family_map(transform, z)
 
     def unconstrained(self, p):
         """Inverse of :meth:`physical` for a vector strictly inside the admissible set."""
-        nf = len(self.free)
-        vals = {**self.family.neutral, **self.fixed, **{n: p[i] for i, n in enumerate(self.free)}}
-        z = self.family.from_physical(vals, self.fixed)
-        return jnp.concatenate([self._stack_free(z), jnp.asarray(p[nf:], dtype=float)])
+        p = jnp.asarray(p, dtype=float)
+        return self._family_map(
+            lambda pf: self.family.from_physical({**self.family.neutral, **self.fixed, **pf}, self.fixed), p
+        )
 
     def project(self, p):
         """Euclidean projection of a physical vector onto the admissible set (the family's
         :meth:`~fabricfit.fabric.Family.project`; nuisances unchanged)."""
-        nf = len(self.free)
-        q = self.family.project({n: p[i] for i, n in enumerate(self.free)}, self.fixed)
-        return jnp.concatenate([self._stack_free(q), p[nf:]])
+        return self._family_map(lambda pf: self.family.project(pf, self.fixed), p)
 
     def fabric(self, p) -> Fabric:
         """The fabric of physical vector ``p``."""
@@ -113,52 +103,37 @@ class Model:
         """Model sigma_yy at the data points (:class:`~fabricfit.response.Points`), shape (N,)."""
         vals, scale, offset, base = self.unpack(p)
         f = self.family.fabric(vals)
-        at = points._replace(x=points.x - offset)
-        s = stress_points(f, self.scene, at, method=self.method, n_k=self.n_k, tail=self.tail).yy
-        return scale * s + base[points.i_depth]
+        scene, at = self.scene.offset(points, offset)
+        s = stress_points(f, scene, at, method=self.route, resolution=self.resolution).yy
+        return scale * s + jnp.asarray(base)[points.i_depth]
 
     def neutral_vector(self):
         """The physical vector of the neutral start: the family's neutral values, s = 1, x0 = b = 0."""
-        p = [self.family.neutral[n] for n in self.free]
-        if "force_scale" in self.nuisances:
-            p.append(1.0)
-        if "offset" in self.nuisances:
-            p.append(0.0)
-        if "baseline" in self.nuisances:
-            p += [0.0] * self.n_depths
-        return jnp.asarray(p, dtype=float)
+        return neutral_of(self.layout, self.family)
+
+
+@functools.lru_cache(maxsize=256)
+def _layout(free, nuisances, n_depths) -> Layout:
+    return Layout.of(template(free, nuisances, n_depths))
 
 
 def build_model(
-    data, family_name="incompressible-orthotropic", *, fixed=None, nuisances=("force_scale",), scene=None, rtol=1e-8
+    data, family_name="incompressible-orthotropic", *, fixed=None, nuisances=DEFAULT_NUISANCES, scene=None, rtol=1e-8
 ) -> Model:
     """The smallest model for ``data``: only free parameters are optimised; a half-plane runs no layer solver."""
     fam = family(family_name)
     fixed = dict(fixed or {})
     fam.check_fixed(fixed)
-    for n in nuisances:
-        if n not in NUISANCES:
-            raise ValueError(f"unknown nuisance {n!r}: choose from {', '.join(NUISANCES)}")
+    nuisances = check_nuisances(nuisances)
     scene = scene if scene is not None else data.scene
     if not isinstance(scene, Scene):
-        raise ValueError("data have no scene: give scene=HalfPlane(...) or Layer(...)")
+        raise ValueError(f"data have no scene: give scene= ({kinds_in_words()})")
+    scene.check_family(fam)
     free = tuple(n for n in fam.params if n not in fixed)
     fixed = {k: jax.device_put(np.asarray(float(v), dtype=jnp.result_type(float))) for k, v in fixed.items()}
-    model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), method=fast_route(fam, scene))
-    if scene.has_base:
-        n_k, tail = spectral_resolution(model.fabric(model.neutral_vector()), scene, data.x, data.depths, rtol)
-        model = dataclasses.replace(model, n_k=max(n_k, MIN_LAYER_N_K), tail=tail)
-    return model
-
-
-def fast_route(fam: Family, scene) -> str:
-    """The cheapest exact route for every fabric of ``fam`` in ``scene``: the real orthotropic closed
-    form (:func:`fabricfit.response.halfplane.stress_orthotropic`) for a family symmetric about the
-    axes on a half-plane under a vertical point load with point sensors, else the general route."""
-    vertical = is_concrete(scene.angle) and bool(np.all(np.asarray(scene.angle) == 0))
-    if fam.axis_symmetric and not scene.has_base and not scene.widths and vertical:
-        return "orthotropic"
-    return "closed"
+    model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), route=scene.route_for(fam))
+    neutral = model.fabric(model.neutral_vector())
+    return dataclasses.replace(model, resolution=scene.fit_resolution(neutral, data.x, data.depths, rtol))
 
 
 @functools.partial(jax.jit, static_argnums=1)

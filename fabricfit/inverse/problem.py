@@ -58,12 +58,12 @@ def prepare(datasets, family_name, *, fixed, nuisances, shared=(), scene=None, m
         raise ValueError(f"{n_points} data points cannot determine {len(model.names)} free parameters")
     each = tuple(on_device(points_of(d.depth, d.x)) for d in first)  # device_put: no compile
     points = each[0] if len(parts) == 1 else each
-    targets, weights = (np.stack(a) for a in zip(*(joint.group_arrays(g) for g in groups)))
+    targets, errors = (np.stack(a) for a in zip(*(joint.group_arrays(g) for g in groups)))
     has_err = first[0].sigma_err is not None
     scales = data_scales(targets, parts[0], first[0].depths)
     targets = targets / scales[:, None]
-    if has_err:  # residuals (model - data)/err are unchanged; without errors they shrink by 1/c
-        weights = weights * scales[:, None]
+    # residuals (model - data)/err are unchanged (errors divided by c too); without errors they shrink by 1/c
+    weights = 1.0 / (errors / scales[:, None]) if has_err else errors
     notes = [sign_notes(group, parts) for group in groups]
     return Problem(model, points, targets, weights, has_err, scales, groups, notes)
 
@@ -83,7 +83,10 @@ def sign_notes(group, parts) -> list[str]:
             "but fabricfit's stresses are compression-positive (a force pushing into the packing gives sigma_yy > 0)"
         )
         if "force_scale" not in part.nuisances:
-            raise ValueError(f"{what}: multiply sigma_yy by -1, or fit a force scale (nuisances=('force_scale',))")
+            raise ValueError(
+                f"{what}: multiply sigma_yy by -1, or fit a force scale (nuisances=('force_scale',); on the command "
+                "line --nuisance force_scale)"
+            )
         out.append(f"{what}: the fitted force scale carries the sign; multiply sigma_yy by -1 to fit them as they are")
     return out
 
@@ -94,12 +97,15 @@ SNR_FREE_RANGE = (2.0**-10, 2.0**40)  # weights whose peak signal-to-noise lies 
 def weight_scales(targets, weights, has_err: bool) -> np.ndarray:
     """Per dataset, the power of two its weights 1/sigma_err are divided by for the solve, so that a fit of
     sigma_err times 10^k (k up to +-100) is the fit at scale 1: 1 when the peak signal-to-noise max|sigma_yy|
-    x median(1/sigma_err) lies within SNR_FREE_RANGE (chi^2, its gradient and the solvers' absolute tolerances
-    keep their meaning), else the power of two nearest to it / 32 (exact: r, J and chi^2 are brought back by it,
-    :func:`with_weight_scale`). Ones without uncertainties (the data's scale is then the weights')."""
+    x the geometric midrange of 1/sigma_err lies within SNR_FREE_RANGE (chi^2, its gradient and the solvers'
+    absolute tolerances keep their meaning), else the power of two nearest to it / 32 (exact: r, J and chi^2 are
+    brought back by it, :func:`with_weight_scale`). Ones without uncertainties (the data's scale is then the
+    weights')."""
     if not has_err:
         return np.ones(targets.shape[0])
-    q = np.max(np.abs(targets), axis=1) * np.median(weights, axis=1)
+    # the geometric midrange of the weights: every weighted residual within 1e100 of 1, so none overflows chi^2
+    # (a median put one point of a 1e-200 error at 1e200 and its square past float64)
+    q = np.max(np.abs(targets), axis=1) * np.sqrt(np.min(weights, axis=1) * np.max(weights, axis=1))
     far = (q < SNR_FREE_RANGE[0]) | (q > SNR_FREE_RANGE[1])
     return np.where(far & (q > 0), np.exp2(np.round(np.log2(np.where(q > 0, q, 1.0) / 32.0))), 1.0)
 
@@ -124,10 +130,11 @@ def data_scales(targets, model, depths) -> np.ndarray:
     return np.where(far, np.exp2(np.round(np.log2(ratio))), 1.0)
 
 
-def scale_factors(names, c: float) -> np.ndarray:
+def scale_factors(layout, c: float) -> np.ndarray:
     """Per parameter, the factor that brings it from data divided by ``c`` back to the data's units: c for the
-    force scale and baselines (they carry the data's scale), 1 for the rest."""
-    return np.array([c if n.split("[")[0] in ("force_scale", "baseline") else 1.0 for n in names])
+    force scales and baselines (they carry the data's scale: :meth:`Layout.carries_scale
+    <fabricfit.inverse.params.Layout.carries_scale>`), 1 for the rest."""
+    return np.where(layout.carries_scale(), c, 1.0)
 
 
 def with_weight_scale(out: dict, ws: np.ndarray) -> dict:
@@ -144,18 +151,20 @@ def with_weight_scale(out: dict, ws: np.ndarray) -> dict:
     return out
 
 
-def unscale(r, c: float, has_err: bool) -> None:
-    """Bring a fit of data divided by ``c`` back to the data's units: the force scale and baselines
+def unscaled(fields: dict, layout, c: float, has_err: bool) -> dict:
+    """The FitResult fields of a fit of data divided by ``c``, in the data's units: the force scales and baselines
     (values, errors, intervals, covariance rows and columns) times c, chi^2 times c^2 without errors."""
-    f = scale_factors(r.names, c)
-    idx = np.flatnonzero(f != 1.0)
-    for i in idx:
-        n = r.names[i]
-        r.values[n] *= c
-        r.errors[n] *= c
-        r.intervals[n] = [v * c for v in r.intervals[n]]
+    f = scale_factors(layout, c)
+    out = dict(fields)
+    names = layout.names
+    out["values"], out["errors"], out["intervals"] = (dict(fields[k]) for k in ("values", "errors", "intervals"))
+    for i in np.flatnonzero(f != 1.0):
+        n = names[i]
+        out["values"][n] *= c
+        out["errors"][n] *= c
+        out["intervals"][n] = [v * c for v in fields["intervals"][n]]
     with np.errstate(over="ignore"):  # a variance beyond float64 (error > 1e154) is stored as inf
-        r.covariance = (np.asarray(r.covariance) * f[:, None] * f[None, :]).tolist()
+        out["covariance"] = (np.asarray(fields["covariance"]) * f[:, None] * f[None, :]).tolist()
     if not has_err:
-        r.chi2 *= c * c
-        r.reduced_chi2 *= c * c
+        out["chi2"], out["reduced_chi2"] = fields["chi2"] * c * c, fields["reduced_chi2"] * c * c
+    return out

@@ -10,7 +10,8 @@ import numpy as np
 from ..fabric import family as family_of
 from ..guards import real_array
 from .analysis import IdentifiabilityWarning
-from .api import fit
+from .api import default_family, fit
+from .params import DEFAULT_NUISANCES
 
 
 @dataclasses.dataclass
@@ -44,8 +45,9 @@ class LikelihoodProfile:
             prev_v, prev_c = self.best_value, self.best_chi2
             end = np.nan
             for a, b, good in zip(vv, cc, ok):
-                if not good:  # linear interpolation of the crossing
-                    t = (self.best_chi2 + delta * self.scale - prev_c) / (b - prev_c)
+                if not good:  # the crossing, interpolated linearly in sqrt(chi^2 - min): exact for a quadratic profile
+                    root = lambda c: np.sqrt(max(c - self.best_chi2, 0.0) / self.scale)  # noqa: E731
+                    t = (np.sqrt(delta) - root(prev_c)) / (root(b) - root(prev_c))
                     end = prev_v + t * (a - prev_v)
                     break
                 prev_v, prev_c = a, b
@@ -69,10 +71,10 @@ def profile(
     data,
     name: str,
     values=None,
-    family: str = "incompressible-orthotropic",
+    family: str | None = None,
     *,
     fixed: dict | None = None,
-    nuisances=("force_scale",),
+    nuisances=DEFAULT_NUISANCES,
     scene=None,
     n_values: int = 21,
     width: float = 4.0,
@@ -83,6 +85,7 @@ def profile(
     cut to the admissible range and including its ends when reached). Each refit starts from the
     neutral fabric and compiles once for all values (the held value is a leaf of the model)."""
     fixed = dict(fixed or {})
+    family = default_family(data) if family is None else family
     fam = family_of(family)
     if name not in fam.params or name in fixed:
         raise ValueError(
@@ -94,6 +97,8 @@ def profile(
             f"profiles are for the orthotropic families (the {fam.name} family's single moments have no closed "
             "admissible range)"
         )
+    if values is None and not (np.isfinite(width) and width > 0):
+        raise ValueError(f"width must be a finite number > 0 (standard errors each side of the best), got {width!r}")
     if values is None and (isinstance(n_values, bool) or not isinstance(n_values, (int, np.integer)) or n_values < 2):
         raise ValueError(f"n_values must be an integer >= 2 (a profile needs two values to bound an interval), "
                          f"got {n_values!r}")  # fmt: skip

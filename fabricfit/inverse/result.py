@@ -15,9 +15,32 @@ from ..response import stress
 from ..scenes import scene_from_dict
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class FitResult:
-    """Values, standard errors, covariance and diagnostics of a fit (JSON round-trip with to_json/from_json)."""
+    """Values, standard errors, covariance and diagnostics of a fit, built once (frozen); :meth:`to_json` is a
+    view and :meth:`from_json` reads it back.
+
+    Attributes:
+      family, names: the family fitted and the free parameters in vector order (family first, then nuisances).
+      values, errors, intervals: name -> best value, standard error (inf along a direction the data do not
+        determine, NaN when the fit found no answer) and the 1-sigma interval cut at the admissible boundary.
+      covariance, correlation: of the free parameters (lists of rows, in ``names`` order).
+      moments, moment_errors, moment_covariance: the eight moments k0 .. kb4 by the delta method.
+      stiffness, stiffness_errors: M (3 x 3, Voigt) and its errors.
+      chi2, dof, reduced_chi2: the weighted chi^2 at the optimum (without uncertainties the errors are scaled by
+        chi^2/dof: chi^2 then tests nothing).
+      status, converged, steps, starts, starts_agree: ``"converged"``, ``"max_steps"``, ``"nonfinite"`` or
+        ``"failed"``; model evaluations of the best start; the number of starts and whether they agreed.
+      singular_values, undetermined: relative singular values of the column-normalised Jacobian and, in words, the
+        directions they leave undetermined.
+      at_boundary, admissibility_margin: whether the fabric lies on the admissible boundary, and its signed margin.
+      scene, solver, seconds, versions, resolution, depths: the first dataset's scene (dict), the solver's name, the
+        time spent, the versions of the libraries, the resolution used and the fitted depths.
+      warnings: what the report warns about, most important first.
+      datasets: per dataset (a joint fit's several): label, scene, depths, resolution, its own chi^2 and dof, and
+        ``parameters`` (its own nuisance names -> this result's names).
+      consistency: the leave-one-out check (:mod:`fabricfit.inverse.consistency`), or {}.
+    """
 
     family: str
     names: list
@@ -68,7 +91,7 @@ class FitResult:
         value = lambda n, default: self.values[own[n]] if n in own else default  # noqa: E731
         du = np.asarray(fitted if depths is None else depths, dtype=float).reshape(-1)
         base = np.zeros(du.size)
-        if any(n.startswith("baseline[") for n in own):
+        if "baseline[0]" in own:  # the dataset's own names: force_scale, offset, baseline[d] (params.Layout)
             idx = [int(np.argmin(np.abs(fitted - d))) for d in du]
             if not np.allclose(fitted[idx], du, rtol=1e-12, atol=0):
                 raise ValueError("this fit has per-depth baselines: predict only at its fitted depths")
@@ -89,7 +112,8 @@ class FitResult:
         out = {"kb1": (float(f.kb1), m["kb1"], e["kb1"]), "kb3": (float(f.kb3), m["kb3"], e["kb3"])}
         # r = k0 / (k0 + kb0) with kb0 = 1: dr/dk0 = 1/(1 + k0)^2 (kb0 is fixed at 1)
         r_fit = m["k0"] / (m["k0"] + m["kb0"])
-        r_err = self.errors["r"] if "r" in self.errors else float(np.sqrt(max(C[0, 0], 0.0))) / (1 + m["k0"]) ** 2
+        k0 = FIELDS.index("k0")
+        r_err = self.errors["r"] if "r" in self.errors else float(np.sqrt(max(C[k0, k0], 0.0))) / (1 + m["k0"]) ** 2
         out["r"] = (float(f.k0) / (float(f.k0) + 1.0), r_fit, r_err)
         return out
 

@@ -48,6 +48,7 @@ from .coordinates import (
 )
 from .joint import parts_of, with_parts
 from .model import residual_physical, weighted_residual
+from .params import DEFAULT_NUISANCES
 from .posterior import Posterior
 from .problem import prepare, scale_factors
 
@@ -56,7 +57,6 @@ MAX_SEED = 2**63 - 1  # jax.random.key takes a 64-bit signed integer
 DRAW_BYTES = 8 * 4  # per stored number of a draw: its copies on the way (positions, physical values, the result)
 COORDINATES = ("auto", "box", "ridge")
 QUADRATURE_TOL = 1e-3  # noise sd: the sampler's coarser layer quadrature moves each residual by this much at most
-SAMPLING_N_K = (32, 64, 128)  # the wavenumber nodes a sampled layer may use, fewest first
 
 
 @jax.jit
@@ -73,7 +73,7 @@ def _derived(model, W, ridge):
 
 def sample(
     data,
-    family: str = "incompressible-orthotropic",
+    family: str | None = None,
     *,
     draws: int = 1000,
     chains: int = 4,
@@ -82,7 +82,7 @@ def sample(
     prior: str = "uniform-admissible",
     log_prior=None,
     fixed: dict | None = None,
-    nuisances=("force_scale",),
+    nuisances=DEFAULT_NUISANCES,
     shared=(),
     scene=None,
     max_tree_depth: int = 10,
@@ -105,7 +105,9 @@ def sample(
     ``quadrature_tol``: a layer is sampled at the fewest wavenumber nodes whose weighted residuals stay within
     this many noise standard deviations of the fit's resolution (:func:`sampling_resolution`; 0 keeps the fit's).
     Returns a :class:`Posterior`."""
-    from .api import fit  # the optimum and the Laplace covariance the chains start from
+    from .api import default_family, fit  # the optimum and the Laplace covariance the chains start from
+
+    family = default_family(data) if family is None else family
 
     _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinates, chain_method)
     if coordinates == "ridge" and not {"kb3", "r"} <= set(family_of(family).params) - set(fixed or {}):
@@ -117,8 +119,9 @@ def sample(
     t_start = time.perf_counter()
     pb = prepare([data], family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol)
     per_draw = 2 * len(pb.model.names) + 8 + 9 + 3  # positions and values, moments, M, log density and diagnostics
-    check_memory(float(chains) * float(draws) * per_draw * DRAW_BYTES, f"{chains} chains x {draws} draws",
-                 "draw fewer (draws=, chains=; on the command line --draws, --chains)")  # fmt: skip
+    steps = float(draws) + float(warmup)  # the window adaptation keeps its steps' states too
+    check_memory(float(chains) * steps * per_draw * DRAW_BYTES, f"{chains} chains x ({warmup} warmup + {draws} draws)",
+                 "draw fewer (draws=, warmup=, chains=; on the command line --draws, --warmup, --chains)")  # fmt: skip
     best = fit(
         data, family, fixed=fixed, nuisances=nuisances, shared=shared, scene=scene, model_rtol=model_rtol,
         consistency=False,
@@ -126,7 +129,7 @@ def sample(
     model = _with_fit_resolution(pb.model, best)
     c = float(pb.scales[0])
     p_opt = np.array([best.values[n] for n in model.names], dtype=float)
-    scaled = scale_factors(model.names, c)
+    scaled = scale_factors(model.layout, c)
     p_opt = p_opt / scaled
     noise2 = 1.0 if pb.has_err else max(best.reduced_chi2, np.finfo(float).tiny) / c**2
     w_opt = from_solver(model, np.asarray(model.unconstrained(jnp.asarray(p_opt))))
@@ -192,7 +195,7 @@ def sample(
             ridge=None if ridge is None else _ridge_settings(model, ridge),
             chain_method=chain_method,
             phi_window=window,
-            resolution=[int(m.n_k) if m.scene.has_base else None for m in parts_of(model)],
+            resolution=[int(m.resolution.n_k) or None for m in parts_of(model)],
             quadrature_error=quadrature_error,
             noise_variance=float(noise2 * c**2),
             warmup_leapfrog_steps=np.asarray(adapted["warmup_steps"]).tolist(),
@@ -213,21 +216,21 @@ def _at_start(model, points, target, weights, noise2, units, w, ridge, log_prior
 
 
 def sampling_resolution(model, points, target, weights, noise2, W, ridge, tol):
-    """(model, error): ``model`` with its layers at the fewest wavenumber nodes of SAMPLING_N_K (below the fit's)
+    """(model, error): ``model`` with its scenes at the coarsest resolution they offer (:meth:`Scene.coarser
+    <fabricfit.scenes.Scene.coarser>`: a layer's 32, 64 or 128 wavenumber nodes below the fit's)
     whose weighted residuals at the sampling coordinates W (rows: the start and +-3 Laplace sd along each one)
     differ from the fit's resolution's by at most ``tol`` noise sd, and that largest difference. The quadrature's
     error falls exponentially in n_k, so halving n_k where it is far below the noise costs the posterior nothing
     and cuts the cost of each gradient with it."""
     parts = parts_of(model)
-    if tol <= 0 or not any(m.scene.has_base for m in parts):
+    options = [m.scene.coarser(m.resolution) for m in parts]  # each scene's own candidates, fewest nodes first
+    if tol <= 0 or not any(options):
         return model, 0.0
     ref = np.asarray(_probe_residuals(model, points, target, weights, W, ridge))
-    for n_k in SAMPLING_N_K:
+    for step in range(max(len(o) for o in options)):
         trial = with_parts(
-            model, [dataclasses.replace(m, n_k=min(m.n_k, n_k)) if m.scene.has_base else m for m in parts]
+            model, [dataclasses.replace(m, resolution=o[step]) if step < len(o) else m for m, o in zip(parts, options)]
         )
-        if all(a.n_k >= b.n_k for a, b in zip(parts_of(trial), parts)):
-            break  # no layer coarser than the fit's
         err = float(np.max(np.abs(np.asarray(_probe_residuals(trial, points, target, weights, W, ridge)) - ref)))
         err /= float(np.sqrt(noise2))
         if err <= tol:
@@ -278,9 +281,7 @@ def _with_fit_resolution(model, r):
     if not r.datasets:
         return model
     parts = [
-        dataclasses.replace(m, n_k=int(d["resolution"]["n_k"]), tail=float(d["resolution"]["tail"]))
-        if m.scene.has_base
-        else m
+        dataclasses.replace(m, resolution=m.scene.resolution_for(d["resolution"]["n_k"], d["resolution"]["tail"]))
         for m, d in zip(parts_of(model), r.datasets)
     ]
     return parts[0] if len(parts) == 1 else with_parts(model, parts)

@@ -1,39 +1,80 @@
-"""Solvers: objects that carry their own settings and minimise chi^2 from a batch of starts.
+"""Solvers: parts driven by one loop (:func:`iterative_solve`), each carrying its own settings.
 
-Each solver's :meth:`~Solver.run` maps start rows ``z0`` (pairs, n), one per (dataset, start) pair with
-that dataset's target and weights rows (pairs, points), to a :class:`Solution` (traced: it runs inside
-the jitted batch solve; the solver itself is a static, hashable value).
+A solver implements, over a pytree state batched over (dataset, start) pairs (the shape optimistix gives its
+solvers, ``_iterate.py``):
+
+* ``init(lsq, z0) -> state`` for the start rows ``z0`` (pairs, n) of a :class:`LeastSquares` problem;
+* ``step(lsq, state) -> state``: one iteration of every pair (the driver keeps the finished pairs as they were);
+* ``terminate(lsq, state) -> (done, result)``: per pair, whether it has stopped and why (:class:`RESULTS`);
+* ``postprocess(lsq, state, result, steps) -> Solution``: the optimum and what the analysis needs there.
+
+:func:`iterative_solve` runs any of them under ``jax.lax.while_loop`` (traced: it runs inside the jitted batch
+solve; the solver itself is a static, hashable value):
 
 * :class:`LevenbergMarquardt` (the default): one model evaluation (r and J together) per iteration, the
-  Jacobian at the optimum handed to the analysis; :class:`OptimistixLM`, optimistix's, for comparison
-  (the README's Performance section measures both);
-* :class:`LBFGS` (optax, with its zoom line search) and :class:`Adam` (cosine schedule), both in the
-  admissibility bijection's unconstrained coordinates;
-* :class:`ProjectedAdam`: Adam in the physical parameters, each step followed by the projection onto
-  the admissible set (:meth:`fabricfit.fabric.Family.project`; orthotropic families only).
+  Jacobian at the optimum handed to the analysis;
+* in :mod:`.borrowed`, other libraries' solvers behind the same four methods: ``OptimistixLM`` (optimistix's own,
+  driven through its ``init/step/terminate``, for comparison: the README's Performance section measures both),
+  ``LBFGS`` (optax, with its zoom line search) and ``Adam`` (cosine schedule), both in the admissibility
+  bijection's unconstrained coordinates, and ``ProjectedAdam`` (Adam in the physical parameters, projected onto the
+  admissible set after every step; orthotropic families only).
 
-Strings are still accepted wherever a solver is: ``"lm"``, ``"lbfgs"``, ``"adam"``, ``"projected-adam"``
-(:func:`as_solver`), and ``"optimistix-lm"``.
+Strings are still accepted wherever a solver is: ``"lm"``, ``"lbfgs"``, ``"adam"``, ``"projected-adam"`` and
+``"optimistix-lm"`` (:func:`as_solver`). To add a solver: subclass :class:`Solver` with a ``name`` and the four
+methods, and add it to :data:`SOLVERS` (the conformance test runs every entry on the same problems).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 from typing import ClassVar, NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from .model import residual, residual_and_jacobian, residual_physical
+from .model import residual_and_jacobian
+
+SOLVERS: dict[str, type] = {}  # name -> class, filled by subclassing Solver (here and in .borrowed)
+
+
+class RESULTS(enum.IntEnum):
+    """Why a (dataset, start) pair stopped; the best pair's is a fit's ``status`` (its ``name``)."""
+
+    converged = 0
+    max_steps = 1
+    nonfinite = 2
+    stalled = 3
+
+    @property
+    def message(self) -> str:
+        return {
+            0: "converged: the step and the change of chi^2 fell below the tolerances",
+            1: "max_steps: the solver used every step it was given without converging",
+            2: "nonfinite: the residuals are not finite at the start (or at every point tried)",
+            3: "stalled: no step lowers chi^2 (the damping grew without bound: a flat or non-smooth chi^2)",
+        }[int(self)]
+
+
+class LeastSquares(NamedTuple):
+    """A batched least-squares problem: the model, its points, and per pair the target and weights (pairs, m)."""
+
+    model: object
+    points: object
+    target: jax.Array
+    weights: jax.Array
+
 
 TAU = 1e-3  # the start's damping, relative to the largest diagonal entry of J^T J (Nielsen)
 MAX_STEP = 0.5  # the longest LM step in a family coordinate (radians, logits): bounded maps saturate beyond
 
 
 class Solution(NamedTuple):
-    """What a solver's run returns per start: the optimum z (unconstrained), whether it converged, the
-    iterations, chi^2 there, the weighted residuals r and their Jacobian J = dr/dp in the physical
-    parameters there."""
+    """What a solve returns per pair: the optimum z (unconstrained), whether it converged, the iterations (model
+    evaluations), chi^2 there, the weighted residuals r and their Jacobian J = dr/dp in the physical parameters
+    there, and the :class:`RESULTS` code."""
 
     z: jax.Array
     converged: jax.Array
@@ -41,27 +82,122 @@ class Solution(NamedTuple):
     chi2: jax.Array
     jacobian: jax.Array
     residuals: jax.Array
+    result: jax.Array
 
 
-def finish(model, z, converged, steps, points, target, weights) -> Solution:
-    """The :class:`Solution` of a solver that does not carry (r, J): one evaluation at its optimum."""
-    r, Jp, _ = residual_and_jacobian(model, z, points, target, weights)
-    return Solution(z, converged, steps, jnp.sum(r * r), Jp, r)
+def finish(lsq: LeastSquares, z, result, steps) -> Solution:
+    """The :class:`Solution` of a solver that does not carry (r, J): one evaluation at each pair's optimum (a
+    non-finite one is a nonfinite result)."""
+    r, Jp, _ = jax.vmap(residual_and_jacobian, in_axes=(None, 0, None, 0, 0))(
+        lsq.model, z, lsq.points, lsq.target, lsq.weights
+    )
+    chi2 = jnp.sum(r * r, axis=-1)
+    result = jnp.where(jnp.isfinite(chi2), result, int(RESULTS.nonfinite))
+    return Solution(z, result == int(RESULTS.converged), steps, chi2, Jp, r, result)
+
+
+def iterative_solve(solver, model, z0, points, target, weights) -> Solution:
+    """Run ``solver`` from every row of ``z0`` (pairs, n), each pair with its row of ``target`` and ``weights``:
+    ``init``, then ``step`` while any pair runs (a pair stops when ``terminate`` says so or after
+    ``solver.max_steps`` steps; a stopped pair's state is kept as it was), then ``postprocess``. The loop runs
+    over the batched state (not vmapped: vmap's while-loop rule re-batches the body, model included); the
+    state's non-array parts (an optimistix state's jaxprs) are held out of the loop's carry."""
+    lsq = LeastSquares(model, points, target, weights)
+    dyn0, static = eqx.partition(solver.init(lsq, z0), eqx.is_array)
+    P = z0.shape[0]
+
+    def running(dyn, i):
+        done, _ = solver.terminate(lsq, eqx.combine(dyn, static))
+        return ~done & (i < solver.max_steps)
+
+    def body(carry):
+        dyn, i = carry
+        on = running(dyn, i)
+        new, _ = eqx.partition(solver.step(lsq, eqx.combine(dyn, static)), eqx.is_array)
+        keep = lambda a, b: jnp.where(on.reshape((P,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
+        return jax.tree_util.tree_map(keep, new, dyn), i + on.astype(i.dtype)
+
+    dyn, i = jax.lax.while_loop(lambda c: jnp.any(running(*c)), body, (dyn0, jnp.zeros(P, jnp.int32)))
+    state = eqx.combine(dyn, static)
+    done, result = solver.terminate(lsq, state)
+    result = jnp.where(done, result, int(RESULTS.max_steps))
+    return solver.postprocess(lsq, state, result, i)
 
 
 @dataclasses.dataclass(frozen=True)
 class Solver:
-    """A solver: ``rtol`` (relative tolerance) and ``max_steps``; subclasses add their own settings."""
+    """A solver: ``rtol`` (relative tolerance) and ``max_steps``; subclasses add their own settings.
+
+    To add one: subclass as a frozen dataclass (a hashable, static value of the jitted batch solve) with a
+    ``name`` (subclassing registers it in :data:`SOLVERS`; ``as_solver(name)`` and ``fit(solver=name)`` take it)
+    and implement :meth:`init`, :meth:`step`, :meth:`terminate` and :meth:`postprocess`.
+
+    Attributes
+    ----------
+    rtol : float
+        Relative tolerance of the convergence test.
+    max_steps : int
+        The most iterations a (dataset, start) pair may take.
+    restartable : bool (class)
+        Whether a run may be split into passes and resumed from its state's ``z`` (no schedule or memory to
+        restart): the batching then compacts the unconverged pairs between passes.
+    projected : bool (class)
+        Whether it needs the family's Euclidean projection (:meth:`Family.project`).
+    """
 
     name: ClassVar[str]
     restartable: ClassVar[bool] = False  # whether a run may be split into passes (no schedule to restart)
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if "name" in cls.__dict__:
+            SOLVERS[cls.name] = cls
+
     projected: ClassVar[bool] = False  # whether it needs the family's projection
 
     rtol: float = 1e-10
     max_steps: int = 200
 
-    def run(self, model, z0, points, target, weights):  # pragma: no cover - abstract
+    def init(self, lsq: LeastSquares, z0):  # pragma: no cover - abstract
+        """The state to start from.
+
+        Parameters
+        ----------
+        lsq : LeastSquares
+            The model, its points, and per pair the target and weights (pairs, m).
+        z0 : array (pairs, n)
+            The start of every (dataset, start) pair, in the family's unconstrained coordinates.
+
+        Returns
+        -------
+        pytree
+            The state, every array with a leading pairs axis (non-array parts are kept static by the driver).
+        """
         raise NotImplementedError
+
+    def step(self, lsq: LeastSquares, state):  # pragma: no cover - abstract
+        """One iteration of every pair: the new state (the driver keeps a stopped pair's old one)."""
+        raise NotImplementedError
+
+    def terminate(self, lsq: LeastSquares, state):  # pragma: no cover - abstract
+        """Whether each pair has stopped, and why.
+
+        Returns
+        -------
+        done : bool array (pairs,)
+        result : int array (pairs,)
+            A :class:`RESULTS` code (what a pair that has not stopped would be: ``max_steps`` if it runs out).
+        """
+        raise NotImplementedError
+
+    def postprocess(self, lsq: LeastSquares, state, result, steps) -> Solution:  # pragma: no cover - abstract
+        """The :class:`Solution` of the final state (``result`` and ``steps`` per pair from the driver): the
+        optimum and, there, chi^2, the residuals and their Jacobian in the physical parameters."""
+        raise NotImplementedError
+
+    def run(self, model, z0, points, target, weights) -> Solution:
+        """Minimise chi^2 from every row of ``z0`` (:func:`iterative_solve`)."""
+        return iterative_solve(self, model, z0, points, target, weights)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,11 +225,24 @@ class LevenbergMarquardt(Solver):
 
     atol: float = 1e-12
 
-    def run(self, model, z0, points, target, weights):
-        (P, n), m, nf = z0.shape, target.shape[-1], len(model.free)
-        dtype = jnp.result_type(z0, target, weights)
+    def init(self, lsq, z0):
+        (P, n), m = z0.shape, lsq.target.shape[-1]
+        dtype = jnp.result_type(z0, lsq.target, lsq.weights)
+        return dict(
+            z=z0.astype(dtype), p=jnp.zeros((P, n), dtype), r=jnp.zeros((P, m), dtype), Jp=jnp.zeros((P, m, n), dtype),
+            Jz=jnp.zeros((P, m, n), dtype), chi=jnp.full(P, jnp.inf, dtype), mu=jnp.ones(P, dtype),
+            nu=jnp.full(P, 2.0, dtype), dz=jnp.zeros((P, n), dtype), i=jnp.zeros(P, jnp.int32),
+            done=jnp.zeros(P, bool), result=jnp.full(P, int(RESULTS.max_steps), jnp.int32),
+        )  # fmt: skip
 
-        def step(r, J, mu):
+    def step(self, lsq, c):
+        """Evaluate (r, J) at every pair's trial point z + dz (one batched model evaluation), then each pair's
+        bookkeeping: accept or reject, the new damping and the next step."""
+        model = lsq.model
+        n, nf = c["z"].shape[1], len(model.free)
+        dtype = c["z"].dtype
+
+        def next_step(r, J, mu):
             A = jnp.concatenate([J, jnp.sqrt(mu) * jnp.eye(n, dtype=dtype)])
             b = jnp.concatenate([-r, jnp.zeros(n, dtype=r.dtype)])
             Q, R = jnp.linalg.qr(A)
@@ -127,158 +276,45 @@ class LevenbergMarquardt(Solver):
             mu0 = jnp.maximum(TAU * jnp.max(jnp.sum(c["Jz"] ** 2, axis=0)), jnp.finfo(dtype).tiny)
             mu = jnp.where(first, mu0, mu)
             nu = jnp.where(accept, 2.0, 2.0 * c["nu"])
-            dz = step(c["r"], c["Jz"], mu)
+            dz = next_step(c["r"], c["Jz"], mu)
             g = c["Jz"].T @ c["r"]
             tiny_change = jnp.abs(chi_before - chit) <= self.atol + self.rtol * c["chi"]
             cauchy = accept & ~first & step_small & tiny_change
             # a tiny next step counts only after an accepted trial: after rejections it is mu that made it tiny
             ok = jnp.isfinite(c["chi"]) & (cauchy | (jnp.max(jnp.abs(g)) <= self.atol) | (accept & small(dz, c["z"])))
             failed = first & ~accept  # the start itself has no finite residuals
-            return {**c, "mu": mu, "nu": nu, "dz": dz, "i": c["i"] + 1, "done": ok | failed, "ok": ok}
+            stalled = ~ok & ~failed & ~(mu < MU_MAX)  # rejections have grown mu beyond any useful step
+            result = jnp.where(ok, int(RESULTS.converged), jnp.where(failed, int(RESULTS.nonfinite),
+                               jnp.where(stalled, int(RESULTS.stalled), int(RESULTS.max_steps))))  # fmt: skip
+            return {**c, "mu": mu, "nu": nu, "dz": dz, "i": c["i"] + 1, "done": ok | failed | stalled, "result": result}
 
-        # every (dataset, start) pair in one loop over batched arrays: the loop itself is not vmapped
-        # (vmap's while-loop rule re-batches the body, model included, until its carry is consistent)
+        zt = c["z"] + c["dz"]
         evaluate = jax.vmap(residual_and_jacobian, in_axes=(None, 0, None, 0, 0))
-        c0 = dict(
-            z=z0.astype(dtype), p=jnp.zeros((P, n), dtype), r=jnp.zeros((P, m), dtype), Jp=jnp.zeros((P, m, n), dtype),
-            Jz=jnp.zeros((P, m, n), dtype), chi=jnp.full(P, jnp.inf, dtype), mu=jnp.ones(P, dtype),
-            nu=jnp.full(P, 2.0, dtype), dz=jnp.zeros((P, n), dtype), i=jnp.zeros(P, jnp.int32),
-            done=jnp.zeros(P, bool), ok=jnp.zeros(P, bool),
-        )  # fmt: skip
-        running = lambda c: ~c["done"] & (c["i"] < self.max_steps)  # noqa: E731
+        return jax.vmap(update)(c, jax.vmap(model.physical)(zt), *evaluate(model, zt, lsq.points, lsq.target,
+                                                                          lsq.weights))  # fmt: skip
 
-        def body(c):
-            zt = c["z"] + c["dz"]
-            new = jax.vmap(update)(c, jax.vmap(model.physical)(zt), *evaluate(model, zt, points, target, weights))
-            on = running(c)
-            return {k: jnp.where(on.reshape((P,) + (1,) * (v.ndim - 1)), new[k], v) for k, v in c.items()}
+    def terminate(self, lsq, c):
+        return c["done"], c["result"]
 
-        c = jax.lax.while_loop(lambda c: jnp.any(running(c)), body, c0)
-        return Solution(c["z"], c["ok"], c["i"], c["chi"], c["Jp"], c["r"])
+    def postprocess(self, lsq, c, result, steps):
+        """The accepted point's own (r, J): the analysis evaluates nothing more."""
+        return Solution(c["z"], result == int(RESULTS.converged), c["i"], c["chi"], c["Jp"], c["r"], result)
 
 
-@dataclasses.dataclass(frozen=True)
-class OptimistixLM(Solver):
-    """optimistix's Levenberg-Marquardt (the previous default; kept for the side-by-side benchmark:
-    it evaluates the model several times per step, see the README's Performance section)."""
-
-    name: ClassVar[str] = "optimistix-lm"
-    restartable: ClassVar[bool] = True
-
-    atol: float = 1e-12
-
-    def run(self, model, z0, points, target, weights):
-        import optimistix as optx
-
-        solver = optx.LevenbergMarquardt(rtol=self.rtol, atol=self.atol)
-
-        def one(z, t, w):
-            fn = lambda zz, _: residual(zz, model, points, t, w)  # noqa: E731
-            sol = optx.least_squares(fn, solver, z, max_steps=self.max_steps, throw=False)
-            return finish(model, sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], points, t, w)
-
-        return jax.vmap(one)(z0, target, weights)
+MU_MAX = 1e250  # LM's damping beyond which no step can lower chi^2 (stalled)
 
 
-@dataclasses.dataclass(frozen=True)
-class OptaxSolver(Solver):
-    """An optax optimiser on chi^2/2, stopped when the loss changes by less than rtol (relative)."""
-
-    def optimiser(self):  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def step(self, opt, loss, v, state):
-        """(loss value, update, new state) of one step."""
-        val, g = jax.value_and_grad(loss)(v)
-        upd, state = opt.update(g, state, v)
-        return val, upd, state
-
-    def run(self, model, z0, points, target, weights):
-        import optax
-
-        res = residual_physical if self.projected else residual
-        opt = self.optimiser()
-
-        def one(z, t, w):
-            def loss(v):
-                r = res(v, model, points, t, w)
-                return 0.5 * jnp.sum(r * r)
-
-            v0 = model.project(model.physical(z)) if self.projected else z
-
-            def body(carry):
-                v, state, i, prev, _ = carry
-                val, upd, state = self.step(opt, loss, v, state)
-                v = optax.apply_updates(v, upd)
-                if self.projected:
-                    v = model.project(v)
-                return v, state, i + 1, val, jnp.abs(prev - val) <= self.rtol * jnp.abs(val) + 1e-300
-
-            def cond(carry):
-                return (carry[2] < self.max_steps) & ~carry[4]
-
-            v, _, i, _, done = jax.lax.while_loop(cond, body, (v0, opt.init(v0), 0, jnp.inf, False))
-            z = model.unconstrained(v) if self.projected else v
-            return finish(model, z, done, i, points, t, w)
-
-        return jax.vmap(one)(z0, target, weights)
-
-
-@dataclasses.dataclass(frozen=True)
-class LBFGS(OptaxSolver):
-    """optax L-BFGS with its zoom line search, in unconstrained coordinates."""
-
-    name: ClassVar[str] = "lbfgs"
-
-    def optimiser(self):
-        import optax
-
-        return optax.lbfgs()
-
-    def step(self, opt, loss, v, state):
-        import optax
-
-        val, g = optax.value_and_grad_from_state(loss)(v, state=state)
-        upd, state = opt.update(g, state, v, value=val, grad=g, value_fn=loss)
-        return val, upd, state
-
-
-@dataclasses.dataclass(frozen=True)
-class Adam(OptaxSolver):
-    """optax Adam with a cosine-decay schedule from ``learning_rate`` over ``max_steps``."""
-
-    name: ClassVar[str] = "adam"
-
-    learning_rate: float = 0.05
-
-    def optimiser(self):
-        import optax
-
-        return optax.adam(optax.cosine_decay_schedule(self.learning_rate, self.max_steps, 1e-3))
-
-
-@dataclasses.dataclass(frozen=True)
-class ProjectedAdam(Adam):
-    """:class:`Adam` in the physical parameters, projected onto the admissible set after every step."""
-
-    name: ClassVar[str] = "projected-adam"
-    projected: ClassVar[bool] = True
-
-
-SOLVERS = {cls.name: cls for cls in (LevenbergMarquardt, OptimistixLM, LBFGS, Adam, ProjectedAdam)}
-
-
-def as_solver(solver, *, rtol=1e-10, atol=1e-12, max_steps=200, learning_rate=0.05) -> Solver:
-    """``solver`` itself if it is a :class:`Solver`, else the solver named by the string, built from
-    the keyword settings it takes (one-line ValueError for an unknown name)."""
+def as_solver(solver, **settings) -> Solver:
+    """``solver`` itself if it is a :class:`Solver`, else the solver named by the string, built from the keyword
+    ``settings`` it takes (None: the solver's own default, the one owner of every default; one-line ValueError for
+    an unknown name)."""
     if isinstance(solver, Solver):
         return solver
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}: choose one of {', '.join(SOLVERS)}")
     cls = SOLVERS[solver]
-    settings = dict(rtol=rtol, atol=atol, max_steps=max_steps, learning_rate=learning_rate)
     fields = {f.name for f in dataclasses.fields(cls)}
-    return cls(**{k: v for k, v in settings.items() if k in fields})
+    return cls(**{k: v for k, v in settings.items() if k in fields and v is not None})
 
 
 def check_solver(solver: Solver, family, n_starts: int) -> None:
@@ -288,5 +324,6 @@ def check_solver(solver: Solver, family, n_starts: int) -> None:
             f"the projected solver needs an orthotropic family (the {family.name} family's admissible set is a "
             "Toeplitz cone with no cheap projection): use solver='lm', 'lbfgs' or 'adam'"
         )
-    if n_starts < 1:
-        raise ValueError(f"n_starts must be >= 1, got {n_starts}")
+    for name, v in (("n_starts", n_starts), ("max_steps", solver.max_steps)):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")

@@ -17,10 +17,11 @@ CSV rules: UTF-8; the first line that is neither a comment nor blank is the head
 ``depth,x,sigma_yy`` or ``depth,x,sigma_yy,sigma_err`` (the uncertainty column is optional,
 but when present every line needs it); then one point per line, every field a finite
 number (e.g. ``5``, ``-1.5``, ``2.5e-3``). ``depth`` is y, measured down from the loaded free
-surface (y = 0), with 0 <= depth (<= thickness in a layer); ``x`` is the horizontal position,
-the force acting at x = 0; ``sigma_yy`` is compression-positive; ``sigma_err`` is one
-standard deviation, > 0. Points may come in any order; each depth needs at least 3 points,
-and a (depth, x) pair may occur only once. Depths are grouped by exact equality of their values.
+surface (y = 0), with 0 <= depth (<= thickness in a layer or a box); ``x`` is the horizontal position,
+the force acting at x = 0 (in a box x = 0 is its centre and the force acts at its ``load_x``); ``sigma_yy``
+is compression-positive; ``sigma_err`` is one standard deviation, > 0. Points may come in any order; each
+depth needs at least 3 points, and a (depth, x) pair may occur only once. Depths are grouped by exact
+equality of their values.
 
 Sidecar (``data.json`` next to ``data.csv``)::
 
@@ -93,6 +94,8 @@ def parse_json(text: str, label: str) -> dict:
         raise ValueError(f"{label}: invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
     except RecursionError:
         raise ValueError(f"{label}: JSON nested too deeply (a sidecar is a flat object of a few levels)") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts (4300)
+        raise ValueError(f"{label}: invalid JSON: {' '.join(str(exc).split())}") from None
     if not isinstance(d, dict):
         raise ValueError(f"{label}: must hold a JSON object, got {type(d).__name__}")
     return d

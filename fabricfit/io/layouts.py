@@ -45,6 +45,8 @@ def flatten(depth, x, s, e):
                 raise ValueError(f"block {i}: x and sigma_yy must be 1-D, got shapes {xb.shape} and {sb.shape}")
             if sb.size != xb.size:
                 raise ValueError(f"block {i}: x has {xb.size} points but sigma_yy has {sb.size}")
+            if xb.size == 0:
+                raise ValueError(f"block {i} is empty: drop it, or give its points")
             db = real_array(f"block {i}: depth", ds[i])
             if db.ndim == 0:
                 db = np.full(xb.size, float(db))

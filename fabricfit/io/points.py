@@ -54,14 +54,7 @@ def check_points(depth, x, s, e, scene, loc, *, scene_src=""):
                     f"({fmt(peak)}): an uncertainty must lie within {1 / ERR_RANGE:.0e} of the data's scale (its "
                     "weight would overflow or vanish in chi^2); check the column's units"
                 )
-    if scene.has_base:
-        h = float(scene.thickness)
-        bad = depth > h
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(
-                f"{loc(i)}: column depth: {fmt(depth[i])} lies below the layer's base (thickness {fmt(h)}{scene_src})"
-            )
+    scene.check_points(depth, x, loc, scene_src)
     # duplicates: lexsort is stable, so within a run of equal keys the indices increase
     order = np.lexsort((x, depth))
     ds, xs = depth[order], x[order]

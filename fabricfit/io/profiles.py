@@ -11,13 +11,12 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 from collections.abc import Mapping
-from typing import Any
 
 import numpy as np
 
 from ..fabric import Fabric, check_fabric
 from ..guards import finite_number, real_array
-from ..response import Points, points_of
+from ..inverse.measurements import Measurements
 from ..scenes import normalise_scene, scene_from_dict
 from .csv import COLUMNS, csv_lines, parse_csv, parse_json, read_text, write_pair
 from .layouts import flatten
@@ -45,8 +44,9 @@ def _as_flat(name, v):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Profiles:
-    """Measured sigma_yy(x) profiles at several depths, with their scene and metadata.
+class Profiles(Measurements):
+    """Measured sigma_yy(x) profiles at several depths, with their scene and metadata: the validated
+    :class:`~fabricfit.inverse.measurements.Measurements` with a file format.
 
     Points are stored flat (long format), one entry per measured point, in the order given:
     ``depth``, ``x``, ``sigma_yy`` and ``sigma_err`` (or None) are read-only float64 arrays of
@@ -58,17 +58,8 @@ class Profiles:
     arrays exactly.
     """
 
-    depth: np.ndarray
-    x: np.ndarray
-    sigma_yy: np.ndarray
-    sigma_err: np.ndarray | None
-    scene: Any
-    grain_diameter: float | None = None
-    units: dict = dataclasses.field(default_factory=dict)
-    name: str = "arrays"
     fabric: Fabric | None = None
     meta: dict = dataclasses.field(default_factory=dict)
-    source: str = "<arrays>"
 
     def __post_init__(self):
         set_ = lambda k, v: object.__setattr__(self, k, v)
@@ -102,16 +93,6 @@ class Profiles:
         check_points(depth, x, s, e, self.scene, array_loc(depth, x))
 
     # -------------------------------------------------------------------- views
-    @property
-    def n_points(self) -> int:
-        """Number of measured points N."""
-        return int(self.depth.size)
-
-    @property
-    def depths(self) -> np.ndarray:
-        """The distinct depths, sorted."""
-        return np.unique(self.depth)
-
     def grid(self):
         """``(depths_u, x_u, i_depth, i_x)``: a tensor grid covering every point.
 
@@ -122,12 +103,6 @@ class Profiles:
         du, i_d = np.unique(self.depth, return_inverse=True)
         xu, i_x = np.unique(self.x, return_inverse=True)
         return du, xu, i_d.reshape(-1), i_x.reshape(-1)
-
-    def points(self) -> Points:
-        """The points as a fit evaluates its model at them (:class:`fabricfit.response.Points`): the sorted
-        distinct depths, x and the index of its depth per point, in the stored order. Unlike :meth:`grid`, its
-        size is the number of points whatever the layout of the sensors."""
-        return points_of(self.depth, self.x)
 
     def _depth_mask(self, depth):
         d = float(depth)
@@ -149,12 +124,6 @@ class Profiles:
         idx = np.nonzero(m)[0]
         idx = idx[np.argsort(self.x[idx], kind="stable")]
         return self.x[idx], self.sigma_yy[idx], None if self.sigma_err is None else self.sigma_err[idx]
-
-    def weights(self) -> np.ndarray:
-        """Least-squares weights 1/sigma_err per point (ones when there are no uncertainties)."""
-        if self.sigma_err is None:
-            return np.ones(self.n_points)
-        return 1.0 / self.sigma_err
 
     def replace(self, **changes) -> "Profiles":
         """A validated copy with some fields replaced."""
@@ -277,11 +246,12 @@ class Profiles:
         out.update(self.meta)
         return out
 
-    def to_csv(self, path):
+    def to_csv(self, path, comments=None):
         """Write ``path`` (CSV) and its sidecar (``path`` with ``.json``) atomically: both or neither.
 
         Floats are written with the shortest repr that round-trips, so ``from_csv`` gives back a
-        dataset equal to this one. Returns ``(csv_path, json_path)``.
+        dataset equal to this one. ``comments``: the CSV's comment lines (each one line, without its ``#``;
+        default: one line naming the dataset and its sidecar). Returns ``(csv_path, json_path)``.
         """
         path = pathlib.Path(path)
         jpath = path.with_suffix(".json")
@@ -291,10 +261,12 @@ class Profiles:
         cols = COLUMNS if self.sigma_err is not None else COLUMNS[:3]
         arrays = [self.depth, self.x, self.sigma_yy] + ([self.sigma_err] if self.sigma_err is not None else [])
         one_line = lambda t: " ".join(str(t).split())
-        header = (
-            f"# fabricfit profiles {one_line(self.name)}: {self.n_points} points at {self.depths.size} depths; "
-            f"scene, units and metadata in the sidecar {jpath.name}"
-        )
+        if comments is None:
+            comments = [
+                f"fabricfit profiles {one_line(self.name)}: {self.n_points} points at {self.depths.size} depths; "
+                f"scene, units and metadata in the sidecar {jpath.name}"
+            ]
+        header = "\n".join("# " + one_line(c) for c in comments)
         return write_pair(path, csv_lines(header, cols, arrays), side)
 
 

@@ -19,11 +19,14 @@ import numpy as np
 
 from ..fabric import Fabric, check_fabric
 from ..fabric import family as family_of
+from ..inverse.api import default_family
+from ..inverse.measurements import Measurements
 from ..inverse.model import build_model
+from ..inverse.params import DEFAULT_NUISANCES
 from ..inverse.result import FitResult
 from ..io import Profiles
-from ..response import spectral_resolution, stress
-from ..scenes import Scene
+from ..response import stress
+from ..scenes import Resolution, Scene, kinds_in_words, scene_from_dict
 from .information import (
     ascend,
     coordinates_of,
@@ -78,7 +81,7 @@ class Design:
         sigma_err; one :class:`~fabricfit.Profiles`, or a list of ``n_datasets`` (seeded numpy streams)."""
         depths = np.asarray(self.depths if depths is None else depths, dtype=float)
         fab = self.fabric if fabric is None else fabric
-        res = dict(n_k=self.resolution["n_k"], tail=self.resolution["tail"]) if self.scene.has_base else {}
+        res = dict(n_k=self.resolution["n_k"], tail=self.resolution["tail"])  # none for a scene without one
         s = np.asarray(stress(fab, self.scene, jnp.asarray(self.x), jnp.asarray(depths), **res).yy)
         err = np.sqrt((self.noise[0] * s) ** 2 + self.noise[1] ** 2)
         rng = np.random.default_rng(seed)
@@ -126,7 +129,7 @@ def design(
     parameters=None,
     family: str | None = None,
     fixed: dict | None = None,
-    nuisances=("force_scale",),
+    nuisances=DEFAULT_NUISANCES,
     noise=NOISE,
     given: FitResult | None = None,
     starts: int = 8,
@@ -146,21 +149,21 @@ def design(
     (grain diameters in the bundled data). The depths: a coordinate exchange on a table of 48 depths from
     ``starts`` starts (the evenly spaced design first, then seeded random ones), then ``steps`` Adam steps
     (``learning_rate``) through the model from the best (:mod:`fabricfit.planning.information`)."""
-    if family is None:
-        family = prior.family if isinstance(prior, FitResult) else "incompressible-orthotropic"
-    fam = family_of(family)
-    values, prior_fabric = _prior_values(prior, fam, fixed)
     scenes = [candidates] if isinstance(candidates, Scene) else list(candidates)
     if not scenes or not all(isinstance(s, Scene) for s in scenes):
-        raise ValueError("candidates must be a Scene or a non-empty list of Scenes (HalfPlane, Layer)")
+        raise ValueError(f"candidates must be a scene or a non-empty list of scenes ({kinds_in_words()})")
+    if family is None:  # the prior fit's, else fit()'s rule: the family the candidates' data can determine
+        family = prior.family if isinstance(prior, FitResult) else default_family(scenes)
+    fam = family_of(family)
+    values, prior_fabric = _prior_values(prior, fam, fixed)
     grids = _sensor_grids(x)
     n, lo, hi, min_spacing = _check_numbers(n, depth_range, min_spacing, noise, starts, steps)
     rows = []
     for i, scene in enumerate(scenes):
         scene.validate(f"candidates[{i}]")
         top = hi
-        if scene.has_base:  # depths stay at least one spacing above the base
-            limit = float(scene.thickness) - min_spacing
+        if np.isfinite(float(scene.depth_limit)):  # depths stay at least one spacing above the base
+            limit = float(scene.depth_limit) - min_spacing
             top = limit if top is None else min(top, limit)
         if top is None:
             raise ValueError(f"candidates[{i}] is a half-plane: give depth_range=(lo, hi) with a finite hi")
@@ -172,12 +175,11 @@ def design(
     for row in rows:
         m = build_model(_template(row["scene"], row["naive"], row["x"]), fam, fixed=fixed, nuisances=nuisances,
                         rtol=model_rtol)  # fmt: skip
-        if m.scene.has_base:  # the resolution the prior fabric needs, if finer than the neutral one's
-            n_k, tail = spectral_resolution(prior_fabric, m.scene, row["x"], row["naive"], model_rtol)
-            if n_k > m.n_k:
-                m = dataclasses.replace(m, n_k=n_k, tail=tail)
+        # the resolution the prior fabric needs, if finer than the neutral one's (the scene's own rule)
+        m = dataclasses.replace(m, resolution=m.scene.refine(m.resolution, prior_fabric, row["x"], row["naive"],
+                                                             model_rtol))  # fmt: skip
         row["model"] = m
-        key = (jax.tree_util.tree_structure(dataclasses.replace(m, n_k=0, tail=0.0)), row["x"].size)
+        key = (jax.tree_util.tree_structure(dataclasses.replace(m, resolution=Resolution())), row["x"].size)
         groups.setdefault(key, []).append(row)
     probe = rows[0]["model"]
     names = probe.names
@@ -193,9 +195,9 @@ def design(
     p0 = jnp.asarray([values[k] for k in probe.free] + list(np.asarray(probe.neutral_vector())[len(probe.free) :]))
     noise_j, F0_j, rng = jnp.asarray(noise, dtype=float), jnp.asarray(F0), np.random.default_rng(seed)
     for group in groups.values():
-        n_k = max(r["model"].n_k for r in group)
-        tail = min(r["model"].tail for r in group) if n_k else 0.0  # valid for every member (quadrature.py)
-        models = [dataclasses.replace(r["model"], n_k=n_k, tail=tail) for r in group]
+        n_k = max(r["model"].resolution.n_k for r in group)
+        tail = min(float(r["model"].resolution.tail) for r in group)  # valid for every member (quadrature.py)
+        models = [dataclasses.replace(r["model"], resolution=r["model"].scene.resolution_for(n_k, tail)) for r in group]
         stacked = jax.tree_util.tree_map(lambda *a: jnp.stack([jnp.asarray(v) for v in a]), *models)
         X = jnp.asarray(np.stack([r["x"] for r in group]))
         lo_g, hi_g = (jnp.asarray([r[k] for r in group]) for k in ("lo", "hi"))
@@ -260,13 +262,9 @@ def design(
 
 # ----------------------------------------------------------------------------- host helpers
 def scene_words(d: dict) -> str:
-    """A scene's dictionary in a few words: "layer h = 14.1 (no-slip), angle 0, sensor 1.41"."""
-    out = f"layer h = {d['thickness']:.3g} ({d['base']})" if d["type"] == "layer" else "half-plane"
-    out += f", angle {d['angle']:.3g}"
-    for k, word in (("load_width", "load"), ("sensor_width", "sensor")):
-        if d.get(k) is not None:
-            out += f", {word} {d[k]:.3g}"
-    return out
+    """A scene's dictionary in a few words: "layer h = 14.1 (no-slip), angle 0, sensor 1.41"
+    (:meth:`Scene.describe <fabricfit.scenes.Scene.describe>`)."""
+    return scene_from_dict(d).describe()
 
 
 def _errors(names, F) -> dict:
@@ -281,9 +279,10 @@ def _inverse(F):
     return C if np.all(np.isfinite(C)) and np.all(np.diag(C) > 0) else np.full_like(F, np.inf)
 
 
-def _template(scene, depths, x) -> Profiles:
-    """Profiles of the experiment (sigma = 1, no errors): the shape a model is built from."""
-    return Profiles.from_arrays(depths, x, np.ones((len(depths), len(x))), scene=scene, name="design")
+def _template(scene, depths, x) -> Measurements:
+    """The experiment's points (sigma = 1, no errors): the shape a model is built from."""
+    d, xx = np.meshgrid(np.asarray(depths, dtype=float), np.asarray(x, dtype=float), indexing="ij")
+    return Measurements(d.ravel(), xx.ravel(), np.ones(d.size), None, scene, name="design")
 
 
 def _prior_values(prior, fam, fixed) -> tuple[dict, Fabric]:

@@ -1,4 +1,6 @@
-"""Stage 3, the response: the stress below a point force on a scene, for a fabric.
+"""Stage 3, the response: the stress below a point force on a scene, for a fabric; the scene kinds themselves
+(:class:`HalfPlane`, :class:`Layer`, :class:`Box`: each beside its physics, each answering the protocol of
+:class:`fabricfit.scenes.Scene`).
 
 ``api`` is the entry point (:func:`stress`, :func:`sigma_yy`, the polar responses; :func:`stress_points` at a
 fit's scattered :class:`Points`); the routes
@@ -9,6 +11,9 @@ and ``quadrature`` (rules and their error models).
 """
 
 from .api import PolarResponse, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress, stress_points
+from .box import Box
+from .halfplane import HalfPlane
+from .layer import Layer
 from .points import Points, points_of
 from .quadrature import ResolutionWarning, radial_nodes_needed, spectral_nodes_needed, spectral_resolution
 from .rays import RayLimit, ray_limit, ray_slope
@@ -16,6 +21,9 @@ from .roots import upper_factor
 from .sensitivity import sensitivity
 
 __all__ = [
+    "Box",
+    "HalfPlane",
+    "Layer",
     "Points",
     "PolarResponse",
     "RayLimit",

@@ -7,6 +7,7 @@ wherever the fabric is inadmissible or unstable, or a depth is negative or NaN.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -14,13 +15,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..fabric import Fabric, check_fabric, compliance, is_admissible, is_stable
+from ..fabric import Fabric, check_fabric, is_admissible, is_stable
 from ..fabric.admissible import rounding_tol
 from ..guards import is_concrete
-from ..scenes import HalfPlane, check_scene
-from . import fullplane, halfplane, layer, potentials
-from .quadrature import DEFAULT_N_K, DEFAULT_N_THETA, DEFAULT_TAIL, check_radial, resolve_spectral, uses_spectral
-from .roots import slowest_decay, upper_factor
+from ..scenes import Resolution, check_scene
+from . import fullplane, halfplane
+from .halfplane import HalfPlane
+from .points import Points
+from .quadrature import DEFAULT_N_K, DEFAULT_N_THETA, DEFAULT_TAIL, check_radial
 
 ADMISSIBLE_TOL = 1e-9
 
@@ -64,7 +66,11 @@ def _check_fabric_eager(fabric):
     if not isinstance(fabric, Fabric):
         raise TypeError(f"fabric must be a fabricfit.Fabric, got {type(fabric).__name__}")
     if is_concrete(fabric):
-        check_fabric(fabric, ADMISSIBLE_TOL)
+        try:
+            check_fabric(fabric, ADMISSIBLE_TOL)
+        except jax.errors.TracerArrayConversionError:  # a concrete fabric closed over by a jitted caller
+            with jax.ensure_compile_time_eval():  # (eager op by op: only where the check itself was traced)
+                check_fabric(fabric, ADMISSIBLE_TOL)
 
 
 METHODS = ("closed", "radial", "spectral", "orthotropic")
@@ -80,61 +86,34 @@ class Stress(NamedTuple):
     xy: jax.Array
 
 
-def _halfplane_route(fabric, scene, x, y, method, n_theta, n_k, tail, n_window):
-    """(sxx, syy, sxy) of a half-plane route at (x, y), broadcast against each other (a grid or points)."""
-    if method == "radial":
-        return halfplane.stress_radial(fabric, scene.force, scene.angle, x, y, n_theta)
-    if method == "orthotropic":
-        return halfplane.stress_orthotropic(fabric, scene.force, x, y)
-    if method == "spectral":
-        return halfplane.stress_spectral(fabric, scene.force, scene.angle, x, y, scene.widths, n_k, tail)
-    S = compliance(fabric)
-    s, q = upper_factor(S)
-    beta, _, _ = slowest_decay(S)
-    b0, b1 = potentials.halfplane_coefficients(s, *scene.force_vector())
-    return tuple(-v for v in potentials.window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window))
-
-
 def _masked(fabric, scene, out, x, y, method):
     """The field with inf at the point load itself and NaN where the fabric is not a valid packing, x is not
-    finite or a depth lies outside the scene (x and y broadcast against the field)."""
-    inside = (y >= 0) & (y <= scene.depth_limit)
-    if not scene.widths and method != "spectral":  # the delta itself, at x = y = 0
-        at_load = (x == 0) & (y == 0)
-        out = (out[0], jnp.where(at_load, jnp.inf, out[1]), out[2])
-    ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & inside
+    finite or a point lies outside the scene (:meth:`~fabricfit.scenes.Scene.inside`; x and y broadcast)."""
+    if not scene.widths and method != "spectral":  # the delta itself
+        out = (out[0], jnp.where(scene.at_load(x, y), jnp.inf, out[1]), out[2])
+    ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & scene.inside(x, y)
     return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
 
 
-@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_k", "n_window", "n_transfer"))
-def _stress(fabric, scene, x, depth, method, n_theta, n_k, tail, n_window, n_transfer=None):
-    X, Y = x[None, :], depth[:, None]
-    if scene.has_base:
-        out = layer.layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer)
-    else:
-        out = _halfplane_route(fabric, scene, X, Y, method, n_theta, n_k, tail, n_window)
-    return _masked(fabric, scene, out, X, Y, method)
+@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_window"))
+def _stress(fabric, scene, x, depth, method, n_theta, resolution, n_window):
+    out = scene.stress_grid(fabric, x, depth, resolution, method, n_theta, n_window)
+    return _masked(fabric, scene, out, x[None, :], depth[:, None], method)
 
 
-def stress_points(fabric, scene, points, *, method="closed", n_theta=DEFAULT_N_THETA, n_k=DEFAULT_N_K,
-                  tail=DEFAULT_TAIL, n_window=DEFAULT_N_WINDOW, n_transfer=None) -> Stress:  # fmt: skip
+def stress_points(fabric, scene, points, *, method="closed", n_theta=DEFAULT_N_THETA, resolution=None,
+                  n_window=DEFAULT_N_WINDOW) -> Stress:  # fmt: skip
     """The stress at scattered points (x_i, depths[i_depth_i]) (:class:`~fabricfit.response.Points`), each
-    component of shape (N,): what a fit evaluates at its data points. Unchecked (it runs inside the fit's jit;
-    :func:`stress` is the checked, eager entry) with :func:`stress`'s routes and resolution options. A layer's
-    reflected field is solved at the distinct depths only (:func:`fabricfit.response.layer.layer_stress_points`):
-    nothing of size N x (distinct positions) is formed."""
+    component of shape (N,): what a fit evaluates at its data points, by the scene's
+    :meth:`~fabricfit.scenes.Scene.stress_points` at ``resolution`` (a :class:`~fabricfit.scenes.Resolution`;
+    default none). Unchecked: it runs inside the fit's jit (:func:`stress` is the checked, eager entry)."""
     dt = _dtype(fabric)
     scene = scene.with_dtype(dt)
+    resolution = Resolution() if resolution is None else resolution
     depths, i_depth = jnp.asarray(points.depths, dtype=dt), jnp.asarray(points.i_depth)
-    x = jnp.asarray(points.x, dtype=dt)
-    y = depths[i_depth]
-    if scene.has_base:
-        if n_transfer is None and is_concrete(tail):
-            n_transfer = layer.transfer_nodes(int(n_k), float(tail))
-        out = layer.layer_stress_points(fabric, scene, x, depths, i_depth, int(n_k), tail, n_window, n_transfer)
-    else:
-        out = _halfplane_route(fabric, scene, x, y, method, n_theta, n_k, tail, n_window)
-    return _masked(fabric, scene, out, x, y, method)
+    points = Points(depths, jnp.asarray(points.x, dtype=dt), i_depth)
+    out = scene.stress_points(fabric, points, resolution, method, n_theta, n_window)
+    return _masked(fabric, scene, out, points.x, depths[i_depth], method)
 
 
 def _check_orthotropic(fabric, scene):
@@ -168,70 +147,79 @@ def stress(
 
     Args:
       fabric: the packing's moments.
-      scene: ``HalfPlane(force, angle, load_width, sensor_width)`` or
-        ``Layer(thickness, base, force, angle, load_width, sensor_width)``.
+      scene: a scene (:class:`~fabricfit.HalfPlane`, :class:`~fabricfit.Layer`, :class:`~fabricfit.Box`).
       x: horizontal positions (scalar or 1-D), same length unit as depth.
-      depth: depths y >= 0 (and <= thickness in a layer), scalar or 1-D.
+      depth: depths y >= 0 (and <= thickness in a layer or box), scalar or 1-D.
       method: half-plane route: ``"closed"`` (complex potentials with exact window averages,
         the default), ``"radial"`` (the root-free simple radial distribution; point load and
         sensor only), ``"spectral"`` (Fourier modes) or ``"orthotropic"`` (the real closed form of an
         orthotropic fabric, kb2 = kb4 = k2 = 0, under a vertical point load with point sensors: no
-        roots, no complex arithmetic; the fitter's fast path for the orthotropic families). A layer
-        always adds the spectrally integrated field reflected by its base to the closed-form half-plane.
+        roots, no complex arithmetic; the fitter's fast path for the orthotropic families). Bounded scenes
+        take ``"closed"`` only (their closed-form half-plane part and the field their boundaries reflect).
       n_theta: trapezoid nodes of the radial route's force-balance integrals; an eager call warns
         (``ResolutionWarning``) below what 1e-12 needs (:func:`fabricfit.response.quadrature.radial_nodes_needed`).
-      n_k, tail: Gauss-Legendre nodes and truncation (in decay lengths of the slowest mode) of
-        spectral quadratures; an eager call warns (``ResolutionWarning``) when n_k is below what
-        the error model needs. Ignored by the routes without a wavenumber integral (a closed or
-        radial half-plane), so a caller may always pass the resolution it holds.
+      n_k, tail: the spectral resolution (a layer's Gauss-Legendre nodes and truncation in decay lengths of the
+        slowest mode, a box's modes); an eager call warns (``ResolutionWarning``) when n_k is below what the
+        error model needs. Ignored by the routes without a spectral part (a closed or radial half-plane), so a
+        caller may always pass the resolution it holds.
       n_window: Gauss-Legendre nodes for windows narrower than y min Im p / 4.
-      rtol: if given (eager calls only), choose n_k and tail from this requested accuracy.
+      rtol: if given (eager calls only), choose the resolution from this requested accuracy
+        (:meth:`~fabricfit.scenes.Scene.resolution`).
 
     Returns:
       ``Stress(xx, yy, xy)``; int sigma_yy dx = P cos(angle) at every depth.
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     check_scene(scene)
-    if method in ("radial", "orthotropic") and (scene.has_base or scene.widths):
+    if method not in scene.routes:
+        hint = "" if method in METHODS else f" (the routes: {', '.join(METHODS)})"
         raise ValueError(
-            f"method={method!r} is a point-load half-plane route; use method='closed' for widths or layers"
+            f"method={method!r} is not a route of a {scene.kind}: choose {', '.join(scene.routes)}{hint}; "
+            "'radial' and 'orthotropic' are point-load half-plane routes"
         )
+    if method in ("radial", "orthotropic") and scene.widths:
+        raise ValueError(f"method={method!r} is a point-load half-plane route; use method='closed' for widths")
     if method == "orthotropic":
         _check_orthotropic(fabric, scene)
     _check_fabric_eager(fabric)
+    if is_concrete(fabric):
+        scene.check_fabric(fabric)
     _check_array("x", x)
     _check_array("depth", depth, nonnegative=True)
-    if scene.has_base and is_concrete(depth, scene.thickness):
-        h = float(np.min(np.asarray(scene.thickness)))
+    if is_concrete(depth, scene.depth_limit):
+        h = float(np.min(np.asarray(scene.depth_limit)))
         if np.any(np.asarray(depth) > h * (1 + 1e-12)):
             raise ValueError(f"depth must lie in [0, thickness={h:g}], got {float(np.max(depth)):g}")
     if method == "radial":
         check_radial(fabric, int(n_theta))
     else:  # n_theta is the radial route's only: one compile key for every other value
         n_theta = DEFAULT_N_THETA
-    n_transfer = None  # a layer's transfer solver on every node (the half-plane routes have none)
-    if uses_spectral(scene, method):
-        n_k, tail = resolve_spectral(fabric, scene, x, depth, int(n_k), float(tail), rtol)
-        n_transfer = layer.transfer_nodes(n_k, tail) if scene.has_base else None
-    else:  # n_k and tail do not enter the closed and radial routes: any value may be passed
-        n_k, tail = DEFAULT_N_K, DEFAULT_TAIL
+    eager = is_concrete(fabric, scene, x, depth) and np.ndim(fabric.k0) == 0
+    if rtol is not None:
+        if not is_concrete(fabric, scene, x, depth):
+            raise ValueError(
+                "rtol mode chooses resolutions from concrete inputs: call it outside jit/vmap, or pass n_k and tail"
+            )
+        resolution = scene.resolution(fabric, x, depth, rtol, method=method)
+    else:
+        resolution = scene.resolution_for(int(n_k), tail, method=method)
+        if eager and resolution.n_k:
+            scene.check_resolution(fabric, x, depth, resolution, method=method)
     dt = _dtype(fabric)
     scene = scene.with_dtype(dt)
-    tail = tail if not is_concrete(tail) else np.asarray(tail, dtype=dt)  # a traced value: no compile key
-    if not is_concrete(fabric, scene, x, depth, tail):  # inside the caller's jit/vmap/grad: the caller's shapes
+    if is_concrete(resolution.tail):  # a traced value: no compile key
+        resolution = dataclasses.replace(resolution, tail=np.asarray(resolution.tail, dtype=dt))
+    if not is_concrete(fabric, scene, x, depth, resolution):  # inside the caller's jit/vmap/grad: the caller's shapes
         xa, da = jnp.asarray(x, dtype=dt), jnp.asarray(depth, dtype=dt)
         out = _stress(
-            fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), int(n_k), tail, int(n_window),
-            n_transfer,
-        )  # fmt: skip
+            fabric, scene, jnp.atleast_1d(xa), jnp.atleast_1d(da), method, int(n_theta), resolution, int(n_window)
+        )
         return Stress(*(v.reshape(da.shape + xa.shape) for v in out))
     # eager: pad points and depths to bucket sizes (repeating the last value), so a new grid of a
     # similar size reuses a compiled program; the padding is cut off again on the host
     xn, dn = np.asarray(x, dtype=dt), np.asarray(depth, dtype=dt)
     x1, d1 = np.atleast_1d(xn), np.atleast_1d(dn)
     xp, dp = pad_to_bucket(x1), pad_to_bucket(d1)
-    out = _stress(fabric, scene, xp, dp, method, int(n_theta), int(n_k), tail, int(n_window), n_transfer)
+    out = _stress(fabric, scene, xp, dp, method, int(n_theta), resolution, int(n_window))
     cut = lambda v: jax.device_put(
         np.ascontiguousarray(np.asarray(v)[: d1.size, : x1.size]).reshape(dn.shape + xn.shape)
     )

@@ -1,4 +1,4 @@
-"""Point force on the free surface of an anisotropic half-plane: two independent routes.
+"""Point force on the free surface of an anisotropic half-plane: the :class:`HalfPlane` scene and its routes.
 
 **Radial route** (no roots). The response is a simple radial distribution,
     r sigma_rr = (A cos t + B sin t) / s(t),   sigma_tt = sigma_rt = 0,
@@ -17,13 +17,28 @@ Gauss-Legendre with ``n_k`` nodes up to U = ``tail`` / min Im p_j.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ..fabric import Fabric, compliance, reorientation
+from ..guards import is_concrete
+from ..scenes import WIDTHS, Resolution, Scene
 from .modes import halfplane_amplitudes
-from .potentials import homogeneous_scale
-from .quadrature import DEFAULT_N_K, DEFAULT_N_THETA, DEFAULT_TAIL, gauss_legendre01, window_factor
+from .potentials import halfplane_coefficients, homogeneous_scale, window_stress
+from .quadrature import (
+    DEFAULT_N_K,
+    DEFAULT_N_THETA,
+    DEFAULT_TAIL,
+    check_nodes,
+    gauss_legendre01,
+    nodes_for,
+    reach,
+    window_factor,
+)
 from .roots import slowest_decay, upper_factor
 
 
@@ -142,3 +157,97 @@ def stress_spectral(fabric: Fabric, force, angle, x, y, widths=(), n_k: int = DE
         surface = jnp.where(x == 0, jnp.inf, 0.0) if c == 1 else jnp.zeros_like(val)
         out.append(jnp.where(y > 0, val, surface))
     return tuple(out)
+
+
+# ----------------------------------------------------------------------------- the scene
+def route_stress(fabric: Fabric, scene, x, y, method, n_theta, resolution, n_window):
+    """(sxx, syy, sxy), compression positive, of the half-plane route ``method`` at (x, y) (broadcast):
+    ``"closed"`` (complex potentials with exact window averages), ``"radial"``, ``"spectral"`` or
+    ``"orthotropic"``; the closed-form half-plane part of every bounded scene too (``scene`` gives the force
+    and the widths)."""
+    if method == "radial":
+        return stress_radial(fabric, scene.force, scene.angle, x, y, n_theta)
+    if method == "orthotropic":
+        return stress_orthotropic(fabric, scene.force, x, y)
+    if method == "spectral":
+        return stress_spectral(fabric, scene.force, scene.angle, x, y, scene.widths, resolution.n_k, resolution.tail)
+    S = compliance(fabric)
+    s, q = upper_factor(S)
+    beta, _, _ = slowest_decay(S)
+    b0, b1 = halfplane_coefficients(s, *scene.force_vector())
+    return tuple(-v for v in window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window))
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class HalfPlane(Scene):
+    """Semi-infinite packing y >= 0 with a free surface y = 0 and a force on it at x = 0.
+
+    Attributes:
+      force: P (per unit length), > 0.
+      angle: radians from the downward vertical, towards +x; |angle| < pi/2.
+      load_width: None (a point force) or the width a > 0 of a uniform footprint.
+      sensor_width: None (point sensors) or the width d > 0 each value is averaged over.
+
+    Every field is a differentiable leaf. Routes (``method=``): ``"closed"`` (complex potentials, the default),
+    ``"radial"`` and ``"orthotropic"`` (point load and sensors), ``"spectral"`` (Fourier modes: the one route
+    with a resolution).
+    """
+
+    kind: ClassVar[str] = "halfplane"
+    leaves: ClassVar[tuple[str, ...]] = ("force", "angle", *WIDTHS)
+    keys: ClassVar[tuple[str, ...]] = leaves
+    flags: ClassVar[dict] = {
+        "force": "nominal force P",
+        "angle": "force angle from the vertical (radians)",
+        "load_width": "load footprint width",
+        "sensor_width": "sensor (grain) width",
+    }
+    routes: ClassVar[tuple[str, ...]] = ("closed", "radial", "spectral", "orthotropic")
+
+    force: jax.Array = 1.0
+    angle: jax.Array = 0.0
+    load_width: jax.Array | None = None
+    sensor_width: jax.Array | None = None
+
+    @property
+    def depth_limit(self):
+        """The deepest admissible depth: none."""
+        return jnp.inf
+
+    def check_points(self, depth, x, loc, scene_src: str = "") -> None:
+        """A half-plane takes every depth >= 0 (checked by every scene's rules)."""
+
+    def route_for(self, family) -> str:
+        """The real orthotropic closed form (:func:`stress_orthotropic`) for a family symmetric about the axes
+        under a vertical point load with point sensors, else the general closed form."""
+        vertical = is_concrete(self.angle) and bool(np.all(np.asarray(self.angle) == 0))
+        return "orthotropic" if family.axis_symmetric and not self.widths and vertical else "closed"
+
+    def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):
+        return route_stress(fabric, self, x[None, :], depth[:, None], method, n_theta, resolution, n_window)
+
+    def stress_points(self, fabric, points, resolution, method, n_theta, n_window):
+        x, y = points.x, points.depths[points.i_depth]
+        return route_stress(fabric, self, x, y, method, n_theta, resolution, n_window)
+
+    def _ratio(self, x, depth) -> float:
+        d = np.atleast_1d(np.asarray(depth, dtype=float))
+        d = d[d > 0]
+        return reach(self, x) / float(d.min()) if d.size else 0.0
+
+    def resolution(self, fabric, x, depth, rtol: float, method: str | None = None) -> Resolution:
+        """The spectral route's (n_k, tail) for ``rtol``, scaled by the shallowest depth; none for the others."""
+        if method != "spectral":
+            return Resolution()
+        return Resolution(*nodes_for(fabric, self._ratio(x, depth), rtol, "times the shallowest depth"))
+
+    def check_resolution(self, fabric, x, depth, resolution: Resolution, method: str | None = None) -> None:
+        if method == "spectral":
+            check_nodes(fabric, self._ratio(x, depth), resolution.n_k, float(resolution.tail), stacklevel=5)
+
+    def resolution_for(self, n_k: int, tail, method: str | None = None) -> Resolution:
+        return Resolution(int(n_k), tail) if method == "spectral" else Resolution()
+
+    def noun(self) -> str:
+        return "half-plane"

@@ -20,14 +20,19 @@ Boundary conditions: free surface with the applied traction at y = 0; at y = h e
 
 from __future__ import annotations
 
+import dataclasses
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import compliance
+from ..guards import is_concrete
+from ..scenes import BASES, WIDTHS, Base, Resolution, Scene, base_of
+from .halfplane import HalfPlane, route_stress
 from .modes import halfplane_amplitudes, mode_fields, pair_sums, pair_sums_at_surface
-from .potentials import halfplane_coefficients, window_stress
-from .quadrature import gauss_legendre01, window_factor
+from .quadrature import check_nodes, gauss_legendre01, nodes_for, reach, window_factor
 from .roots import slowest_decay, upper_factor
 
 
@@ -45,12 +50,10 @@ def state_matrix(S):
     return jnp.stack([row0, row1, row2, row3]), c
 
 
-def _base_rows(base):
-    return ("pp", "qq") if base == "no-slip" else ("qq", "p")
-
-
 def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
-    """Reflected (tension) amplitudes (R_xx, R_yy, R_xy) at wavenumber k > 0 and depths y (modal)."""
+    """Reflected (tension) amplitudes (R_xx, R_yy, R_xy) at wavenumber k > 0 and depths y (modal); ``base`` a
+    :class:`~fabricfit.scenes.Base` or its name."""
+    base = base_of(base)
     m, w2 = 0.5 * s, 0.25 * s * s - q
     mc, w2c, qc = jnp.conj(m), jnp.conj(w2), jnp.conj(q)
     ik = 1j * k
@@ -65,7 +68,7 @@ def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
     for name in ("one", "p"):  # top: the correction leaves the applied traction unchanged
         rows.append(jnp.stack([up0[name][0], up0[name][1], lo0[name][0], lo0[name][1]]))
         rhs.append(0.0 * a_h)
-    for name in _base_rows(base):
+    for name in base.modal_rows:
         rows.append(jnp.stack([upH[name][0], upH[name][1], loH[name][0], loH[name][1]]))
         rhs.append(-(a_h * upH[name][0] + b_h * upH[name][1]))
     coef = jnp.linalg.solve(jnp.stack(rows), jnp.stack(rhs))
@@ -87,13 +90,15 @@ def _expm_powers(N):
 
 
 def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0):
-    """Reflected amplitudes at small k h by the transfer matrix expm(k y N) (Taylor series)."""
+    """Reflected amplitudes at small k h by the transfer matrix expm(k y N) (Taylor series); ``base`` a
+    :class:`~fabricfit.scenes.Base` or its name."""
+    base = base_of(base)
     N, c = state_matrix(S)
     P = _expm_powers(N)
     n = jnp.arange(_TAYLOR_TERMS)
     T = jnp.einsum("n,nij->ij", (k * h) ** n, P)
     t0 = jnp.stack([tx0, ty0]).astype(T.dtype)
-    rows = jnp.array([0, 1]) if base == "no-slip" else jnp.array([1, 2])
+    rows = jnp.array(base.transfer_rows)
     Tr = T[rows]
     u0 = jnp.linalg.solve(Tr[:, :2], -Tr[:, 2:] @ t0)
     v0 = jnp.concatenate([u0, t0])
@@ -110,13 +115,20 @@ TRANSFER_TIERS = (32.0, 8.0)  # tails from which the transfer solver runs on the
 TRANSFER_MARGIN = 1.001  # covers the rounding of k h max|p| at a node on the bound (composite rules put one there)
 
 
-def transfer_nodes(n_k: int, tail: float) -> int:
+def tail_tier(tail) -> float | None:
+    """The largest of TRANSFER_TIERS at or below ``tail`` (None below them all, or for a traced tail): a
+    layer resolution's static part besides n_k."""
+    if not is_concrete(tail):
+        return None
+    return next((t for t in TRANSFER_TIERS if float(tail) >= t), None)
+
+
+def transfer_nodes(n_k: int, tier: float | None) -> int:
     """How many leading wavenumber nodes can need the transfer solver (k h max|p| < 1). u = k h runs over
     [0, U], U = tail / min Im p, and min Im p <= max |p|, so such a node has x = u / U < 1 / tail: counted
-    below TRANSFER_MARGIN / tier for the largest tier <= tail (TRANSFER_TIERS: one compile key per tier), else
+    below TRANSFER_MARGIN / tier for the resolution's tier (:func:`tail_tier`: one compile key per tier), else
     every node of the rule."""
     x = gauss_legendre01(int(n_k))[0]
-    tier = next((t for t in TRANSFER_TIERS if tail >= t), None)
     return int(x.size) if tier is None else int(np.count_nonzero(x < TRANSFER_MARGIN / tier))
 
 
@@ -125,62 +137,61 @@ POINT_CHUNK = 2048  # points per step of the point synthesis (its memory: n_k x 
 DENSE_DEPTHS = 8  # up to this many distinct depths the synthesis forms every depth at every point (real products)
 
 
-def reflected_amplitudes(fabric, scene, depth, n_k, tail, n_transfer=None):
-    """The base's reflected field in Fourier space at the distinct ``depth`` values: (k, A) with A of shape
-    (n_k, 3, len(depth)) such that reflected_c(x, depth_d) = Re sum_j A[j, c, d] e^{i k_j x} (the quadrature
-    weights, the window factors and 1/(pi h) included; tension-positive). ``n_transfer`` (static): the leading
-    nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
+def reflected_at(fabric, base, h, k, depth, tx0, ty0, n_transfer):
+    """The base's reflected field (tension-positive Fourier amplitudes, (n, 3, len(depth))) at wavenumbers
+    ``k`` (n,) > 0 for surface tractions (tx0, ty0) (scalars, or (n,) complex: any combination of loads, the
+    solve is linear in them): the transfer matrix below k h max|p| = 1 on the leading ``n_transfer`` nodes (the
+    only ones that can be small), the modes above (each guarded: double where), vmapped in chunks (XLA:CPU
+    stalls on one batch of > ~8000 pairs of small batched solves)."""
     S = compliance(fabric)
     s, q = upper_factor(S)
-    beta, _, pmax = slowest_decay(S)
+    _, _, pmax = slowest_decay(S)
+    n = k.shape[0]
+    tx0, ty0 = (jnp.broadcast_to(jnp.asarray(v) + 0j, (n,)) for v in (tx0, ty0))
+    small = k * h * pmax < 1.0
+
+    def chunks(f, kk, tx, ty):
+        return jax.lax.map(lambda a: jnp.stack(f(*a)), (kk, tx, ty), batch_size=min(kk.size, K_CHUNK))
+
+    km = jnp.where(small, 2.0 / (h * pmax), k)
+    refl = chunks(lambda v, a, b: modal_reflected(S, s, q, v, h, depth, base, a, b), km, tx0, ty0)
+    if n_transfer:
+        m = int(n_transfer)
+        kt = jnp.where(small[:m], k[:m], 0.5 / (h * pmax))
+        rt = chunks(lambda v, a, b: transfer_reflected(S, s, q, v, h, depth, base, a, b), kt, tx0[:m], ty0[:m])
+        refl = refl.at[:m].set(jnp.where(small[:m, None, None], rt, refl[:m]))
+    return refl
+
+
+def reflected_amplitudes(fabric, scene, depth, resolution):
+    """The layer's reflected field at the distinct ``depth`` values: (k, A) with A of shape (n_k, 3, len(depth))
+    such that reflected_c(x, depth_d) = Re sum_j A[j, c, d] e^{i k_j x} (Gauss-Legendre weights over
+    u = k h in [0, tail / min Im p], the window factors and 1/(pi h) included; tension-positive)."""
+    beta, _, _ = slowest_decay(compliance(fabric))
     fx, fy = scene.force_vector()
     h = scene.thickness
-    umax = tail / beta
-    xg, wg = gauss_legendre01(int(n_k))
+    umax = resolution.tail / beta
+    xg, wg = gauss_legendre01(int(resolution.n_k))
     u = umax * jnp.asarray(xg, dtype=umax.dtype)
     wu = umax * jnp.asarray(wg, dtype=umax.dtype)
     k = u / h
-    n_transfer = k.size if n_transfer is None else int(n_transfer)
-    # per wavenumber the transfer matrix below k h max|p| = 1, the modes above (each guarded: double where);
-    # vmapped in chunks (XLA:CPU stalls on one batch of > ~8000 pairs of small batched solves)
-    small = k * h * pmax < 1.0
-    chunks = lambda f, kk: jax.lax.map(lambda v: jnp.stack(f(v)), kk, batch_size=min(kk.size, K_CHUNK))  # noqa: E731
-    km = jnp.where(small, 2.0 / (h * pmax), k)
-    refl = chunks(lambda v: modal_reflected(S, s, q, v, h, depth, scene.base, -fx, -fy), km)
-    if n_transfer:  # only the leading nodes can be small (transfer_nodes)
-        kt = jnp.where(small[:n_transfer], k[:n_transfer], 0.5 / (h * pmax))
-        rt = chunks(lambda v: transfer_reflected(S, s, q, v, h, depth, scene.base, -fx, -fy), kt)
-        refl = refl.at[:n_transfer].set(jnp.where(small[:n_transfer, None, None], rt, refl[:n_transfer]))
+    n_transfer = transfer_nodes(resolution.n_k, resolution.tier)
+    refl = reflected_at(fabric, scene.base, h, k, depth, -fx, -fy, n_transfer)
     kern = window_factor(k, scene.widths) * wu / (jnp.pi * h)  # (nk,)
     return k, refl * kern[:, None, None]
 
 
-def _halfplane_part(fabric, scene, x, y, n_window):
-    """The closed-form half-plane field (tension-positive) at (x, y), broadcast: the layer's direct part."""
-    S = compliance(fabric)
-    s, q = upper_factor(S)
-    beta, _, _ = slowest_decay(S)
-    b0, b1 = halfplane_coefficients(s, *scene.force_vector())
-    return window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window)
-
-
-def layer_stress(fabric, scene, x, depth, n_k, tail, n_window, n_transfer=None):
-    """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x; ``n_transfer`` (static):
-    the leading nodes that can need the transfer solver (:func:`transfer_nodes`; None: every node)."""
-    half = _halfplane_part(fabric, scene, x[None, :], depth[:, None], n_window)
-    k, amp = reflected_amplitudes(fabric, scene, depth, n_k, tail, n_transfer)
+def synthesis_grid(k, amp, x):
+    """Re sum_j A[j, c, d] e^{i k_j x} on the grid depth x x: (3, D, len(x)), one product."""
     phase = jnp.exp(1j * k[:, None] * x[None, :])  # (nk, nx)
-    r = jnp.real(jnp.einsum("kcd,kx->cdx", amp, phase))  # the x-synthesis: one product
-    return tuple(-(half[c] + r[c]) for c in range(3))
+    return jnp.real(jnp.einsum("kcd,kx->cdx", amp, phase))
 
 
-def layer_stress_points(fabric, scene, x, depths, i_depth, n_k, tail, n_window, n_transfer=None):
-    """(sxx, syy, sxy), compression positive, in a Layer scene at the points (x_i, depths[i_depth_i]) (each
-    (N,)): the reflected field is solved at the distinct ``depths`` only and synthesised at each point, in
-    steps of POINT_CHUNK points, so memory grows with N, not with N times the distinct positions."""
-    half = _halfplane_part(fabric, scene, x, depths[i_depth], n_window)
-    k, amp = reflected_amplitudes(fabric, scene, depths, n_k, tail, n_transfer)
-    n, n_depths = x.shape[0], depths.shape[0]
+def synthesis_points(k, amp, x, i_depth):
+    """Re sum_j A[j, c, i_depth_i] e^{i k_j x_i} at each point: (3, N), in steps of POINT_CHUNK points, so
+    memory grows with N, not with N times the distinct positions; by two real products over every depth when
+    there are at most DENSE_DEPTHS of them, by a gather beyond."""
+    n, n_depths = x.shape[0], amp.shape[2]
     ar, ai = jnp.real(amp), jnp.imag(amp)
 
     def synth(xc, ic):  # Re sum_k A[k, c, d_i] e^{i k x_i} = sum_k Re A cos(k x_i) - Im A sin(k x_i)
@@ -192,10 +203,118 @@ def layer_stress_points(fabric, scene, x, depths, i_depth, n_k, tail, n_window, 
         return jnp.sum(ar[:, :, ic] * cos[:, None, :] - ai[:, :, ic] * sin[:, None, :], axis=0)
 
     if n <= POINT_CHUNK:
-        r = synth(x, i_depth)
-    else:
-        pad = -n % POINT_CHUNK
-        xs = jnp.concatenate([x, jnp.zeros(pad, x.dtype)]).reshape(-1, POINT_CHUNK)
-        ids = jnp.concatenate([i_depth, jnp.zeros(pad, i_depth.dtype)]).reshape(-1, POINT_CHUNK)
-        r = jax.lax.map(lambda a: synth(*a), (xs, ids)).transpose(1, 0, 2).reshape(3, -1)[:, :n]
-    return tuple(-(half[c] + r[c]) for c in range(3))
+        return synth(x, i_depth)
+    pad = -n % POINT_CHUNK
+    xs = jnp.concatenate([x, jnp.zeros(pad, x.dtype)]).reshape(-1, POINT_CHUNK)
+    ids = jnp.concatenate([i_depth, jnp.zeros(pad, i_depth.dtype)]).reshape(-1, POINT_CHUNK)
+    return jax.lax.map(lambda a: synth(*a), (xs, ids)).transpose(1, 0, 2).reshape(3, -1)[:, :n]
+
+
+def layer_stress(fabric, scene, x, depth, resolution, n_window):
+    """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x."""
+    half = route_stress(fabric, scene, x[None, :], depth[:, None], "closed", 0, resolution, n_window)
+    k, amp = reflected_amplitudes(fabric, scene, depth, resolution)
+    r = synthesis_grid(k, amp, x)
+    return tuple(half[c] - r[c] for c in range(3))
+
+
+def layer_stress_points(fabric, scene, points, resolution, n_window):
+    """(sxx, syy, sxy), compression positive, in a Layer scene at scattered :class:`~fabricfit.response.Points`:
+    the reflected field is solved at the distinct depths only and synthesised at each point."""
+    x, depths, i_d = points.x, points.depths, points.i_depth
+    half = route_stress(fabric, scene, x, depths[i_d], "closed", 0, resolution, n_window)
+    k, amp = reflected_amplitudes(fabric, scene, depths, resolution)
+    r = synthesis_points(k, amp, x, i_d)
+    return tuple(half[c] - r[c] for c in range(3))
+
+
+SAMPLING_N_K = (32, 64, 128)  # the wavenumber nodes a sampled layer may try, fewest first
+MIN_FIT_N_K = 256  # the fewest wavenumber nodes a layer fit starts from
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Layer(Scene):
+    """A layer 0 <= y <= ``thickness`` with a free top surface, resting on a rigid base; the force at x = 0.
+
+    Attributes:
+      thickness: h > 0.
+      base: a :class:`~fabricfit.scenes.Base` (static) or its name: ``"no-slip"`` (u = 0 at y = h) or
+        ``"frictionless"`` (u_y = 0 and sigma_xy = 0 at y = h).
+      force, angle, load_width, sensor_width: as in :class:`~fabricfit.HalfPlane`.
+
+    sigma = closed-form half-plane + the field reflected by the base, integrated over wavenumbers
+    (:class:`~fabricfit.scenes.Resolution`: n_k Gauss-Legendre nodes up to ``tail`` decay lengths).
+    """
+
+    kind: ClassVar[str] = "layer"
+    leaves: ClassVar[tuple[str, ...]] = ("thickness", "force", "angle", *WIDTHS)
+    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS)
+    required: ClassVar[tuple[str, ...]] = ("thickness", "base")
+    flags: ClassVar[dict] = {
+        "thickness": "layer thickness",
+        "base": "the base under the layer (default no-slip)",
+        **HalfPlane.flags,
+    }
+    choices: ClassVar[dict] = {"base": BASES}
+    default_family: ClassVar[str] = "orthotropic"  # the base's reflection separates kb3 from r
+
+    thickness: jax.Array = 1.0
+    base: Base = dataclasses.field(default="no-slip", metadata=dict(static=True))
+    force: jax.Array = 1.0
+    angle: jax.Array = 0.0
+    load_width: jax.Array | None = None
+    sensor_width: jax.Array | None = None
+
+    def __post_init__(self):  # a static field: safe to check when JAX rebuilds the pytree
+        object.__setattr__(self, "base", base_of(self.base))
+
+    @classmethod
+    def leaf_rule(cls, name, a) -> str:
+        if name == "thickness" and np.all(np.isfinite(a)) and np.any(a <= 0):
+            return "must be > 0"
+        return super().leaf_rule(name, a)
+
+    @property
+    def depth_limit(self):
+        """The deepest admissible depth: the base, y = thickness."""
+        return self.thickness
+
+    def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):
+        return layer_stress(fabric, self, x, depth, resolution, n_window)
+
+    def stress_points(self, fabric, points, resolution, method, n_theta, n_window):
+        return layer_stress_points(fabric, self, points, resolution, n_window)
+
+    def _ratio(self, x) -> float:
+        return reach(self, x) / float(np.min(np.asarray(self.thickness)))
+
+    def resolution(self, fabric, x, depth, rtol: float, method: str | None = None) -> Resolution:
+        """(n_k, tail) for ``rtol``: positions measured in layer thicknesses (the reflected field's scale)."""
+        return self.resolution_for(*nodes_for(fabric, self._ratio(x), rtol, "layer thicknesses"))
+
+    def fit_resolution(self, fabric, x, depth, rtol: float) -> Resolution:
+        """At least MIN_FIT_N_K nodes: a fit's optima are anisotropic fabrics the neutral start's error model
+        underestimates (refined after the solve)."""
+        r = self.resolution(fabric, x, depth, rtol)
+        return r if r.n_k >= MIN_FIT_N_K else self.resolution_for(MIN_FIT_N_K, r.tail)
+
+    def check_resolution(self, fabric, x, depth, resolution: Resolution, method: str | None = None) -> None:
+        check_nodes(fabric, self._ratio(x), resolution.n_k, float(resolution.tail), stacklevel=5)
+
+    def refine(self, resolution: Resolution, fabrics, x, depth, rtol: float) -> Resolution:
+        """The finest of ``resolution`` and what the fabrics (a batch) need for ``rtol``."""
+        r = self.resolution(fabrics, x, depth, rtol)  # a batch of fabrics: the finest any needs
+        return r if r.n_k > resolution.n_k else resolution
+
+    def coarser(self, resolution: Resolution) -> list[Resolution]:
+        return [self.resolution_for(n, resolution.tail) for n in SAMPLING_N_K if n < resolution.n_k]
+
+    def resolution_for(self, n_k: int, tail, method: str | None = None) -> Resolution:
+        return Resolution(int(n_k), tail, tail_tier(tail))
+
+    def noun(self) -> str:
+        return f"layer h = {float(self.thickness):.3g} ({self.base})"
+
+    def undetermined_advice(self) -> tuple[int, str]:
+        return self.base.advice

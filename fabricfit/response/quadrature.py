@@ -85,6 +85,11 @@ def _root_summary(moments):
     return jnp.stack(slowest_decay(compliance(Fabric.from_array(moments))))
 
 
+def root_summary(moments) -> tuple[float, float, float]:
+    """(min Im p, max |Re p|, max |p|) of one fabric's upper Lekhnitskii roots (eight moments; host floats)."""
+    return tuple(float(v) for v in _root_summary(np.asarray(moments, dtype=float)))
+
+
 def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEFAULT_TAIL) -> int:
     """Gauss-Legendre nodes a spectral quadrature needs for |x| (plus window half-widths) <= x_over_scale * scale.
 
@@ -98,41 +103,35 @@ def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEF
     return int(np.ceil(0.35 * umax * (x_over_scale + re_max))) + 32
 
 
-def spectral_scale_ratio(scene, x, depth):
-    """max(|x| + window half-widths) / scale, with scale = min depth (half-plane) or h (layer)."""
+def reach(scene, x) -> float:
+    """max |x| plus the windows' half-widths: how far from the load the field is needed."""
     half = sum(float(np.max(np.asarray(w))) for w in scene.widths) / 2
-    reach = float(np.max(np.abs(np.asarray(x, dtype=float)))) + half
-    if scene.has_base:
-        return reach / float(np.min(np.asarray(scene.thickness)))
-    d = np.atleast_1d(np.asarray(depth, dtype=float))
-    d = d[d > 0]
-    return reach / float(d.min()) if d.size else 0.0
+    return float(np.max(np.abs(np.asarray(x, dtype=float)))) + half
 
 
-def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[int, float]:
-    """(n_k, tail) that the error model says reach ``rtol`` (relative to the profile maximum).
+def nodes_for(fabric: Fabric, ratio: float, rtol: float, scale_words: str) -> tuple[int, float]:
+    """(n_k, tail) that the error model says reach ``rtol`` (relative to the profile maximum) for positions up to
+    ``ratio`` times the spectral integral's length scale (a scene's choice: the shallowest depth of a half-plane,
+    a layer's thickness; ``scale_words`` names it in the error).
 
     tail >= ln(1/rtol) + 2 decay lengths of the slowest mode (the truncated tail is below
     e^-tail); n_k from :func:`spectral_nodes_needed`, rounded up to a power
     of two (similar calls share one compilation); then the tail is lengthened to the longest the
     error model lets those n_k nodes integrate (the cost is set by n_k, not by the tail; the
     README's Performance section gives the measured gain), 3 % short of the model's edge and capped
-    at 40. Concrete inputs only; pass the result to :func:`fabricfit.stress` as ``n_k=..., tail=...``
-    to jit, vmap or grad.
+    at 40. A batch of fabrics takes the finest any needs. Concrete inputs only.
     """
-    if not is_concrete(fabric, scene, x, depth):
+    if not is_concrete(fabric):
         raise ValueError("spectral_resolution chooses resolutions from concrete inputs: call it outside jit/vmap/grad")
     if not (0 < rtol < 1):
         raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
-    ratio = spectral_scale_ratio(scene, x, depth)
     tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
     fabrics = [Fabric.from_array(a) for a in np.asarray(fabric.to_array()).reshape(-1, 8)]
     need = max(spectral_nodes_needed(f, ratio, tail) for f in fabrics)
     n_k = int(2 ** np.ceil(np.log2(need)))
     if n_k > MAX_RTOL_N_K:
-        scale = "layer thicknesses" if scene.has_base else "times the shallowest depth"
         raise ValueError(
-            f"positions reach {ratio:.3g} {scale}: rtol={rtol:g} would need n_k = {n_k} wavenumber nodes "
+            f"positions reach {ratio:.3g} {scale_words}: rtol={rtol:g} would need n_k = {n_k} wavenumber nodes "
             f"(more than {MAX_RTOL_N_K}); keep x where the data are, or pass n_k= and tail= yourself"
         )
     # the longest tail these n_k nodes still integrate: spectral_nodes_needed = ceil(c tail) + 32
@@ -141,32 +140,30 @@ def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[i
     return n_k, float(min(max(tail, longest), MAX_TAIL))
 
 
-def uses_spectral(scene, method: str) -> bool:
-    """Whether the route for ``scene`` and ``method`` integrates over wavenumbers (n_k and tail matter):
-    a scene with a base (its reflected field) or the spectral half-plane route."""
-    return scene.has_base or method == "spectral"
-
-
-def resolve_spectral(fabric, scene, x, depth, n_k, tail, rtol):
-    """Pick (n_k, tail) from ``rtol`` or check the given ones against the error model (eager only)."""
-    if not is_concrete(fabric, scene, x, depth) or np.ndim(fabric.k0) != 0:
-        if rtol is not None:
-            raise ValueError(
-                "rtol mode chooses resolutions from concrete inputs: call it outside jit/vmap, or pass n_k and tail"
-            )
-        return n_k, tail
-    if rtol is not None:
-        return spectral_resolution(fabric, scene, x, depth, rtol)
-    ratio = spectral_scale_ratio(scene, x, depth)
+def check_nodes(fabric, ratio: float, n_k: int, tail: float, stacklevel: int = 4) -> None:
+    """Warn (``ResolutionWarning``) when ``n_k`` nodes are below what the error model needs for positions up to
+    ``ratio`` length scales (concrete, single fabrics only)."""
+    if not is_concrete(fabric) or np.ndim(fabric.k0) != 0:
+        return
     need = spectral_nodes_needed(fabric, ratio, tail)
     if n_k < need:
         warnings.warn(
             f"spectral quadrature under-resolved for |x|/scale up to {ratio:.3g}: n_k={n_k} < {need} needed "
             f"(pass n_k={need} or more, rtol=..., or method='closed' for a half-plane)",
             ResolutionWarning,
-            stacklevel=4,
+            stacklevel=stacklevel,
         )
-    return n_k, tail
+
+
+def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[int, float]:
+    """(n_k, tail) that the error model says reach ``rtol`` for ``scene``'s spectral part at positions ``x`` and
+    depths ``depth`` (the scene's :meth:`~fabricfit.scenes.Scene.resolution`, for the spectral route of a
+    half-plane); concrete inputs only; pass the result to :func:`fabricfit.stress` as ``n_k=..., tail=...`` to
+    jit, vmap or grad."""
+    if not is_concrete(fabric, scene, x, depth):
+        raise ValueError("spectral_resolution chooses resolutions from concrete inputs: call it outside jit/vmap/grad")
+    r = scene.resolution(fabric, x, depth, rtol, method="spectral")
+    return int(r.n_k), float(r.tail)
 
 
 def check_radial(fabric, n_theta):

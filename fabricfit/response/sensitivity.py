@@ -7,28 +7,33 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import FIELDS, Fabric
-from .api import stress
-from .quadrature import spectral_resolution
+from .api import stress, stress_points
+from .points import points_of
 
 
 def sensitivity(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-8) -> dict:
     """{name: d sigma_yy / d name} on the grid depth x x (forward-mode jacobians).
 
-    Names: the eight moments ``k0 .. kb4``; the scene's leaves (``force``, ``angle``, and
-    ``thickness``, ``load_width``, ``sensor_width`` where present); ``offset``, a lateral shift x0
-    of the load (d/dx0 = -d/dx). Layers use the resolution that ``rtol`` selects.
+    Names: the eight moments ``k0 .. kb4``; the scene's numeric leaves (``force``, ``angle`` and, where
+    present, ``thickness``, ``width``, ``load_x``, ``load_width``, ``sensor_width``); ``offset``, the load moved
+    by x0 relative to the sensors as a fit's offset nuisance moves it (:meth:`~fabricfit.scenes.Scene.offset`:
+    d/dx0 = -d/dx where the scene has no lateral bounds; a box's walls stay where they are). A scene with a
+    spectral part uses the resolution that ``rtol`` selects (:meth:`~fabricfit.scenes.Scene.resolution`).
     """
     x, depth = np.asarray(x, dtype=float), np.asarray(depth, dtype=float)
-    n_k, tail = spectral_resolution(fabric, scene, x, depth, rtol) if scene.has_base else (0, 0.0)
-    opts = dict(n_k=n_k, tail=tail)
+    r = scene.resolution(fabric, x, depth, rtol)
+    opts = dict(n_k=r.n_k, tail=r.tail)
     stress(fabric, scene, x, depth, **opts)  # eager validation, one-line errors
 
+    grid = points_of(np.repeat(depth, x.size), np.tile(x, depth.size))  # depth-major: reshapes to (depth, x)
+
     def syy(a, scn, x0):
-        return stress(Fabric.from_array(a), scn, jnp.asarray(x) - x0, jnp.asarray(depth), **opts).yy
+        moved, at = scn.offset(grid, x0)
+        return stress_points(Fabric.from_array(a), moved, at, resolution=r).yy.reshape(depth.size, x.size)
 
     ja, js, jo = jax.jacfwd(syy, argnums=(0, 1, 2))(fabric.to_array(), scene, jnp.asarray(0.0))
     out = {n: ja[..., i] for i, n in enumerate(FIELDS)}
-    for name in ("force", "angle", "thickness", "load_width", "sensor_width"):
+    for name in scene.leaves:
         v = getattr(js, name, None)
         if v is not None:
             out[name] = v

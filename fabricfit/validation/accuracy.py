@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import Fabric
-from ..response import spectral_resolution, stress
+from ..response import stress
 
 REFERENCE_RTOL = 1e-12
 
@@ -61,18 +61,19 @@ def _cast(tree, dtype):
 def audit(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-6, dtype=jnp.float64, gradient: bool = True) -> Audit:
     """Error of ``sigma_yy(..., rtol=rtol)`` in ``dtype`` against a float64 reference at REFERENCE_RTOL.
 
-    Half-plane scenes use the closed route (no resolution: the error is rounding); layers use
-    the resolution of :func:`fabricfit.spectral_resolution` for ``rtol``. With ``gradient`` the
+    Half-plane scenes use the closed route (no resolution: the error is rounding); a scene with a spectral part
+    uses its resolution for ``rtol`` (:meth:`~fabricfit.scenes.Scene.resolution`). With ``gradient`` the
     gradient of sum(sigma_yy) with respect to the moments and the scene leaves is checked finite.
     """
     x, depth = np.asarray(x, dtype=float), np.asarray(depth, dtype=float)
-    layer = scene.has_base
-    n_k, tail = spectral_resolution(fabric, scene, x, depth, rtol) if layer else (0, 0.0)
+    r = scene.resolution(fabric, x, depth, rtol)  # none for a scene without a spectral part
+    n_k, tail = r.n_k, float(r.tail)
     opts = dict(n_k=n_k, tail=tail)
     f, sc = _cast(fabric, dtype), _cast(scene, dtype)
     xs, ds = jnp.asarray(x, dtype=dtype), jnp.asarray(depth, dtype=dtype)
     value = np.asarray(stress(f, sc, xs, ds, **opts).yy, dtype=float)
-    ref_opts = dict(zip(("n_k", "tail"), spectral_resolution(fabric, scene, x, depth, REFERENCE_RTOL))) if layer else {}
+    ref_r = scene.resolution(fabric, x, depth, REFERENCE_RTOL)
+    ref_opts = dict(n_k=ref_r.n_k, tail=ref_r.tail)
     ref = np.asarray(stress(fabric, scene, x, depth, **ref_opts).yy)
     finite = np.isfinite(ref)  # the delta itself (x = depth = 0, point load) is inf in both
     err = np.where(finite, np.abs(value - ref), 0.0).max(-1) / np.where(finite, np.abs(ref), 0.0).max(-1)

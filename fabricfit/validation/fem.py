@@ -123,7 +123,7 @@ class LayerMesh:
     def dirichlet_dofs(self, base, sides):
         """Global dofs fixed to zero for a base condition and a side condition."""
         if base not in BASES:
-            raise ValueError(f"unknown base {base!r}: choose one of {BASES}")
+            raise ValueError(f"unknown base {base!r}: choose one of {', '.join(BASES)}")
         if sides not in SIDES:
             raise ValueError(f"unknown sides {sides!r}: choose one of {SIDES}")
         if base == "frictionless" and sides == "free":

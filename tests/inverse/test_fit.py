@@ -114,7 +114,8 @@ def _traced_model_calls(monkeypatch, solver, n_x):
     calls = []
     predict = model_mod.Model.predict
     monkeypatch.setattr(model_mod.Model, "predict", lambda self, p, grid: calls.append(1) or predict(self, p, grid))
-    t, w = joint.data_arrays(data)
+    t, e = joint.data_arrays(data)
+    w = 1.0 / e
     grid = data.points()
     batching.solve_batch.lower(model, None, grid, t[None], w[None], solver=solver, n_starts=3)
     return len(calls)
@@ -131,7 +132,7 @@ def test_the_compiled_fit_holds_the_model_once(monkeypatch):
 
 def test_a_halfplane_fit_is_one_compiled_program(caplog):
     """fit() on a new shape compiles one program (starts, solve, derivatives) and nothing eagerly; its
-    leave-one-depth-out check (on by default for half-planes) one more, the batched refits."""
+    leave-one-depth-out check (on by default for half-planes; its refits linearised on the host) nothing more."""
     import logging
 
     import jax
@@ -151,7 +152,40 @@ def test_a_halfplane_fit_is_one_compiled_program(caplog):
     compiled = compiles(43, consistency=False)
     assert len(compiled) == 1 and "solve_batch" in compiled[0], compiled
     compiled = compiles(45)
-    assert len(compiled) == 2 and all("solve_batch" in c for c in compiled), compiled
+    assert len(compiled) == 1 and "solve_batch" in compiled[0], compiled
+
+
+def test_questions_that_are_traced_values_compile_nothing(caplog):
+    """After the first fit of a shape, the questions whose answers differ only in traced values compile nothing:
+    another fixed value, another force angle (among oblique ones: a vertical load takes the real orthotropic
+    closed form, its own program), new data of the same shape, and the consistency check on or off (its refits
+    are linearised on the host). benchmarks/questions.py times the questions that still compile (another family,
+    free set, nuisance or point count: issue 26)."""
+    import logging
+
+    import jax
+
+    x = np.linspace(-5, 5, 47)
+    data = synthetic(TRUTH, ff.HalfPlane(), x=x)
+    oblique = synthetic(TRUTH, ff.HalfPlane(angle=0.2), x=x)
+    ff.fit(data, "orthotropic", fixed={"r": 0.5}, n_starts=2)
+    ff.fit(oblique, "orthotropic", fixed={"r": 0.5}, n_starts=2)
+    other = synthetic(ff.Fabric.incompressible(kb1=0.1, kb3=0.05), ff.HalfPlane(), x=x)
+    steeper = synthetic(ff.Fabric.incompressible(kb1=0.1, kb3=0.05), ff.HalfPlane(angle=0.35), x=x)
+    caplog.clear()
+    jax.config.update("jax_log_compiles", True)
+    try:
+        with caplog.at_level(logging.WARNING):
+            a = ff.fit(data, "orthotropic", fixed={"r": 0.6}, n_starts=2)
+            b = ff.fit(other, "orthotropic", fixed={"r": 2.0 / 3.0}, n_starts=2)
+            c = ff.fit(other, "orthotropic", fixed={"r": 2.0 / 3.0}, n_starts=2, consistency=False)
+            d = ff.fit(steeper, "orthotropic", fixed={"r": 2.0 / 3.0}, n_starts=2)
+    finally:
+        jax.config.update("jax_log_compiles", False)
+    compiled = [r.getMessage() for r in caplog.records if r.getMessage().startswith("Compiling")]
+    assert compiled == [], compiled
+    assert a.converged and b.converged and abs(b.values["kb1"] - 0.1) < 1e-7 and c.consistency == {}
+    assert b.consistency["consistent"] and abs(d.values["kb1"] - 0.1) < 1e-7
 
 
 def test_sensitivity_maps_match_finite_differences():
@@ -192,7 +226,9 @@ def test_cli_errors_exit_2_and_write_nothing(tmp_path, capsys):
     deep = tmp_path / "deep.csv"
     deep.write_text("depth,x,sigma_yy\n" + "".join(f"5,{x},0.1\n" for x in (-1, 0, 1)))
     assert cli.main(["fit", str(deep), "--scene", "layer", "--thickness", "2", "--out", str(out)]) == 2
-    assert cli.main(["fit", "--family", "nope", "--out", str(out)]) == 2
+    with pytest.raises(SystemExit) as stop:  # a bad flag: argparse's one line and exit status 2
+        cli.main(["fit", "--family", "nope", "--out", str(out)])
+    assert stop.value.code == 2
     assert not out.exists() and not plot.exists()
     assert list(tmp_path.glob(".fabricfit-*")) == []
 

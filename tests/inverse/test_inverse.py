@@ -189,7 +189,8 @@ def test_the_solvers_forward_jacobian_matches_finite_differences(z_kb3):
     data = noisy(TRUTH, ff.HalfPlane(), [0])[0]
     model = ff.inverse.build_model(data, "orthotropic", nuisances=("force_scale", "offset"))
     grid = data.points()
-    t, w = joint.data_arrays(data)
+    t, e = joint.data_arrays(data)
+    w = 1.0 / e
     z = np.array([0.2, z_kb3, -2.0, 1.1, 0.05])  # r = sigmoid(-2) = 0.12: low friction
     import jax
 

@@ -194,14 +194,15 @@ def test_a_layer_is_sampled_at_the_fewest_wavenumber_nodes_that_keep_each_residu
     probes, others = (w + 0.05 * rng.standard_normal((n, w.size)) for n in (5, 4))
     args = (pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0)
     model, error = sampling.sampling_resolution(pb.model, *args, jnp.asarray(probes), None, tol)
-    assert pb.model.n_k == 256 and model.n_k == 64 and error <= tol
+    assert pb.model.resolution.n_k == 256 and model.resolution.n_k == 64 and error <= tol
     assert sampling.sampling_resolution(pb.model, *args, jnp.asarray(probes), None, 0.0) == (pb.model, 0.0)
     err = 0.03 * np.abs(np.asarray(ff.sigma_yy(ff.Fabric.incompressible(kb1=0.2, kb3=-0.1), scene, X, DEPTHS))) + 1e-3
     for p in np.asarray(jnp.stack([coordinates.physical_of(pb.model, jnp.asarray(u), None) for u in others])):
         f = ff.Fabric.incompressible(kb1=p[0], kb3=p[1])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ff.ResolutionWarning)  # 64 nodes: below the error model's 1e-8 count
-            coarse = np.asarray(ff.sigma_yy(f, scene, X, DEPTHS, n_k=model.n_k, tail=model.tail))
+            r = model.resolution
+            coarse = np.asarray(ff.sigma_yy(f, scene, X, DEPTHS, n_k=r.n_k, tail=r.tail))
         exact = np.asarray(ff.sigma_yy(f, scene, X, DEPTHS, rtol=1e-12))
         assert np.max(np.abs(coarse - exact) * p[2] / err) <= 10 * tol
 

@@ -201,7 +201,7 @@ def test_from_arrays_errors(args, match):
 
 
 def test_from_arrays_bad_scene_and_fields():
-    with pytest.raises(ValueError, match="HalfPlane or Layer"):
+    with pytest.raises(ValueError, match=r"fabricfit\.HalfPlane, fabricfit\.Layer or fabricfit\.Box"):
         Profiles.from_arrays(1.0, np.arange(3.0), np.ones(3), scene="layer")
     with pytest.raises(ValueError, match="thickness must be > 0"):
         Profiles.from_arrays(0.0, np.arange(3.0), np.ones(3), scene=ff.Layer(thickness=-1.0))
@@ -286,7 +286,11 @@ BAD_SIDECAR = [
         r"square\.json: invalid JSON at line 3 column 11: Expecting ':' delimiter",
     ),
     ("not an object", "[1, 2]", r"square\.json: must hold a JSON object"),
-    ("unknown type", _side(type="slab"), r"square\.json: scene: unknown type 'slab': choose 'layer' or 'halfplane'"),
+    (
+        "unknown type",
+        _side(type="slab"),
+        r"square\.json: scene: unknown type 'slab': choose 'halfplane', 'layer' or 'box'",
+    ),
     (
         "unknown base",
         _side(base="sticky"),

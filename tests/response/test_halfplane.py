@@ -341,10 +341,10 @@ def test_orthotropic_fits_take_the_fast_route():
     x, d = np.linspace(-4, 4, 21), np.array([1.0, 2.0])
     s = np.asarray(ff.sigma_yy(ff.Fabric.incompressible(kb1=0.2, kb3=-0.2), ff.HalfPlane(), x, d))
     data = ff.Profiles.from_arrays(d, x, s, 0.01, scene=ff.HalfPlane())
-    assert build_model(data, "orthotropic").method == "orthotropic"
-    assert build_model(data, "incompressible-orthotropic").method == "orthotropic"
-    assert build_model(data, "rotated").method == "closed" and build_model(data, "general").method == "closed"
-    assert build_model(data.replace(scene=ff.HalfPlane(angle=0.2)), "orthotropic").method == "closed"
-    assert build_model(data.replace(scene=ff.HalfPlane(sensor_width=0.1)), "orthotropic").method == "closed"
+    assert build_model(data, "orthotropic").route == "orthotropic"
+    assert build_model(data, "incompressible-orthotropic").route == "orthotropic"
+    assert build_model(data, "rotated").route == "closed" and build_model(data, "general").route == "closed"
+    assert build_model(data.replace(scene=ff.HalfPlane(angle=0.2)), "orthotropic").route == "closed"
+    assert build_model(data.replace(scene=ff.HalfPlane(sensor_width=0.1)), "orthotropic").route == "closed"
     r = ff.fit(data, "incompressible-orthotropic", n_starts=1)
     np.testing.assert_allclose([r.values["kb1"], r.values["kb3"]], [0.2, -0.2], atol=1e-8)

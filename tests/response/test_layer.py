@@ -8,6 +8,7 @@ from _util import assert_grad_close, fd_grad, random_fabric
 
 import fabricfit as ff
 from fabricfit.response import layer
+from fabricfit.scenes import Resolution
 
 FAB = ff.Fabric.incompressible(kb1=0.2, kb3=-0.2)
 
@@ -210,9 +211,9 @@ def test_the_transfer_solver_runs_on_every_node_that_needs_it_and_nowhere_else_m
     fabs = fabrics() + [ff.Fabric.with_ratio(0.002, kb0=1.0, kb1=0.1, kb3=-0.2)]
     for n_k in (256, 1024, 3073, 4096):
         x = gauss_legendre01(n_k)[0]
-        assert layer.transfer_nodes(n_k, 7.9) == x.size
+        assert layer.transfer_nodes(n_k, layer.tail_tier(7.9)) == x.size
         for tail in (8.0, 20.0, 32.0, 40.0):
-            n = layer.transfer_nodes(n_k, tail)
+            n = layer.transfer_nodes(n_k, layer.tail_tier(tail))
             assert n < x.size / 2
             for f in fabs:
                 beta, _, pmax = (float(v) for v in slowest_decay(ff.fabric.compliance(f)))
@@ -225,7 +226,7 @@ def test_the_transfer_solver_runs_on_every_node_that_needs_it_and_nowhere_else_m
     cases.append((ff.Fabric.isotropic(), ff.Layer(thickness=49.0, base="no-slip"), 3073, 8.0))  # a node on the bound
     for f, scene, n_k, tail in cases:
         d = depth * float(scene.thickness)
-        part = layer.layer_stress(f, scene, xs, d, n_k, tail, 8, layer.transfer_nodes(n_k, tail))
-        every = layer.layer_stress(f, scene, xs, d, n_k, tail, 8)
+        part = layer.layer_stress(f, scene, xs, d, scene.resolution_for(n_k, tail), 8)
+        every = layer.layer_stress(f, scene, xs, d, Resolution(n_k, tail, None), 8)  # no tier: every node
         for a, b in zip(part, every):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-13 * float(np.max(np.abs(b))))

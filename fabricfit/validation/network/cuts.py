@@ -128,7 +128,7 @@ def cut_profile(
 
 def continuum_scene(packing: Packing, force: float = 1.0, angle: float = 0.0, sensor_width=None):
     """The fabricfit.Layer matching a layer packing: thickness = top row to base row, same base."""
-    from ...scenes import Layer
+    from ...response import Layer
 
     return Layer(
         thickness=packing.info["thickness"],
