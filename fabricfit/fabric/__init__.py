@@ -12,7 +12,7 @@ from .admissible import (
     to_unconstrained,
     toeplitz,
 )
-from .core import FIELDS, Fabric, rotate
+from .core import FIELDS, Fabric, axis_asymmetry, rotate
 from .families import FAMILIES, Family, GeneralFamily, OrthotropicFamily, family
 from .stiffness import compliance, fabric_tensors, reorientation, stiffness, strain_from_stress, stress_from_strain
 
@@ -20,6 +20,7 @@ __all__ = [
     "FAMILIES",
     "FIELDS",
     "Fabric",
+    "axis_asymmetry",
     "Family",
     "GeneralFamily",
     "OrthotropicFamily",

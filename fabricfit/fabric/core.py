@@ -240,6 +240,13 @@ class Fabric:
         )
 
 
+def axis_asymmetry(fabric: Fabric, xp=np):
+    """max(|k2|, |kb2|, |kb4|) / (|k0| + |kb0|): 0 exactly when the fabric is symmetric about the x and y axes
+    (x -> -x is a mirror); ``xp`` = numpy for an eager check of concrete moments, jax.numpy under a trace."""
+    a = lambda v: xp.abs(xp.asarray(v))  # noqa: E731
+    return xp.maximum(xp.maximum(a(fabric.k2), a(fabric.kb2)), a(fabric.kb4)) / (a(fabric.k0) + a(fabric.kb0))
+
+
 def rotate(fabric: Fabric, phi) -> Fabric:
     """Rotate a fabric by ``phi`` radians (see :meth:`Fabric.rotate`)."""
     return fabric.rotate(phi)

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..fabric import Fabric, check_fabric, is_admissible, is_stable
+from ..fabric import Fabric, axis_asymmetry, check_fabric, is_admissible, is_stable
 from ..fabric.admissible import rounding_tol
 from ..guards import is_concrete
 from ..scenes import Resolution, check_scene
@@ -121,8 +121,7 @@ def _check_orthotropic(fabric, scene):
     if is_concrete(scene.angle) and np.any(np.asarray(scene.angle) != 0):
         raise ValueError("method='orthotropic' needs a vertical load (angle 0); use method='closed'")
     if is_concrete(fabric):
-        scale = np.abs(np.asarray(fabric.k0)) + np.abs(np.asarray(fabric.kb0))
-        off = max(float(np.max(np.abs(np.asarray(getattr(fabric, k))) / scale)) for k in ("k2", "kb2", "kb4"))
+        off = float(np.max(axis_asymmetry(fabric)))
         if off > ORTHOTROPIC_TOL:
             raise ValueError(
                 f"method='orthotropic' needs k2 = kb2 = kb4 = 0 (an orthotropic fabric in the x, y axes), got "

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..fabric import compliance
+from ..fabric import axis_asymmetry, compliance
 from ..guards import is_concrete
 from ..scenes import BASES, WIDTHS, Base, Resolution, Scene, base_of
 from .halfplane import route_stress
@@ -215,8 +215,7 @@ class Box(Scene):
     def check_fabric(self, fabric, where: str = "fabric") -> None:
         if not is_concrete(fabric):
             return
-        scale = np.abs(np.asarray(fabric.k0)) + np.abs(np.asarray(fabric.kb0))
-        off = max(float(np.max(np.abs(np.asarray(getattr(fabric, k))) / scale)) for k in ("k2", "kb2", "kb4"))
+        off = float(np.max(axis_asymmetry(fabric)))
         if off > MIRROR_TOL:
             raise ValueError(
                 f"{where}: a box's frictionless walls are mirror planes only for a fabric symmetric under x -> -x "
@@ -255,8 +254,7 @@ class Box(Scene):
         mean = mean.reshape((3,) + (1,) * jnp.ndim(x))
         out = box_stress(fabric, self, x, y, mean, reflected, n_window)
         # a traced fabric that is not mirror-symmetric (check_fabric refuses a concrete one): NaN, not a wrong field
-        off = jnp.maximum(jnp.maximum(jnp.abs(fabric.k2), jnp.abs(fabric.kb2)), jnp.abs(fabric.kb4))
-        bad = off > MIRROR_TOL * (jnp.abs(fabric.k0) + jnp.abs(fabric.kb0))
+        bad = axis_asymmetry(fabric, jnp) > MIRROR_TOL
         return tuple(jnp.where(bad, jnp.nan, c) for c in out)
 
     def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):

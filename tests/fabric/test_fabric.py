@@ -115,3 +115,13 @@ def test_dictionary_round_trip_and_errors():
         ff.Fabric.from_dict({**d, "kb1": float("nan")})
     with pytest.raises(ValueError, match="one fabric, not a batch"):
         ff.Fabric.from_array(np.ones((2, 8))).to_dict()
+
+
+def test_axis_asymmetry_is_zero_exactly_for_fabrics_symmetric_about_the_axes():
+    import jax.numpy as jnp
+
+    f = ff.Fabric.with_ratio(0.3, kb1=0.2, kb3=-0.15)
+    assert ff.fabric.axis_asymmetry(f) == 0.0 and ff.fabric.axis_asymmetry(f.rotate(np.pi / 2)) < 1e-15
+    turned = f.rotate(np.pi / 8)  # kb2 = 0.2 sin(pi/4), kb4 = -0.15 sin(pi/2); |k0| + |kb0| = 3/7 + 1
+    np.testing.assert_allclose(ff.fabric.axis_asymmetry(turned), 0.15 / (1 + 3 / 7), rtol=1e-12)
+    np.testing.assert_allclose(ff.fabric.axis_asymmetry(turned, jnp), ff.fabric.axis_asymmetry(turned), rtol=1e-15)
