@@ -29,10 +29,10 @@ ROWS = [
     ("compile_seconds_layer_forward", "… compile of the layer model", None),
     ("compile_seconds_layer_jacobian", "… compile of its Jacobian", None),
     ("compile_seconds_fit_layer", "first `fit` of the bundled layer minus a repeated one", 5.0),
-    ("fit_seconds_layer_compiled", "the repeated, compiled fit", None),
+    ("fit_seconds_layer_compiled", "the repeated fit (warm)", None),
     ("fit_first_solve_seconds_layer", "that first fit's solve, compile included (`FitResult.seconds`)", None),
     ("fit_first_analysis_seconds_layer", "that first fit's analysis, compile included", None),
-    ("fit_steps_layer", "that fit's LM iterations (the best of 4 vmapped starts)", None),
+    ("fit_steps_layer", "that fit's LM iterations (the best of 4 starts)", None),
     ("compile_seconds_fit_layer_optimistix", 'side by side: `solver="optimistix-lm"`, compile', None),
     ("fit_seconds_layer_compiled_optimistix", "… its repeated, compiled fit", None),
     ("fit_steps_layer_optimistix", "… its LM steps", None),
@@ -373,16 +373,18 @@ def questions_table(data: dict) -> str:
         f"cache; `import fabricfit` {data['import_seconds']:.2g} s; SciPy's `least_squares` on the NumPy closed form "
         "answers each half-plane fit question from nothing in the same run):",
         "",
-        "| question | seconds | compilations | SciPy | × SciPy |",
-        "|---|---:|---:|---:|---:|",
+        "| question | seconds | compilations | SciPy | × SciPy | × the warm fit |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for key, what in QUESTIONS:
         if key not in data:
             continue
         sp = data.get(key + ".scipy")
         ratio = f"{data[key] / sp:.0f}" if sp else "—"
+        warm = data.get(key.split(".")[0] + ".warm_repeat")
+        to_warm = f"{data[key] / warm:.2g}" if warm and not key.endswith(("first_fit", "warm_repeat")) else "—"
         lines.append(f"| {what} | {data[key]:.3g} | {data['compiles.' + key]} | "
-                     f"{f'{sp:.3g}' if sp else '—'} | {ratio} |")  # fmt: skip
+                     f"{f'{sp:.3g}' if sp else '—'} | {ratio} | {to_warm} |")  # fmt: skip
     for scene in ("halfplane", "layer"):
         k = f"summary.{scene}."
         if k + "median_seconds" in data:

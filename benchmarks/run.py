@@ -115,11 +115,11 @@ def fitting(out, n_rep, n_many, batch_sizes, tolerances):
     err = 0.03 * np.abs(s) + 1e-3
     y = s + err * np.random.default_rng(1).normal(size=s.shape)
     data = ff.Profiles.from_arrays(d, x, y, err, scene=ff.HalfPlane())
+    t = time.perf_counter()
+    ff.fit(data, n_starts=1)  # the first fit of the process: its programs compile (before the reference's fit)
+    out["compile_seconds_fit"] = time.perf_counter() - t
     ref = ff.fit(data, n_starts=1, rtol=1e-14, atol=1e-14)
     p_ref = np.array([ref.values[n] for n in ("kb1", "kb3", "force_scale")])
-    t = time.perf_counter()
-    ff.fit(data, n_starts=1)
-    out["compile_seconds_fit"] = time.perf_counter() - t
     r = ff.fit(data, n_starts=1)
     dev_ff = float(np.max(np.abs(np.array([r.values[n] for n in ("kb1", "kb3", "force_scale")]) - p_ref)))
     t_ff = median_time(lambda: ff.fit(data, n_starts=1), n_rep)

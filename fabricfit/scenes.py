@@ -1,7 +1,8 @@
 """Scenes: what bounds the packing and where the force acts; the protocol every scene kind answers.
 
-A scene kind is one class: a frozen dataclass and a JAX pytree (numeric fields are leaves, traced under jit;
-choices such as a base are static), which answers every question the pipeline asks of it (:class:`Scene`): its
+A scene kind is one class: a frozen dataclass and a JAX pytree (numeric fields are leaves, traced under jit; a
+base is a traced index too, :class:`BaseValue`: one compiled program serves every base), which answers every
+question the pipeline asks of it (:class:`Scene`): its
 stress at scattered points and on a grid for a fabric at its own :class:`Resolution`, the resolution a
 requested accuracy needs and how to refine it, its depth limit and which points lie inside it, which fabrics
 and families it accepts, its dictionary (sidecar) form, its command-line flags, its description in words and
@@ -11,7 +12,8 @@ a list to edit. The kinds live beside their physics: ``HalfPlane`` (:mod:`fabric
 ``Layer`` (:mod:`fabricfit.response.layer`) and ``Box`` (:mod:`fabricfit.response.box`).
 
 Bases are values (:class:`Base`: ``NoSlip()``, ``Frictionless()``, registered by name in :data:`BASES`) that
-supply their own boundary rows to the layer solvers; ``Layer(base="no-slip")`` takes the name too.
+supply their own boundary rows to the layer solvers; ``Layer(base="no-slip")`` takes the name too and holds it as
+a :class:`BaseValue` (the base's index, a pytree leaf), whose :meth:`~BaseValue.select` picks the base's rows.
 
 Coordinates: x horizontal, y vertical **pointing down** into the packing (depth). The force P acts on the
 surface at ``angle`` radians from the downward vertical (positive towards +x): f = P (sin angle, cos angle);
@@ -61,6 +63,8 @@ class Base:
         BASES[cls.name] = cls()
 
     def __eq__(self, other):  # a base equals its name, so scene.base == "no-slip" reads as before
+        if isinstance(other, BaseValue):
+            return other == self
         return type(self) is type(other) or (isinstance(other, str) and other == self.name)
 
     def __hash__(self):
@@ -94,12 +98,80 @@ class Frictionless(Base):
 
 
 def base_of(value, where: str = "base") -> Base:
-    """The :class:`Base` named ``value`` (or ``value`` itself); one-line ValueError for anything else."""
+    """The :class:`Base` named ``value`` (or ``value`` itself, or a concrete :class:`BaseValue`'s base); one-line
+    ValueError for anything else."""
     if isinstance(value, Base):
         return value
+    if isinstance(value, BaseValue):
+        return value.named
     if isinstance(value, str) and value in BASES:
         return BASES[value]
     raise ValueError(f"{where}: unknown base {value!r}: choose one of {', '.join(BASES)}")
+
+
+@jax.tree_util.register_pytree_node_class
+class BaseValue:
+    """A scene's base as a pytree value: ``code``, the index of a registered :class:`Base` in :data:`BASES` (a float
+    leaf: traced under jit, so one compiled program serves every base; its derivative is zero, so ``jax.grad`` over a
+    scene works), and the number of bases registered (static: a base registered later compiles anew). Concrete, it
+    answers as its base does (``name``, ``advice``, ``==`` with a base or its name, ``str``); :meth:`select` picks
+    the base's entry of per-base options, traced or not."""
+
+    def __init__(self, code, n_bases: int | None = None):
+        self.code = code
+        self.n_bases = len(BASES) if n_bases is None else n_bases
+
+    @classmethod
+    def of(cls, value, where: str = "base") -> "BaseValue":
+        """The value of a base, its name, or a BaseValue (returned as it is: JAX rebuilds scenes with any leaf)."""
+        if isinstance(value, BaseValue):
+            return value
+        base = base_of(value, where)
+        return cls(np.float64(list(BASES).index(base.name)))  # a float leaf: scenes stay differentiable
+
+    def tree_flatten(self):
+        return (self.code,), self.n_bases
+
+    @classmethod
+    def tree_unflatten(cls, n_bases, children):
+        return cls(children[0], n_bases)
+
+    @property
+    def named(self) -> Base:
+        """The :class:`Base` (a concrete value only)."""
+        i = float(np.asarray(self.code))
+        if i != round(i) or not 0 <= i < len(BASES):
+            raise ValueError(f"base: {i:g} is not the index of a registered base (0 .. {len(BASES) - 1})")
+        return list(BASES.values())[int(i)]
+
+    def select(self, options):
+        """``options[i]`` for this base's index i: ``options`` one pytree per registered base, in :data:`BASES`'s
+        order (a Python pick when concrete, a gather when traced)."""
+        if is_concrete(self.code):
+            return options[list(BASES.values()).index(self.named)]
+        i = jnp.round(jnp.asarray(self.code)).astype(jnp.int32)
+        return jax.tree_util.tree_map(lambda *o: jnp.stack([jnp.asarray(v) for v in o])[i], *options)
+
+    def __getattr__(self, attr):  # name, advice, modal_rows ...: the concrete base's own
+        if attr.startswith("__") or attr in ("code", "n_bases"):
+            raise AttributeError(attr)
+        return getattr(self.named, attr)
+
+    def __eq__(self, other):
+        if isinstance(other, str):
+            return self.named == other
+        if isinstance(other, (Base, BaseValue)):
+            return self.named == base_of(other)
+        return NotImplemented
+
+    def __hash__(self):
+        return hash(self.named)
+
+    def __str__(self):
+        return str(self.named)
+
+    def __repr__(self):
+        return repr(self.named)
 
 
 # ----------------------------------------------------------------------------- resolution
@@ -148,7 +220,7 @@ class Scene:
     * ``kind``: its name in sidecars (``"type"``) and on the command line (``--scene``);
     * ``leaves``: its numeric fields (traced); ``keys``: its dictionary keys in order; ``required``: the keys a
       dictionary must give; ``flags``: field -> help text of its command-line flags; ``choices``: field -> the
-      registry of a static field's named values (its flag takes those names; on the command line it defaults
+      registry of a named field's values (its flag takes those names; on the command line it defaults
       to the field's default, in a dictionary it is required when listed in ``required``);
     * ``routes``: the half-plane routes it takes (``method=``; the first is the default);
     * ``default_family``: the family a fit of its data uses unless told (the one such data can determine: a
@@ -161,7 +233,8 @@ class Scene:
     elsewhere than x = 0; :meth:`check_fabric` and :meth:`check_family` for fabrics it cannot take;
     :meth:`leaf_rule` and :meth:`relation_problem` for its own fields; :meth:`route_for`, :meth:`noun`,
     :meth:`undetermined_advice`. A kind is a frozen dataclass registered as a pytree
-    (``jax.tree_util.register_dataclass``: numeric fields leaves, named ones ``metadata=dict(static=True)``);
+    (``jax.tree_util.register_dataclass``: numeric fields leaves, a base a :class:`BaseValue` leaf, other named
+    choices ``metadata=dict(static=True)``);
     subclassing registers it in :data:`SCENES`. No code outside a scene's own asks which kind it holds.
     """
 
@@ -195,7 +268,7 @@ class Scene:
         out = {"type": self.kind}
         for name in self.keys:
             v = getattr(self, name)
-            if isinstance(v, Base):
+            if isinstance(v, (Base, BaseValue)):
                 v = v.name
             elif v is not None:
                 a = np.asarray(v)

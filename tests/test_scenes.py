@@ -32,7 +32,25 @@ def test_force_vector_widths_and_depth_limit():
     assert s.widths == (0.2,) and ff.HalfPlane(load_width=0.1, sensor_width=0.2).widths == (0.1, 0.2)
     assert np.isinf(s.depth_limit) and ff.Layer(thickness=2.5).depth_limit == 2.5
     assert list(BASES) == ["no-slip", "frictionless"] and ff.Layer().base == "no-slip"
-    assert isinstance(ff.Layer(base="frictionless").base, ff.scenes.Frictionless)
+    assert isinstance(ff.Layer(base="frictionless").base.named, ff.scenes.Frictionless)
+
+
+def test_a_base_is_a_traced_value():
+    """Layers (and boxes) on different bases have one tree structure, so one compiled program serves both; the
+    base's index is the leaf, and the base still answers by name, equality and advice."""
+    a, b = ff.Layer(thickness=3.0), ff.Layer(thickness=3.0, base="frictionless")
+    assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b)
+    assert ff.Box(width=4.0, thickness=1.0).base == ff.scenes.NoSlip() == ff.Layer().base
+    assert b.base == "frictionless" and b.base != "no-slip" and str(b.base) == "frictionless"
+    assert b.undetermined_advice() == ff.scenes.Frictionless.advice and b.to_dict()["base"] == "frictionless"
+    calls = []
+
+    @jax.jit
+    def traced(scene):
+        calls.append(1)
+        return scene.base.select([jax.numpy.asarray(1.0), jax.numpy.asarray(2.0)])
+
+    assert float(traced(a)) == 1.0 and float(traced(b)) == 2.0 and len(calls) == 1
 
 
 @pytest.mark.parametrize("width", [0.0, -1.0])

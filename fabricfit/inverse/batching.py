@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import Fabric, family
-from . import joint
+from . import joint, kernel
 from .analysis import (
     FAILED,
     analyse,
@@ -184,7 +184,10 @@ def fit_batch(
     targets, weights = shard_batch(targets, weights)
 
     def solved(z):
-        out = solve_in_passes(model, z, points, targets, weights, solver, n_starts)
+        if kernel.solvable(model, solver, B):  # one question: on the host over one program per scene kind
+            out = kernel.solve(model, z, points, to_host(targets), to_host(weights), solver, n_starts)
+        else:
+            out = solve_in_passes(model, z, points, targets, weights, solver, n_starts)
         out = with_weight_scale(out, ws)
         out["chi2"] = np.where(np.isfinite(out["chi2"]), out["chi2"], np.inf)
         return out, np.argmin(out["chi2"], axis=1)

@@ -111,7 +111,7 @@ def leave_one_out(model, points, J, r, chi2, has_err, alpha=DEFAULT_ALPHA) -> di
     for g in range(G):
         D = C_loo[g] - C
         lam, V = np.linalg.eigh(0.5 * (D + D.T))
-        top = max(float(np.max(np.diag(C_loo[g]))), np.finfo(float).tiny)
+        top = max(float(np.max(np.diag(C_loo[g]), initial=0.0)), np.finfo(float).tiny)  # nf = 0: nothing to compare
         keep = lam > RANK_TOL * top
         proj = V[:, keep].T @ shift[g]
         T = float(np.sum(proj**2 / lam[keep])) if np.any(keep) else 0.0

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..fabric import axis_asymmetry, compliance
 from ..guards import is_concrete
-from ..scenes import BASES, WIDTHS, Base, Resolution, Scene, base_of
+from ..scenes import BASES, WIDTHS, BaseValue, Resolution, Scene
 from .halfplane import route_stress
 from .layer import SAMPLING_N_K, Layer, reflected_at, synthesis_grid, synthesis_points
 from .potentials import components, halfplane_coefficients, point_values
@@ -149,7 +149,8 @@ class Box(Scene):
     Attributes:
       width: W > 0, the distance between the walls.
       thickness: h > 0.
-      base: ``"no-slip"`` or ``"frictionless"`` (a :class:`~fabricfit.scenes.Base`, static).
+      base: ``"no-slip"`` or ``"frictionless"`` (a :class:`~fabricfit.scenes.Base` or its name; a traced
+        :class:`~fabricfit.scenes.BaseValue`).
       load_x: where the force acts, |load_x| <= W/2 (with a footprint, inside the walls).
       force, angle, load_width, sensor_width: as in :class:`~fabricfit.HalfPlane`.
     """
@@ -168,7 +169,7 @@ class Box(Scene):
 
     width: jax.Array = 1.0
     thickness: jax.Array = 1.0
-    base: Base = dataclasses.field(default="no-slip", metadata=dict(static=True))
+    base: BaseValue = "no-slip"
     load_x: jax.Array = 0.0
     force: jax.Array = 1.0
     angle: jax.Array = 0.0
@@ -176,7 +177,7 @@ class Box(Scene):
     sensor_width: jax.Array | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "base", base_of(self.base))
+        object.__setattr__(self, "base", BaseValue.of(self.base))
 
     @classmethod
     def leaf_rule(cls, name, a) -> str:

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..fabric import compliance
 from ..guards import is_concrete
-from ..scenes import BASES, WIDTHS, Base, Resolution, Scene, base_of
+from ..scenes import BASES, WIDTHS, BaseValue, Resolution, Scene
 from .halfplane import HalfPlane, route_stress
 from .modes import halfplane_amplitudes, mode_fields, pair_sums, pair_sums_at_surface
 from .quadrature import check_nodes, gauss_legendre01, nodes_for, reach, window_factor
@@ -52,8 +52,8 @@ def state_matrix(S):
 
 def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
     """Reflected (tension) amplitudes (R_xx, R_yy, R_xy) at wavenumber k > 0 and depths y (modal); ``base`` a
-    :class:`~fabricfit.scenes.Base` or its name."""
-    base = base_of(base)
+    :class:`~fabricfit.scenes.Base`, its name or a (traced) :class:`~fabricfit.scenes.BaseValue`."""
+    base = BaseValue.of(base)
     m, w2 = 0.5 * s, 0.25 * s * s - q
     mc, w2c, qc = jnp.conj(m), jnp.conj(w2), jnp.conj(q)
     ik = 1j * k
@@ -68,9 +68,14 @@ def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
     for name in ("one", "p"):  # top: the correction leaves the applied traction unchanged
         rows.append(jnp.stack([up0[name][0], up0[name][1], lo0[name][0], lo0[name][1]]))
         rhs.append(0.0 * a_h)
-    for name in base.modal_rows:
-        rows.append(jnp.stack([upH[name][0], upH[name][1], loH[name][0], loH[name][1]]))
-        rhs.append(-(a_h * upH[name][0] + b_h * upH[name][1]))
+
+    def at_base(b):  # the two fields base b holds at zero, and their right-hand sides
+        return [(jnp.stack([upH[n][0], upH[n][1], loH[n][0], loH[n][1]]), -(a_h * upH[n][0] + b_h * upH[n][1]))
+                for n in b.modal_rows]  # fmt: skip
+
+    for row, r in base.select([at_base(b) for b in BASES.values()]):
+        rows.append(row)
+        rhs.append(r)
     coef = jnp.linalg.solve(jnp.stack(rows), jnp.stack(rhs))
     upy = mode_fields(pair_sums(ik * y, m, w2, q), S)
     loy = mode_fields(pair_sums(ik * (y - h), mc, w2c, qc), S)
@@ -91,14 +96,14 @@ def _expm_powers(N):
 
 def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0):
     """Reflected amplitudes at small k h by the transfer matrix expm(k y N) (Taylor series); ``base`` a
-    :class:`~fabricfit.scenes.Base` or its name."""
-    base = base_of(base)
+    :class:`~fabricfit.scenes.Base`, its name or a (traced) :class:`~fabricfit.scenes.BaseValue`."""
+    base = BaseValue.of(base)
     N, c = state_matrix(S)
     P = _expm_powers(N)
     n = jnp.arange(_TAYLOR_TERMS)
     T = jnp.einsum("n,nij->ij", (k * h) ** n, P)
     t0 = jnp.stack([tx0, ty0]).astype(T.dtype)
-    rows = jnp.array(base.transfer_rows)
+    rows = base.select([jnp.array(b.transfer_rows) for b in BASES.values()])
     Tr = T[rows]
     u0 = jnp.linalg.solve(Tr[:, :2], -Tr[:, 2:] @ t0)
     v0 = jnp.concatenate([u0, t0])
@@ -239,7 +244,8 @@ class Layer(Scene):
 
     Attributes:
       thickness: h > 0.
-      base: a :class:`~fabricfit.scenes.Base` (static) or its name: ``"no-slip"`` (u = 0 at y = h) or
+      base: a :class:`~fabricfit.scenes.Base` or its name (held as a traced :class:`~fabricfit.scenes.BaseValue`):
+        ``"no-slip"`` (u = 0 at y = h) or
         ``"frictionless"`` (u_y = 0 and sigma_xy = 0 at y = h).
       force, angle, load_width, sensor_width: as in :class:`~fabricfit.HalfPlane`.
 
@@ -260,14 +266,14 @@ class Layer(Scene):
     default_family: ClassVar[str] = "orthotropic"  # the base's reflection separates kb3 from r
 
     thickness: jax.Array = 1.0
-    base: Base = dataclasses.field(default="no-slip", metadata=dict(static=True))
+    base: BaseValue = "no-slip"
     force: jax.Array = 1.0
     angle: jax.Array = 0.0
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
 
-    def __post_init__(self):  # a static field: safe to check when JAX rebuilds the pytree
-        object.__setattr__(self, "base", base_of(self.base))
+    def __post_init__(self):  # a BaseValue passes through when JAX rebuilds the pytree (with any leaf)
+        object.__setattr__(self, "base", BaseValue.of(self.base))
 
     @classmethod
     def leaf_rule(cls, name, a) -> str:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -27,15 +29,14 @@ def sensitivity(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-8) -> dict:
 
     grid = points_of(np.repeat(depth, x.size), np.tile(x, depth.size))  # depth-major: reshapes to (depth, x)
 
-    def syy(a, scn, x0):
-        moved, at = scn.offset(grid, x0)
+    def syy(a, leaves, x0):
+        moved, at = dataclasses.replace(scene, **leaves).offset(grid, x0)
         return stress_points(Fabric.from_array(a), moved, at, resolution=r).yy.reshape(depth.size, x.size)
 
-    ja, js, jo = jax.jacfwd(syy, argnums=(0, 1, 2))(fabric.to_array(), scene, jnp.asarray(0.0))
+    # the scene's numeric leaves only (its base is an index: not differentiable)
+    leaves = {n: jnp.asarray(getattr(scene, n), dtype=float) for n in scene.leaves if getattr(scene, n) is not None}
+    ja, js, jo = jax.jacfwd(syy, argnums=(0, 1, 2))(fabric.to_array(), leaves, jnp.asarray(0.0))
     out = {n: ja[..., i] for i, n in enumerate(FIELDS)}
-    for name in scene.leaves:
-        v = getattr(js, name, None)
-        if v is not None:
-            out[name] = v
+    out.update(js)
     out["offset"] = jo
     return out

@@ -130,15 +130,16 @@ def test_the_compiled_fit_holds_the_model_once(monkeypatch):
     assert _traced_model_calls(monkeypatch, OptimistixLM(), 39) > 1
 
 
-def test_a_halfplane_fit_is_one_compiled_program(caplog):
-    """fit() on a new shape compiles one program (starts, solve, derivatives) and nothing eagerly; its
-    leave-one-depth-out check (on by default for half-planes; its refits linearised on the host) nothing more."""
+def test_a_halfplane_fit_is_one_compiled_model_program(caplog):
+    """fit() of a new scene kind compiles one model program (inverse.kernel.moment_response) beside the family's
+    tiny map and starts, and nothing else; another point count (in the bucket) and the leave-one-depth-out check
+    (its refits linearised on the host) compile nothing more."""
     import logging
 
     import jax
 
     def compiles(n_points, **kw):
-        data = synthetic(TRUTH, ff.HalfPlane(), x=np.linspace(-5, 5, n_points))
+        data = synthetic(TRUTH, ff.HalfPlane(angle=0.05), x=np.linspace(-5, 5, n_points))
         caplog.clear()
         jax.config.update("jax_log_compiles", True)
         try:
@@ -147,12 +148,12 @@ def test_a_halfplane_fit_is_one_compiled_program(caplog):
         finally:
             jax.config.update("jax_log_compiles", False)
         assert r.converged and abs(r.values["kb1"] - 0.2) < 1e-8
-        return [rec.getMessage() for rec in caplog.records if rec.getMessage().startswith("Compiling")]
+        msgs = [rec.getMessage() for rec in caplog.records if rec.getMessage().startswith("Compiling")]
+        return sorted({m.split("jit(")[1].split(")")[0] for m in msgs})
 
-    compiled = compiles(43, consistency=False)
-    assert len(compiled) == 1 and "solve_batch" in compiled[0], compiled
-    compiled = compiles(45)
-    assert len(compiled) == 1 and "solve_batch" in compiled[0], compiled
+    # (another test in this process may have compiled the kernel already)
+    assert "solve_batch" not in compiles(43, consistency=False)
+    assert compiles(45) == []
 
 
 def test_questions_that_are_traced_values_compile_nothing(caplog):

@@ -1,0 +1,180 @@
+"""The next question without a compile (issue 26): one program per scene kind, Levenberg-Marquardt on the host.
+
+Checked against independent paths: the compiled, vmapped solve (the same algorithm traced whole), JAX's own
+forward derivatives of the stress, and XLA's compile log for the questions a user asks after a first fit."""
+
+import logging
+
+import jax
+import numpy as np
+import pytest
+
+import fabricfit as ff
+from fabricfit.fabric import Fabric
+from fabricfit.inverse import kernel
+from fabricfit.response import Points, points_of, stress_points
+from fabricfit.scenes import Resolution
+
+X = np.linspace(-4, 4, 41)
+TRUTH = ff.Fabric.with_ratio(0.5, kb1=0.2, kb3=-0.1)
+
+
+def profiles(scene, depths=(1.0, 2.0, 3.0), x=X, noise=0.02, seed=0, fabric=TRUTH, offset=0.0):
+    depths = np.asarray(depths, float)
+    s = np.asarray(ff.sigma_yy(fabric, scene, x - offset, depths))
+    err = max(noise, 0.01) * np.abs(s).max() * np.ones_like(s)
+    noisy = s + (noise > 0) * err * np.random.default_rng(seed).standard_normal(s.shape)
+    return ff.Profiles.from_arrays(np.repeat(depths, x.size), np.tile(x, depths.size), noisy.ravel(), err.ravel(),
+                                   scene=scene)  # fmt: skip
+
+
+def compiled(monkeypatch, fn):
+    """``fn()`` with every solve on the compiled, vmapped path (the host path switched off)."""
+    with monkeypatch.context() as m:
+        m.setattr(kernel, "solvable", lambda *a: False)
+        return fn()
+
+
+def same_fit(a, b, rtol=1e-9):
+    assert a.status == b.status == "converged" and list(a.names) == list(b.names)
+    for n in a.names:
+        assert abs(a.values[n] - b.values[n]) <= rtol * max(1.0, abs(b.values[n])), (n, a.values[n], b.values[n])
+        assert abs(a.errors[n] - b.errors[n]) <= 1e-6 * abs(b.errors[n]) + 1e-14, (n, a.errors[n], b.errors[n])
+    assert abs(a.chi2 - b.chi2) <= 1e-9 * b.chi2
+    assert a.starts_agree == b.starts_agree
+
+
+HP = profiles(ff.HalfPlane())
+HP5 = profiles(ff.HalfPlane(), depths=(1.0, 1.5, 2.0, 2.5, 3.0), seed=1)
+
+
+@pytest.mark.parametrize(
+    "family, options",
+    [
+        ("incompressible-orthotropic", {}),
+        ("orthotropic", {"fixed": {"r": 0.3}}),
+        ("rotated", {"fixed": {"r": 0.5}, "nuisances": ("force_scale", "offset", "baseline")}),
+    ],
+)
+def test_the_host_fit_is_the_compiled_fit(monkeypatch, family, options):
+    """The host's Levenberg-Marquardt over one program per scene kind lands where the compiled, vmapped solve of
+    the whole model does: values to 1e-9, errors to 1e-6 (the same algorithm; the Jacobian by the chain rule
+    through the eight moments instead of forward mode through the family)."""
+    data = profiles(ff.HalfPlane(angle=0.1), offset=0.05) if family == "rotated" else HP
+    host = ff.fit(data, family, n_starts=2, **options)
+    same_fit(host, compiled(monkeypatch, lambda: ff.fit(data, family, n_starts=2, **options)))
+
+
+def test_a_joint_host_fit_is_the_compiled_fit(monkeypatch):
+    """A joint fit (one fabric, a shared force scale, a baseline per depth of one dataset): the columns of each
+    dataset's entries land where the joint layout puts them."""
+    opts = dict(nuisances=("force_scale", "baseline"), shared=("force_scale",), n_starts=2)
+    host = ff.fit([HP, HP5], "incompressible-orthotropic", **opts)
+    same_fit(host, compiled(monkeypatch, lambda: ff.fit([HP, HP5], "incompressible-orthotropic", **opts)))
+
+
+@pytest.mark.parametrize("scene", [ff.HalfPlane(angle=0.3), ff.HalfPlane(sensor_width=0.4)])
+def test_moment_response_is_the_stress_and_its_derivatives(scene):
+    """sigma_yy, its derivatives along moment directions and in x0 equal JAX's forward derivatives of
+    stress_points itself (padding changes nothing of the real points)."""
+    fab = Fabric(2.1, 0.2, 0.1, 1.0, 0.15, 0.05, -0.08, 0.02)  # a general (non-orthotropic) fabric
+    pts = points_of(np.repeat([0.7, 1.9], 5), np.tile(np.linspace(-2, 2, 5), 2))
+    m = np.asarray(fab.to_array())
+    T = np.zeros((8, 4))
+    T[:, :3] = np.random.default_rng(0).normal(size=(8, 3))
+    x0 = 0.03
+    yy, dy, dx = kernel.moment_response(scene, Resolution(), m, x0, T, kernel.padded(pts), route="closed",
+                                        with_offset=True)  # fmt: skip
+
+    def direct(v):
+        p = Points(pts.depths, pts.x - v[8], pts.i_depth)
+        return stress_points(Fabric.from_array(v[:8]), scene, p, method="closed").yy
+
+    v = np.concatenate([m, [x0]])
+    J = np.asarray(jax.jacfwd(direct)(v))
+    n = pts.n_points
+    np.testing.assert_allclose(np.asarray(yy)[:n], np.asarray(direct(v)), rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(dy)[:n], J[:, :8] @ T, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(dx)[:n], J[:, 8], rtol=1e-11, atol=1e-13)
+
+
+def test_buckets_at_their_edges():
+    """Points pad to 256 then powers of two, depths to 8 then powers of two; the padding repeats a real point."""
+    assert [kernel.bucket(n, 256) for n in (1, 255, 256, 257, 1024, 1025)] == [256, 256, 256, 512, 1024, 2048]
+    assert [kernel.bucket(n, 8) for n in (1, 8, 9)] == [8, 8, 16]
+    p = kernel.padded(points_of([1.0, 2.0, 2.0], [0.5, -1.0, 1.0]))
+    assert p.x.shape == (256,) and p.depths.shape == (8,)
+    assert float(p.x[-1]) == 0.5 and int(p.i_depth[-1]) == 0 and float(p.depths[-1]) == 2.0
+
+
+def test_host_solver_at_its_extremes():
+    """One step is max_steps (no answer claimed); noise-free data from the neutral start converge to the truth;
+    the start counts as a step, as in the compiled solver."""
+    one = ff.fit(HP, "incompressible-orthotropic", max_steps=1, n_starts=1)
+    assert one.status == "max_steps" and not one.converged and one.steps == 1
+    clean = profiles(ff.HalfPlane(), noise=0.0, fabric=ff.Fabric.incompressible(kb1=0.2, kb3=-0.1))
+    r = ff.fit(clean, "incompressible-orthotropic", n_starts=1)
+    assert r.converged and abs(r.values["kb1"] - 0.2) < 1e-8 and abs(r.values["kb3"] + 0.1) < 1e-8
+    # every family parameter fixed: the force scale alone (the leave-one-out check has no family block to compare)
+    only = ff.fit(clean, "incompressible-orthotropic", fixed={"kb1": 0.2, "kb3": -0.1}, n_starts=1)
+    assert only.converged and list(only.names) == ["force_scale"] and abs(only.values["force_scale"] - 1.0) < 1e-10
+
+
+class Compiles(logging.Handler):
+    """The names of the programs XLA compiles while it is attached (``jax_log_compiles``)."""
+
+    def __init__(self):
+        super().__init__()
+        self.names = []
+
+    def emit(self, record):
+        msg = record.getMessage()
+        if msg.startswith("Finished XLA compilation of jit("):
+            self.names.append(msg.split("jit(")[1].split(")")[0])
+
+    def __enter__(self):
+        jax.config.update("jax_log_compiles", True)
+        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch"):
+            lg = logging.getLogger(name)
+            lg.addHandler(self)
+            lg.setLevel(logging.WARNING)
+        return self
+
+    def __exit__(self, *exc):
+        jax.config.update("jax_log_compiles", False)
+        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch"):
+            logging.getLogger(name).removeHandler(self)
+
+
+def test_the_next_halfplane_question_compiles_no_model():
+    """After the first fit of a half-plane, the questions of issue 26 compile no model program: another fixed
+    value, more depths, more points a depth, a baseline nuisance, a joint fit and the leave-one-out check compile
+    nothing; another family or free set compiles only its tiny family map and starts."""
+    x57 = np.linspace(-4, 4, 57)
+    ff.fit(HP, "incompressible-orthotropic", n_starts=2)
+    ff.fit(HP, "orthotropic", fixed={"r": 0.3}, n_starts=2)
+    more = profiles(ff.HalfPlane(), x=x57, seed=3)
+    with Compiles() as log:
+        ff.fit(HP, "orthotropic", fixed={"r": 0.2}, n_starts=2)
+        ff.fit(HP5, "incompressible-orthotropic", n_starts=2)
+        ff.fit(more, "incompressible-orthotropic", n_starts=2, consistency=False)
+        ff.fit(HP, "incompressible-orthotropic", nuisances=("force_scale", "baseline"), n_starts=2)
+        ff.fit([HP, HP5], "incompressible-orthotropic", n_starts=2)
+    assert [n for n in log.names if n not in ("concatenate", "reshape")] == [], log.names
+    with Compiles() as log:
+        ff.fit(HP5, "orthotropic", fixed={"r": 0.4}, n_starts=3)  # same family and free set, new start count
+        ff.fit(HP5, "orthotropic", fixed={"kb3": -0.1, "r": 0.4}, n_starts=2)  # a new free set
+    assert set(log.names) <= {"family_map", "family_starts"}, log.names
+
+
+def test_a_new_layer_thickness_compiles_nothing():
+    """A layer's thickness, its force angle and the number of depths within a bucket are traced values of its
+    one program: a second layer compiles nothing (a short fit: 3 depths x 31 points, one start)."""
+    x = np.linspace(-30, 30, 31)
+    a = profiles(ff.Layer(thickness=20.0, angle=0.02), depths=(3.0, 6.0, 10.0), x=x, noise=0.01)
+    b = profiles(ff.Layer(thickness=20.7, angle=0.05), depths=(3.0, 6.0, 10.0, 14.0), x=x, noise=0.01, seed=2)
+    ra = ff.fit(a, "orthotropic", n_starts=1, consistency=False)
+    with Compiles() as log:
+        rb = ff.fit(b, "orthotropic", n_starts=1, consistency=False)
+    assert ra.converged and rb.converged
+    assert log.names == [], log.names
