@@ -27,6 +27,8 @@ import sys
 import tempfile
 import time
 
+from _report import emit
+
 PROBE = r"""
 import json, sys, time
 import numpy as np
@@ -146,11 +148,7 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     out = run({}, smoke=args.smoke)
-    for k, v in out.items():
-        print(f"{k:36s} {v:.3g}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
+    emit(out, args.json)
     return out
 
 

@@ -24,6 +24,8 @@ import subprocess
 import sys
 import tempfile
 
+from _report import emit
+
 PROBE = r"""
 import json, logging, sys, time, warnings
 import numpy as np
@@ -174,12 +176,7 @@ def main(argv=None):
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     out = run({}, smoke=args.smoke)
-    for k, v in out.items():
-        if k.startswith("summary."):
-            print(f"{k:42s} {v:.3g}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(out, fh, indent=1)
+    emit(out, args.json)
     return out
 
 

@@ -128,7 +128,9 @@ class HostModel:
             index = np.arange(self.n, dtype=float)
             cols = model.part_vector(index, i) if is_joint(model) else index
             cols = np.rint(np.asarray(cols)).astype(int)
-            self.parts.append((part, g.n_points, padded(g), np.asarray(g.i_depth), cols))
+            entries = list(enumerate(part.layout.entries))  # how each of the dataset's entries enters
+            with_offset = any(e.kind == "offset" for _, e in entries)
+            self.parts.append((part, g.n_points, padded(g), np.asarray(g.i_depth), cols, entries, with_offset))
 
     def family_at(self, zf):
         out = family_map(self.family, self.free, self.fixed, np.asarray(zf, float))
@@ -141,11 +143,10 @@ class HostModel:
         p = np.concatenate([fam["p"], z[self.nf :]])
         m = fam["moments"]
         preds, jacs = [], []
-        for part, n, pts, i_depth, cols in self.parts:
+        for part, n, pts, i_depth, cols, entries, with_offset in self.parts:
             pp = p[cols]
             s, x0, base = 1.0, 0.0, np.zeros(part.n_depths)
-            where = {e: j for j, e in enumerate(part.layout.entries)}
-            for e, j in where.items():
+            for j, e in entries:
                 if e.kind == "force_scale":
                     s = pp[j]
                 elif e.kind == "offset":
@@ -154,13 +155,12 @@ class HostModel:
                     base[e.depth] = pp[j]
             T = np.zeros((8, next((b for b in TANGENT_BUCKETS if b >= self.nf), self.nf)))
             T[:, : self.nf] = fam["G"]
-            with_offset = any(e.kind == "offset" for e in where)
             yy, dy, dx = moment_response(part.scene, part.resolution, m, np.float64(x0), T, pts, route=part.route,
                                          with_offset=with_offset)  # fmt: skip
             yy, dy, dx = np.asarray(yy)[:n], np.asarray(dy)[:n], np.asarray(dx)[:n]
             J = np.zeros((n, self.n))
             J[:, : self.nf] = s * dy[:, : self.nf]
-            for e, j in where.items():
+            for j, e in entries:
                 if e.kind == "force_scale":
                     J[:, cols[j]] += yy
                 elif e.kind == "offset":
