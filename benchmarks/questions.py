@@ -148,9 +148,16 @@ def run(out, smoke=False):
     return out
 
 
+# the fit questions of issue 26's table (its goals: median <= 0.3 s, largest <= 1 s, <= 10x SciPy); the others
+# (a sensor width, a posterior, a design) are asked too and summarised with them under summary.<scene>.*
+ISSUE_QUESTIONS = ("orthotropic_r_fixed_0.3", "orthotropic_r_fixed_0.2", "rotated_r_fixed", "offset_nuisance",
+                   "five_depths", "57_points_a_depth", "profile_kb1", "joint_with_five_depths")  # fmt: skip
+
+
 def summarise(out):
     """Per scene kind: the median and largest time of the questions after the first fit (the warm repeat
-    excluded), and for the half-plane the median ratio to SciPy's fit of the same question."""
+    excluded), and for the half-plane the median ratio to SciPy's fit of the same question; for the half-plane
+    also over issue 26's fit questions alone (``summary.halfplane.issue.*``)."""
     import numpy as np
 
     for scene in ("halfplane", "layer"):
@@ -159,15 +166,19 @@ def summarise(out):
             if k.startswith(scene + ".") and k.count(".") >= 1 and not k.endswith(".scipy")
             and k.split(".", 1)[1] not in ("first_fit", "warm_repeat") and not k.startswith("compiles.")
         ]  # fmt: skip
-        if not keys:
-            continue
-        t = np.array([out[k] for k in keys])
-        out[f"summary.{scene}.median_seconds"] = float(np.median(t))
-        out[f"summary.{scene}.max_seconds"] = float(t.max())
-        out[f"summary.{scene}.compiles"] = int(sum(out["compiles." + k] for k in keys))
-        ratios = [out[k] / out[k + ".scipy"] for k in keys if k + ".scipy" in out]
-        if ratios:
-            out[f"summary.{scene}.median_x_scipy"] = float(np.median(ratios))
+        subsets = [("", keys)]
+        if scene == "halfplane":
+            subsets.append(("issue.", [k for k in keys if k.split(".", 1)[1] in ISSUE_QUESTIONS]))
+        for tag, ks in subsets:
+            if not ks:
+                continue
+            t = np.array([out[k] for k in ks])
+            out[f"summary.{scene}.{tag}median_seconds"] = float(np.median(t))
+            out[f"summary.{scene}.{tag}max_seconds"] = float(t.max())
+            out[f"summary.{scene}.{tag}compiles"] = int(sum(out["compiles." + k] for k in ks))
+            ratios = [out[k] / out[k + ".scipy"] for k in ks if k + ".scipy" in out]
+            if ratios:
+                out[f"summary.{scene}.{tag}median_x_scipy"] = float(np.median(ratios))
 
 
 def main(argv=None):

@@ -385,11 +385,12 @@ def questions_table(data: dict) -> str:
         to_warm = f"{data[key] / warm:.2g}" if warm and not key.endswith(("first_fit", "warm_repeat")) else "—"
         lines.append(f"| {what} | {data[key]:.3g} | {data['compiles.' + key]} | "
                      f"{f'{sp:.3g}' if sp else '—'} | {ratio} | {to_warm} |")  # fmt: skip
-    for scene in ("halfplane", "layer"):
-        k = f"summary.{scene}."
+    for scene, tag, what in (("halfplane", "issue.", "issue 26's fit questions"), ("halfplane", "", "every question"),
+                             ("layer", "", "every question")):  # fmt: skip
+        k = f"summary.{scene}.{tag}"
         if k + "median_seconds" in data:
             x = f", median {data[k + 'median_x_scipy']:.0f}× SciPy" if k + "median_x_scipy" in data else ""
-            lines.append(f"\n{scene}: after the first fit, median {data[k + 'median_seconds']:.3g} s, largest "
+            lines.append(f"\n{scene}, {what} after the first fit: median {data[k + 'median_seconds']:.3g} s, largest "
                          f"{data[k + 'max_seconds']:.3g} s, {data[k + 'compiles']} compilations{x}.")  # fmt: skip
     return "\n".join(lines)
 

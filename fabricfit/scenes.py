@@ -36,11 +36,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .cache import KEY_PARTS, PACKAGE
 from .guards import finite_number, is_concrete
 
 WIDTHS = ("load_width", "sensor_width")
 SCENES: dict[str, type] = {}  # kind -> class, filled by subclassing Scene
 BASES: dict[str, "Base"] = {}  # name -> base, filled by subclassing Base
+
+
+def bases_key():
+    """The registered bases as part of every stored program's key (:data:`fabricfit.cache.KEY_PARTS`): a layer's
+    program selects among all of them; None when one is defined outside the package (its code cannot be keyed)."""
+    items = tuple((n, type(b).__module__, type(b).__qualname__) for n, b in BASES.items())
+    return None if any(not m.startswith(PACKAGE) for _, m, _ in items) else items
+
+
+KEY_PARTS.append(bases_key)
 
 
 # ----------------------------------------------------------------------------- bases
@@ -389,6 +400,14 @@ class Scene:
     def route_for(self, family) -> str:
         """The cheapest exact route for every fabric of ``family`` (a fit's choice; default the first route)."""
         return self.routes[0]
+
+    def kernel_form(self, route: str):
+        """(scene, route, single): what the fit's one program per scene kind
+        (:func:`~fabricfit.inverse.kernel.moment_response`) evaluates for this scene and the family's ``route``,
+        and whether that program is a single one (every tangent bucket at the widest, the offset derivative always:
+        for a response cheap enough that one program for every family and nuisance costs less than a compile).
+        Default: the scene and route as they are, tangents in buckets, the offset derivative only when fitted."""
+        return self, route, False
 
     def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):  # pragma: no cover - abstract
         """The stress on a grid (traced and unchecked: :func:`fabricfit.stress` validates, masks and jits).

@@ -10,7 +10,8 @@ jax.config.update("jax_enable_x64", True)
 
 import pytest  # noqa: E402
 
-import fabricfit  # noqa: E402,F401  (x64 also switched on by the package)
+import fabricfit  # noqa: E402  (x64 also switched on by the package)
+import fabricfit.cache  # noqa: E402
 
 
 def pytest_configure(config):
@@ -40,3 +41,4 @@ def _release_compiled_executables():
     and one worker accumulating hundreds of them can exhaust vm.max_map_count (65530)."""
     yield
     jax.clear_caches()
+    fabricfit.cache.forget()

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache import traced_once
 from .core import CHECKS, Fabric
 from .stiffness import stiffness
 
@@ -169,7 +170,7 @@ def to_unconstrained(fabric: Fabric):
 
 
 # ------------------------------------------------------------------- eager checks
-@jax.jit
+@traced_once
 def _margins(fabric):
     """(admissibility margin, stability margin) in one compiled call."""
     return admissibility_margin(fabric), stability_margin(fabric)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 from typing import ClassVar
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -45,7 +44,7 @@ class OptimistixLM(Solver):
             f_struct, aux_struct = jax.eval_shape(lambda: fn(z, (t, w)))
             return z, solver.init(fn, z, (t, w), {}, f_struct, aux_struct, frozenset())
 
-        return eqx.filter_vmap(one)(z0, lsq.target, lsq.weights)
+        return _filter_vmap(one)(z0, lsq.target, lsq.weights)
 
     def step(self, lsq, state):
         optx, solver, fn = self._parts(lsq)
@@ -54,7 +53,7 @@ class OptimistixLM(Solver):
             y, st, _ = solver.step(fn, y, (t, w), {}, st, frozenset())
             return y, st
 
-        return eqx.filter_vmap(one)(*state, lsq.target, lsq.weights)
+        return _filter_vmap(one)(*state, lsq.target, lsq.weights)
 
     def terminate(self, lsq, state):
         optx, solver, fn = self._parts(lsq)
@@ -66,7 +65,7 @@ class OptimistixLM(Solver):
                                        int(RESULTS.stalled)))  # fmt: skip
             return done, code
 
-        return eqx.filter_vmap(one)(*state, lsq.target, lsq.weights)
+        return _filter_vmap(one)(*state, lsq.target, lsq.weights)
 
     def postprocess(self, lsq, state, result, steps):
         return finish(lsq, state[0], result, steps)
@@ -168,3 +167,10 @@ class ProjectedAdam(Adam):
 
     name: ClassVar[str] = "projected-adam"
     projected: ClassVar[bool] = True
+
+
+def _filter_vmap(fn):
+    """equinox's filter_vmap, imported when an optimistix solve runs (not at ``import fabricfit``)."""
+    import equinox as eqx
+
+    return eqx.filter_vmap(fn)

@@ -98,7 +98,7 @@ def leave_one_out(model, points, J, r, chi2, has_err, alpha=DEFAULT_ALPHA) -> di
     """The consistency of one fit (host arrays: its weighted residuals r (m,) and their Jacobian J (m, n) in
     the physical parameters at the optimum, chi2): the G linearised refits (:func:`linearised_refits`), T_g,
     P_g and the verdict, as the ``consistency`` field of a FitResult."""
-    from scipy.stats import chi2 as chi2_dist  # scipy.stats takes 0.5 s to import: only when a check runs
+    from .analysis import chi2_tail  # scipy.special's Q(k/2, T/2), not scipy.stats (1 s to import)
 
     kind, labels, groups = point_groups(model, points)
     G, nf = len(groups), len(model.free)
@@ -118,7 +118,7 @@ def leave_one_out(model, points, J, r, chi2, has_err, alpha=DEFAULT_ALPHA) -> di
         k = int(np.sum(keep))
         stats.append(T)
         dofs.append(k)
-        pvals.append(float(chi2_dist.sf(T, k)) if k else 1.0)
+        pvals.append(chi2_tail(T, k) if k else 1.0)
         sd = np.sqrt(np.clip(np.diag(D), 0, None))
         z_shift.append([float(s / e) if e > 0 else 0.0 for s, e in zip(shift[g], sd)])
     p_family = min(1.0, G * min(pvals))

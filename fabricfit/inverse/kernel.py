@@ -12,8 +12,13 @@ the fixed values traced). :func:`moment_response` takes the scene's leaves (thic
 widths: traced), the moments and the offset (traced) and the points padded to a bucket (:func:`padded`: points
 and distinct depths rounded up to a power of two, at least :data:`POINT_BUCKET` and :data:`DEPTH_BUCKET`), so its
 compile key is the scene kind (and which of its widths are set), the route and the resolution tier, the point,
-depth and tangent buckets, and whether the offset is fitted; a layer's base is a traced index
-(:class:`~fabricfit.scenes.BaseValue`). Levenberg-Marquardt then runs on the host (:func:`solve`, the same algorithm as
+depth and tangent buckets, and the offset mode; a layer's base is a traced index
+(:class:`~fabricfit.scenes.BaseValue`). The scene says which program it is
+(:meth:`~fabricfit.scenes.Scene.kernel_form`): a half-plane one for every family, angle and nuisance (the general
+closed route, the widest tangent bucket, the offset a column of the same pass) and one for windowed data; what
+depends on the moments alone (M, dM/dm, the margin) is :func:`moment_map`, one program for every family. The
+traced program is kept on disk (:func:`~fabricfit.cache.traced_once`): a new process does not trace it again.
+Levenberg-Marquardt then runs on the host (:func:`solve`, the same algorithm as
 :class:`~fabricfit.inverse.solvers.LevenbergMarquardt`, its bookkeeping in float64 whatever the model's precision;
 paths can part at rounding level near the optimum: a tie accepted or not): the family, which parameters are free, the
 nuisances, a joint fit's datasets and the number of depths or points change NumPy arrays, not a program.
@@ -29,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache import traced_once
 from ..fabric import Fabric, stiffness
 from ..fabric.admissible import admissibility_margin
 from ..response import Points, stress_points
@@ -59,31 +65,48 @@ def padded(points: Points) -> Points:
 TANGENT_BUCKETS = (4, 8)  # the moment directions one evaluation differentiates along (a family's free parameters)
 
 
-@functools.partial(jax.jit, static_argnames=("route", "with_offset"))
-def moment_response(scene, resolution, moments, x0, directions, points, route, with_offset=False):
+def tangent_bucket(nf: int) -> int:
+    """The tangent bucket of ``nf`` free family parameters: the smallest of :data:`TANGENT_BUCKETS` that holds
+    them (``nf`` itself above the largest)."""
+    return next((b for b in TANGENT_BUCKETS if b >= nf), nf)
+
+
+OFFSETS = ("none", "separate", "fused")  # how moment_response differentiates in the offset x0
+
+
+@traced_once(static_argnames=("route", "offset"))
+def moment_response(scene, resolution, moments, x0, directions, points, route, offset="none"):
     """sigma_yy(m, scene, x_i - x0, y_i) at the (padded) points, its derivatives along ``directions`` T (8, q) in
     the moments, (d sigma / d m) T (N, q) (forward mode, q tangents: a family's dm/dp_f, zero columns to the
-    bucket), and with ``with_offset`` d sigma / d x0 (N,) (one more tangent, in x0 alone: the moment tangents
-    carry none through the positions). One program per scene kind, route, resolution tier, point, depth and
-    tangent bucket, and ``with_offset``."""
+    bucket), and d sigma / d x0 (N,): zeros with ``offset="none"``, one more tangent in x0 alone with
+    ``"separate"`` (a second forward pass: the moment tangents then carry none through the positions, which a
+    layer's x-synthesis makes expensive), column q+1 of the same pass with ``"fused"`` (one program of about half
+    the size, for a cheap response). One program per scene kind, route, resolution tier, point, depth and tangent
+    bucket, and offset mode."""
+    if offset not in OFFSETS:
+        raise ValueError(f"offset must be one of {OFFSETS}, got {offset!r}")
+    q = directions.shape[1]
+    x0 = jnp.asarray(x0, moments.dtype)
 
     def yy(u, x):
         sc, at = scene.offset(points, x)
-        f = Fabric.from_array(moments + directions @ u)
+        f = Fabric.from_array(moments + directions @ u[:q])
         return stress_points(f, sc, at, method=route, resolution=resolution).yy
 
-    u0 = jnp.zeros(directions.shape[1], moments.dtype)
-    x0 = jnp.asarray(x0, moments.dtype)
+    if offset == "fused":
+        J, value = jax.jacfwd(lambda u: (yy(u, x0 + u[q]),) * 2, has_aux=True)(jnp.zeros(q + 1, moments.dtype))
+        return value, J[:, :q], J[:, q]
+    u0 = jnp.zeros(q, moments.dtype)
     J, value = jax.jacfwd(lambda u: (yy(u, x0),) * 2, has_aux=True)(u0)
-    dx = jax.jvp(lambda x: yy(u0, x), (x0,), (jnp.ones_like(x0),))[1] if with_offset else jnp.zeros_like(value)
+    dx = jax.jvp(lambda x: yy(u0, x), (x0,), (jnp.ones_like(x0),))[1] if offset == "separate" else jnp.zeros_like(value)
     return value, J, dx
 
 
 @functools.partial(jax.jit, static_argnames=("family", "free"))
 def family_map(family, free, fixed, zf):
     """The family's part of the chain rule at unconstrained free values ``zf`` (nf,): the physical values p_f,
-    dp_f/dz_f, the moments m(p_f) and G = dm/dp_f, and what the analysis needs there (M, dM/dp_f, the
-    admissibility margin). The fixed values enter traced: another fixed value compiles nothing."""
+    dp_f/dz_f, the moments m(p_f) and G = dm/dp_f. The fixed values enter traced: another fixed value compiles
+    nothing; what depends on the moments alone is :func:`moment_map`, one program for every family."""
     zfix = family.from_physical({**family.neutral, **fixed})
 
     def physical(u):
@@ -91,16 +114,19 @@ def family_map(family, free, fixed, zf):
         out = family.to_physical(z, fixed)
         return jnp.stack([out[n] for n in free]) if free else jnp.zeros(0, u.dtype)
 
-    def fabric(pf):
-        return family.fabric({**fixed, **{n: pf[i] for i, n in enumerate(free)}})
+    def moments(pf):
+        return family.fabric({**fixed, **{n: pf[i] for i, n in enumerate(free)}}).to_array()
 
-    mom = lambda pf: fabric(pf).to_array()  # noqa: E731
-    Mf = lambda pf: stiffness(fabric(pf)).reshape(-1)  # noqa: E731
     pf = physical(zf)
-    return dict(
-        p=pf, dp=jax.jacfwd(physical)(zf), moments=mom(pf), G=jax.jacfwd(mom)(pf), M=Mf(pf), GM=jax.jacfwd(Mf)(pf),
-        margin=admissibility_margin(fabric(pf)),
-    )  # fmt: skip
+    return dict(p=pf, dp=jax.jacfwd(physical)(zf), moments=moments(pf), G=jax.jacfwd(moments)(pf))
+
+
+@jax.jit
+def moment_map(moments):
+    """What the analysis needs of the moments m (8,), whatever the family: M (flattened), dM/dm and the
+    admissibility margin (:func:`~fabricfit.fabric.admissible.admissibility_margin`)."""
+    Mf = lambda m: stiffness(Fabric.from_array(m)).reshape(-1)  # noqa: E731
+    return dict(M=Mf(moments), dM=jax.jacfwd(Mf)(moments), margin=admissibility_margin(Fabric.from_array(moments)))
 
 
 @functools.partial(jax.jit, static_argnames=("family", "free", "n_starts"))
@@ -129,12 +155,20 @@ class HostModel:
             cols = model.part_vector(index, i) if is_joint(model) else index
             cols = np.rint(np.asarray(cols)).astype(int)
             entries = list(enumerate(part.layout.entries))  # how each of the dataset's entries enters
-            with_offset = any(e.kind == "offset" for _, e in entries)
-            self.parts.append((part, g.n_points, padded(g), np.asarray(g.i_depth), cols, entries, with_offset))
+            scene, route, single = part.scene.kernel_form(part.route)
+            fitted = any(e.kind == "offset" for _, e in entries)
+            offset = "fused" if single else "separate" if fitted else "none"
+            q = max(TANGENT_BUCKETS[-1], self.nf) if single else tangent_bucket(self.nf)
+            key = (scene, part.resolution, route, offset, q)
+            self.parts.append((key, part.n_depths, g.n_points, padded(g), np.asarray(g.i_depth), cols, entries))
 
     def family_at(self, zf):
+        """The family's chain-rule factors at zf (:func:`family_map`) and the moments' (:func:`moment_map`):
+        p, dp, moments, G = dm/dp_f, M, GM = dM/dp_f, margin, as host arrays."""
         out = family_map(self.family, self.free, self.fixed, np.asarray(zf, float))
-        return {k: np.asarray(v) for k, v in out.items()}
+        out = {k: np.asarray(v) for k, v in out.items()}
+        mm = {k: np.asarray(v) for k, v in moment_map(out["moments"]).items()}
+        return dict(out, M=mm["M"], GM=mm["dM"] @ out["G"], margin=mm["margin"])
 
     def evaluate(self, z):
         """(p, r, J_p, J_z, family dict) at unconstrained z: one :func:`moment_response` per dataset."""
@@ -143,9 +177,9 @@ class HostModel:
         p = np.concatenate([fam["p"], z[self.nf :]])
         m = fam["moments"]
         preds, jacs = [], []
-        for part, n, pts, i_depth, cols, entries, with_offset in self.parts:
+        for (scene, resolution, route, offset, q), n_depths, n, pts, i_depth, cols, entries in self.parts:
             pp = p[cols]
-            s, x0, base = 1.0, 0.0, np.zeros(part.n_depths)
+            s, x0, base = 1.0, 0.0, np.zeros(n_depths)
             for j, e in entries:
                 if e.kind == "force_scale":
                     s = pp[j]
@@ -153,10 +187,9 @@ class HostModel:
                     x0 = pp[j]
                 elif e.kind == "baseline":
                     base[e.depth] = pp[j]
-            T = np.zeros((8, next((b for b in TANGENT_BUCKETS if b >= self.nf), self.nf)))
+            T = np.zeros((8, q))
             T[:, : self.nf] = fam["G"]
-            yy, dy, dx = moment_response(part.scene, part.resolution, m, np.float64(x0), T, pts, route=part.route,
-                                         with_offset=with_offset)  # fmt: skip
+            yy, dy, dx = moment_response(scene, resolution, m, np.float64(x0), T, pts, route=route, offset=offset)
             yy, dy, dx = np.asarray(yy)[:n], np.asarray(dy)[:n], np.asarray(dx)[:n]
             J = np.zeros((n, self.n))
             J[:, : self.nf] = s * dy[:, : self.nf]

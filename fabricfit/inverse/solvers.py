@@ -30,7 +30,6 @@ import dataclasses
 import enum
 from typing import ClassVar, NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -102,6 +101,8 @@ def iterative_solve(solver, model, z0, points, target, weights) -> Solution:
     ``solver.max_steps`` steps; a stopped pair's state is kept as it was), then ``postprocess``. The loop runs
     over the batched state (not vmapped: vmap's while-loop rule re-batches the body, model included); the
     state's non-array parts (an optimistix state's jaxprs) are held out of the loop's carry."""
+    import equinox as eqx  # here: equinox (and what it imports) costs 0.2 s of `import fabricfit`
+
     lsq = LeastSquares(model, points, target, weights)
     dyn0, static = eqx.partition(solver.init(lsq, z0), eqx.is_array)
     P = z0.shape[0]

@@ -19,7 +19,6 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from ..response import Points
 
@@ -154,6 +153,8 @@ def ascend(models, p0, X, lo, hi, spacing, noise, F0, u0, steps, *, sel, learnin
     (candidates, n + 1), the step size decaying from ``learning_rate`` to 0, every candidate of a group at
     once. Returns the depths of the best coordinates seen, their criterion and their information F."""
     decay = lambda t: learning_rate * 0.5 * (1.0 + jnp.cos(jnp.pi * jnp.minimum(t / steps, 1.0)))  # noqa: E731
+    import optax  # here: optax costs 0.2 s of `import fabricfit`
+
     opt = optax.adam(decay)  # cosine decay to 0 over the steps: the last ones settle on the optimum
 
     def one(model, x, a, b, u):

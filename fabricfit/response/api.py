@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache import traced_once
 from ..fabric import Fabric, axis_asymmetry, check_fabric, is_admissible, is_stable
 from ..fabric.admissible import rounding_tol
 from ..guards import is_concrete
@@ -95,7 +96,7 @@ def _masked(fabric, scene, out, x, y, method):
     return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
 
 
-@functools.partial(jax.jit, static_argnames=("method", "n_theta", "n_window"))
+@traced_once(static_argnames=("method", "n_theta", "n_window"))
 def _stress(fabric, scene, x, depth, method, n_theta, resolution, n_window):
     out = scene.stress_grid(fabric, x, depth, resolution, method, n_theta, n_window)
     return _masked(fabric, scene, out, x[None, :], depth[:, None], method)

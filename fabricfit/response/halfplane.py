@@ -39,7 +39,7 @@ from .quadrature import (
     reach,
     window_factor,
 )
-from .roots import slowest_decay, upper_factor
+from .roots import factorise, slowest_decay, upper_factor
 
 
 def ray_vector(theta):
@@ -160,20 +160,18 @@ def stress_spectral(fabric: Fabric, force, angle, x, y, widths=(), n_k: int = DE
 
 
 # ----------------------------------------------------------------------------- the scene
-def route_stress(fabric: Fabric, scene, x, y, method, n_theta, resolution, n_window):
+def route_stress(fabric: Fabric, scene, x, y, method, n_theta, resolution, n_window, factor=None):
     """(sxx, syy, sxy), compression positive, of the half-plane route ``method`` at (x, y) (broadcast):
     ``"closed"`` (complex potentials with exact window averages), ``"radial"``, ``"spectral"`` or
     ``"orthotropic"``; the closed-form half-plane part of every bounded scene too (``scene`` gives the force
-    and the widths)."""
+    and the widths; ``factor``: the fabric's :class:`~fabricfit.response.roots.Factor` when the caller has it)."""
     if method == "radial":
         return stress_radial(fabric, scene.force, scene.angle, x, y, n_theta)
     if method == "orthotropic":
         return stress_orthotropic(fabric, scene.force, x, y)
     if method == "spectral":
         return stress_spectral(fabric, scene.force, scene.angle, x, y, scene.widths, resolution.n_k, resolution.tail)
-    S = compliance(fabric)
-    s, q = upper_factor(S)
-    beta, _, _ = slowest_decay(S)
+    S, s, q, beta, _, _, _ = factor if factor is not None else factorise(compliance(fabric))
     b0, b1 = halfplane_coefficients(s, *scene.force_vector())
     return tuple(-v for v in window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window))
 
@@ -223,6 +221,17 @@ class HalfPlane(Scene):
         under a vertical point load with point sensors, else the general closed form."""
         vertical = is_concrete(self.angle) and bool(np.all(np.asarray(self.angle) == 0))
         return "orthotropic" if family.axis_symmetric and not self.widths and vertical else "closed"
+
+    def kernel_form(self, route: str):
+        """One program for every half-plane fit question on point data, and one for windowed data: the general
+        closed route (any fabric, any force angle), so a family, a free set, a nuisance or a force angle compiles
+        nothing; every tangent and the offset derivative always (a fraction of a millisecond). Point data do not
+        pay for window averages. One window of traced width, whichever it is: in a half-plane the point field
+        averaged over the sensor window [x - a/2, x + a/2] is the field of a uniform load over [-a/2, a/2] at x, so
+        a sensor width and a footprint width share one program; both together keep their own (two windows)."""
+        w = self.widths
+        scene = dataclasses.replace(self, load_width=None, sensor_width=w[0]) if len(w) == 1 else self
+        return scene, "closed", True
 
     def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):
         return route_stress(fabric, self, x[None, :], depth[:, None], method, n_theta, resolution, n_window)

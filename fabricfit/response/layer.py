@@ -33,7 +33,7 @@ from ..scenes import BASES, WIDTHS, BaseValue, Resolution, Scene
 from .halfplane import HalfPlane, route_stress
 from .modes import halfplane_amplitudes, mode_fields, pair_sums, pair_sums_at_surface
 from .quadrature import check_nodes, gauss_legendre01, nodes_for, reach, window_factor
-from .roots import slowest_decay, upper_factor
+from .roots import factorise, root_gap
 
 
 def state_matrix(S):
@@ -50,16 +50,19 @@ def state_matrix(S):
     return jnp.stack([row0, row1, row2, row3]), c
 
 
-def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
+def modal_reflected(S, s, q, k, h, y, base, tx0, ty0, w=None):
     """Reflected (tension) amplitudes (R_xx, R_yy, R_xy) at wavenumber k > 0 and depths y (modal); ``base`` a
-    :class:`~fabricfit.scenes.Base`, its name or a (traced) :class:`~fabricfit.scenes.BaseValue`."""
+    :class:`~fabricfit.scenes.Base`, its name or a (traced) :class:`~fabricfit.scenes.BaseValue`; ``w`` the
+    roots' :func:`~fabricfit.response.roots.root_gap` when the caller has it (outside the loop over k)."""
     base = BaseValue.of(base)
     m, w2 = 0.5 * s, 0.25 * s * s - q
     mc, w2c, qc = jnp.conj(m), jnp.conj(w2), jnp.conj(q)
+    w = root_gap(w2) if w is None else w
+    wc = jnp.conj(w)
     ik = 1j * k
     up0 = mode_fields(pair_sums_at_surface(m, w2, q), S)
-    upH = mode_fields(pair_sums(ik * h, m, w2, q), S)
-    lo0 = mode_fields(pair_sums(-ik * h, mc, w2c, qc), S)
+    upH = mode_fields(pair_sums(ik * h, m, w2, q, w), S)
+    lo0 = mode_fields(pair_sums(-ik * h, mc, w2c, qc, wc), S)
     loH = mode_fields(pair_sums_at_surface(mc, w2c, qc), S)
     # half-plane coefficients (upper pair only): -F_one(0) = ty0, F_p(0) = tx0
     a_h = -0.5 * ty0
@@ -77,8 +80,8 @@ def modal_reflected(S, s, q, k, h, y, base, tx0, ty0):
         rows.append(row)
         rhs.append(r)
     coef = jnp.linalg.solve(jnp.stack(rows), jnp.stack(rhs))
-    upy = mode_fields(pair_sums(ik * y, m, w2, q), S)
-    loy = mode_fields(pair_sums(ik * (y - h), mc, w2c, qc), S)
+    upy = mode_fields(pair_sums(ik * y, m, w2, q, w), S)
+    loy = mode_fields(pair_sums(ik * (y - h), mc, w2c, qc, wc), S)
     f = lambda n: coef[0] * upy[n][0] + coef[1] * upy[n][1] + coef[2] * loy[n][0] + coef[3] * loy[n][1]
     return -f("p2"), -f("one"), f("p")
 
@@ -94,7 +97,7 @@ def _expm_powers(N):
     return jnp.stack(powers)
 
 
-def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0):
+def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0, w=None):
     """Reflected amplitudes at small k h by the transfer matrix expm(k y N) (Taylor series); ``base`` a
     :class:`~fabricfit.scenes.Base`, its name or a (traced) :class:`~fabricfit.scenes.BaseValue`."""
     base = BaseValue.of(base)
@@ -110,7 +113,7 @@ def transfer_reflected(S, s, q, k, h, y, base, tx0, ty0):
     V = jnp.einsum("yn,ni->yi", (k * y[:, None]) ** n, P @ v0)
     sxy, syy = V[:, 2], V[:, 3]
     sxx = V @ c
-    hxx, hyy, hxy = halfplane_amplitudes(S, s, q, k, y, tx0, ty0)
+    hxx, hyy, hxy = halfplane_amplitudes(S, s, q, k, y, tx0, ty0, w)
     return sxx - hxx, syy - hyy, sxy - hxy
 
 
@@ -142,15 +145,14 @@ POINT_CHUNK = 2048  # points per step of the point synthesis (its memory: n_k x 
 DENSE_DEPTHS = 8  # up to this many distinct depths the synthesis forms every depth at every point (real products)
 
 
-def reflected_at(fabric, base, h, k, depth, tx0, ty0, n_transfer):
+def reflected_at(fabric, base, h, k, depth, tx0, ty0, n_transfer, factor=None):
     """The base's reflected field (tension-positive Fourier amplitudes, (n, 3, len(depth))) at wavenumbers
     ``k`` (n,) > 0 for surface tractions (tx0, ty0) (scalars, or (n,) complex: any combination of loads, the
     solve is linear in them): the transfer matrix below k h max|p| = 1 on the leading ``n_transfer`` nodes (the
     only ones that can be small), the modes above (each guarded: double where), vmapped in chunks (XLA:CPU
-    stalls on one batch of > ~8000 pairs of small batched solves)."""
-    S = compliance(fabric)
-    s, q = upper_factor(S)
-    _, _, pmax = slowest_decay(S)
+    stalls on one batch of > ~8000 pairs of small batched solves). ``factor``: the fabric's
+    :class:`~fabricfit.response.roots.Factor` when the caller has it."""
+    S, s, q, _, _, pmax, w = factor if factor is not None else factorise(compliance(fabric))
     n = k.shape[0]
     tx0, ty0 = (jnp.broadcast_to(jnp.asarray(v) + 0j, (n,)) for v in (tx0, ty0))
     small = k * h * pmax < 1.0
@@ -159,20 +161,21 @@ def reflected_at(fabric, base, h, k, depth, tx0, ty0, n_transfer):
         return jax.lax.map(lambda a: jnp.stack(f(*a)), (kk, tx, ty), batch_size=min(kk.size, K_CHUNK))
 
     km = jnp.where(small, 2.0 / (h * pmax), k)
-    refl = chunks(lambda v, a, b: modal_reflected(S, s, q, v, h, depth, base, a, b), km, tx0, ty0)
+    refl = chunks(lambda v, a, b: modal_reflected(S, s, q, v, h, depth, base, a, b, w), km, tx0, ty0)
     if n_transfer:
         m = int(n_transfer)
         kt = jnp.where(small[:m], k[:m], 0.5 / (h * pmax))
-        rt = chunks(lambda v, a, b: transfer_reflected(S, s, q, v, h, depth, base, a, b), kt, tx0[:m], ty0[:m])
+        rt = chunks(lambda v, a, b: transfer_reflected(S, s, q, v, h, depth, base, a, b, w), kt, tx0[:m], ty0[:m])
         refl = refl.at[:m].set(jnp.where(small[:m, None, None], rt, refl[:m]))
     return refl
 
 
-def reflected_amplitudes(fabric, scene, depth, resolution):
+def reflected_amplitudes(fabric, scene, depth, resolution, factor=None):
     """The layer's reflected field at the distinct ``depth`` values: (k, A) with A of shape (n_k, 3, len(depth))
     such that reflected_c(x, depth_d) = Re sum_j A[j, c, d] e^{i k_j x} (Gauss-Legendre weights over
     u = k h in [0, tail / min Im p], the window factors and 1/(pi h) included; tension-positive)."""
-    beta, _, _ = slowest_decay(compliance(fabric))
+    factor = factor if factor is not None else factorise(compliance(fabric))
+    beta = factor.beta
     fx, fy = scene.force_vector()
     h = scene.thickness
     umax = resolution.tail / beta
@@ -181,7 +184,7 @@ def reflected_amplitudes(fabric, scene, depth, resolution):
     wu = umax * jnp.asarray(wg, dtype=umax.dtype)
     k = u / h
     n_transfer = transfer_nodes(resolution.n_k, resolution.tier)
-    refl = reflected_at(fabric, scene.base, h, k, depth, -fx, -fy, n_transfer)
+    refl = reflected_at(fabric, scene.base, h, k, depth, -fx, -fy, n_transfer, factor)
     kern = window_factor(k, scene.widths) * wu / (jnp.pi * h)  # (nk,)
     return k, refl * kern[:, None, None]
 
@@ -217,8 +220,9 @@ def synthesis_points(k, amp, x, i_depth):
 
 def layer_stress(fabric, scene, x, depth, resolution, n_window):
     """(sxx, syy, sxy), compression positive, in a Layer scene on the grid depth x x."""
-    half = route_stress(fabric, scene, x[None, :], depth[:, None], "closed", 0, resolution, n_window)
-    k, amp = reflected_amplitudes(fabric, scene, depth, resolution)
+    factor = factorise(compliance(fabric))  # once: the half-plane part and the reflected field share it
+    half = route_stress(fabric, scene, x[None, :], depth[:, None], "closed", 0, resolution, n_window, factor)
+    k, amp = reflected_amplitudes(fabric, scene, depth, resolution, factor)
     r = synthesis_grid(k, amp, x)
     return tuple(half[c] - r[c] for c in range(3))
 
@@ -227,8 +231,9 @@ def layer_stress_points(fabric, scene, points, resolution, n_window):
     """(sxx, syy, sxy), compression positive, in a Layer scene at scattered :class:`~fabricfit.response.Points`:
     the reflected field is solved at the distinct depths only and synthesised at each point."""
     x, depths, i_d = points.x, points.depths, points.i_depth
-    half = route_stress(fabric, scene, x, depths[i_d], "closed", 0, resolution, n_window)
-    k, amp = reflected_amplitudes(fabric, scene, depths, resolution)
+    factor = factorise(compliance(fabric))  # once: the half-plane part and the reflected field share it
+    half = route_stress(fabric, scene, x, depths[i_d], "closed", 0, resolution, n_window, factor)
+    k, amp = reflected_amplitudes(fabric, scene, depths, resolution, factor)
     r = synthesis_points(k, amp, x, i_d)
     return tuple(half[c] - r[c] for c in range(3))
 

@@ -10,9 +10,10 @@ from __future__ import annotations
 from .roots import exp_pair
 
 
-def pair_sums(lam, m, w2, q):
-    """Sum and divided difference over the root pair of g(p) e^{lam p} for g = 1/p, 1, p, p^2."""
-    ec, es = exp_pair(lam, m, w2)
+def pair_sums(lam, m, w2, q, w=None):
+    """Sum and divided difference over the root pair of g(p) e^{lam p} for g = 1/p, 1, p, p^2 (``w``: the pair's
+    :func:`~fabricfit.response.roots.root_gap` when the caller has it)."""
+    ec, es = exp_pair(lam, m, w2, w)
     les = lam * es
     return {
         "inv": ((2 * m * ec - 2 * w2 * les) / q, (-ec + m * les) / q),
@@ -51,11 +52,11 @@ def mode_fields(pair, S):
     return out
 
 
-def halfplane_amplitudes(S, s, q, k, y, tx0, ty0):
+def halfplane_amplitudes(S, s, q, k, y, tx0, ty0, w=None):
     """Half-plane (tension) amplitudes (xx, yy, xy) at wavenumber k and depths y."""
     m, w2 = 0.5 * s, 0.25 * s * s - q
     a_h = -0.5 * ty0
     b_h = tx0 - s * a_h
-    f = mode_fields(pair_sums(1j * k * y, m, w2, q), S)
+    f = mode_fields(pair_sums(1j * k * y, m, w2, q, w), S)
     g = lambda n: a_h * f[n][0] + b_h * f[n][1]
     return -g("p2"), -g("one"), g("p")

@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import itertools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+
+from .roots import abs2, root_gap
 
 _SMALL = 0.1  # |zeta^2| below which the series are used (terms fall by 10x each)
 _TERMS = 17
@@ -93,7 +96,7 @@ def _root_functions(s, q, x, y):
     zm = x + m * y
     zm_safe = jnp.where(zm == 0, 1.0, zm)
     zeta2 = y * y * w2 / (zm_safe * zm_safe)
-    small = jnp.abs(zeta2) < _SMALL
+    small = abs2(zeta2) < _SMALL**2
     # series branch
     z2s = jnp.where(small, zeta2, 0.0)
     lnzm = jnp.log(zm_safe)
@@ -102,8 +105,8 @@ def _root_functions(s, q, x, y):
     l_s = (y / zm_safe) * (1.0 + _series(z2s, lambda k: 1.0 / (2 * k + 1)))
     sum_h_s = 2 * hm + 2 * zm * _series(z2s, lambda k: 1.0 / ((2 * k) * (2 * k - 1)))
     dh_s = y * lnzm - y * _series(z2s, lambda k: 1.0 / ((2 * k) * (2 * k + 1)))
-    # direct branch (double-where keeps sqrt away from w2 = 0)
-    w = jnp.sqrt(jnp.where(small, 1.0, w2))
+    # direct branch (double-where keeps sqrt away from w2 = 0; the sqrt of the roots' w2 once, not per point)
+    w = jnp.where(small, 1.0, root_gap(w2))
     z1 = zm + y * w
     z2 = zm - y * w
     z1s, z2s_ = jnp.where(z1 == 0, 1.0, z1), jnp.where(z2 == 0, 1.0, z2)
@@ -174,8 +177,17 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
             coefs = (coefs[:, None] * c1[None, :]).ravel()
             shifts = (shifts[:, None] + t1[None, :]).ravel()
             level += l1
-        vals = _level_values(s, q, comps, level, X + shifts.reshape(lead), Y)
-        for c in comps:
-            v = 2 * jnp.real(jnp.tensordot(coefs.astype(vals[c].dtype), vals[c], axes=1))
-            total[c] = total[c] + jnp.where(choose, v, 0.0)
+
+        def branch(coefs=coefs, shifts=shifts, level=level, choose=choose):
+            vals = _level_values(s, q, comps, level, X + shifts.reshape(lead), Y)
+            return {c: jnp.where(choose, 2 * jnp.real(jnp.tensordot(coefs.astype(vals[c].dtype), vals[c], axes=1)),
+                                 0.0) for c in comps}  # fmt: skip
+
+        shape = jnp.broadcast_shapes(jnp.shape(x), jnp.shape(y))
+        real = jnp.finfo(jnp.result_type(s, q, b0, b1, x, y)).dtype  # the branch's own dtype (2 Re of complex)
+        zero = {c: jnp.zeros(shape, real) for c in comps}
+        # a branch no point takes is skipped (lax.cond: a scalar predicate stays a branch under jvp and vmap over
+        # tangents; batched over scenes it becomes a select, both evaluated)
+        part = jax.lax.cond(jnp.any(choose), branch, lambda: zero)
+        total = {c: total[c] + part[c] for c in comps}
     return total["xx"], total["yy"], total["xy"]

@@ -14,6 +14,8 @@ solve, non-singular while the upper and lower root pairs are distinct, i.e. whil
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
@@ -115,12 +117,38 @@ def roots(S):
     return s / 2 + w, s / 2 - w
 
 
-def slowest_decay(S):
-    """(min Im p, max |Re p|, max |p|) of the upper roots (no gradient: they only set resolutions)."""
-    s, q = upper_factor(jax.lax.stop_gradient(S))
+def decay_of(s, q):
+    """(min Im p, max |Re p|, max |p|) of the upper roots of p^2 - s p + q (no gradient: they only set
+    resolutions)."""
+    s, q = jax.lax.stop_gradient(s), jax.lax.stop_gradient(q)
     w = jnp.sqrt(s * s / 4 - q)
     p = jnp.stack([s / 2 + w, s / 2 - w])
     return jnp.min(jnp.imag(p)), jnp.max(jnp.abs(jnp.real(p))), jnp.max(jnp.abs(p))
+
+
+def slowest_decay(S):
+    """(min Im p, max |Re p|, max |p|) of the upper roots (no gradient: they only set resolutions)."""
+    return decay_of(*upper_factor(jax.lax.stop_gradient(S)))
+
+
+class Factor(NamedTuple):
+    """A compliance S, the upper factor (s, q) of its quartic, its roots' summary (:func:`decay_of`) and their
+    half-difference w (:func:`root_gap`): what the bounded scenes' routes share, factorised once per evaluation
+    (:func:`factorise`) instead of once per route and wavenumber."""
+
+    S: jax.Array
+    s: jax.Array
+    q: jax.Array
+    beta: jax.Array  # min Im p
+    re_max: jax.Array  # max |Re p|
+    p_max: jax.Array  # max |p|
+    w: jax.Array  # root_gap(s^2/4 - q)
+
+
+def factorise(S) -> Factor:
+    """:class:`Factor` of the compliance ``S``: :func:`upper_factor` once, its summary from the same roots."""
+    s, q = upper_factor(S)
+    return Factor(S, s, q, *decay_of(s, q), root_gap(0.25 * s * s - q))
 
 
 # ------------------------------------------------------- exponential divided differences
@@ -141,25 +169,37 @@ def _cosh_sinhc_series(zeta):
     return jax.lax.fori_loop(0, _N_TERMS, body, (one, one))
 
 
-def exp_pair(lam, m, w2):
+def abs2(z):
+    """|z|^2 of a complex array without the square root (a branch test needs no sqrt in the compiled program)."""
+    return jnp.real(z) ** 2 + jnp.imag(z) ** 2
+
+
+def root_gap(w2):
+    """w = sqrt(w2), the half-difference (p1 - p2)/2 of a root pair (w2 = s^2/4 - q), with 1 at the double root
+    w2 = 0 (where every caller takes its series branch): finite with a finite derivative everywhere."""
+    return jnp.sqrt(jnp.where(w2 == 0, 1.0, w2))
+
+
+def exp_pair(lam, m, w2, w=None):
     """Symmetric functions of the two exponentials e1 = e^{lam p1}, e2 = e^{lam p2}, p = m +- w.
 
     Returns (EC, ES) = (e^{lam m} cosh(lam w), e^{lam m} sinh(lam w) / (lam w)), i.e.
     EC = (e1 + e2)/2 and lam * ES = (e1 - e2)/(p1 - p2) (the divided difference of p -> e^{lam p}),
     with w^2 = w2 = s^2/4 - q. Exact and with exact gradients at w2 = 0 (series in lam^2 w2), and
     free of overflow for large |lam w| (direct exponentials, each |e_j| <= 1 when Re(lam p_j) <= 0).
+    ``w``: :func:`root_gap` of ``w2`` when the caller has it (computed once outside a loop over wavenumbers).
     """
     zeta = lam * lam * w2
-    small = jnp.abs(zeta) < _SERIES_RADIUS
+    small = abs2(zeta) < _SERIES_RADIUS**2
     # series branch
     zs = jnp.where(small, zeta, 0.0)
     c, sh = _cosh_sinhc_series(zs)
     em = jnp.exp(lam * m)
     ec_s, es_s = em * c, em * sh
-    # direct branch (double-where keeps it away from w = 0)
-    w2d = jnp.where(small, 1.0, w2)
+    # direct branch (double-where keeps it away from w = 0); sqrt of the roots' w2 once, not per element: a
+    # complex sqrt and its derivative are dozens of operations in the compiled program
     lamd = jnp.where(small, 1.0, lam)
-    w = jnp.sqrt(w2d)
+    w = jnp.where(small, 1.0, root_gap(w2) if w is None else w)
     e1 = jnp.exp(lamd * (m + w))
     e2 = jnp.exp(lamd * (m - w))
     ec_d = 0.5 * (e1 + e2)

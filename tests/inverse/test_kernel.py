@@ -46,6 +46,7 @@ def same_fit(a, b, rtol=1e-9):
 
 HP = profiles(ff.HalfPlane())
 HP5 = profiles(ff.HalfPlane(), depths=(1.0, 1.5, 2.0, 2.5, 3.0), seed=1)
+ROT = profiles(ff.HalfPlane(angle=0.1), offset=0.05)
 
 
 @pytest.mark.parametrize(
@@ -60,7 +61,7 @@ def test_the_host_fit_is_the_compiled_fit(monkeypatch, family, options):
     """The host's Levenberg-Marquardt over one program per scene kind lands where the compiled, vmapped solve of
     the whole model does: values to 1e-9, errors to 1e-6 (the same algorithm; the Jacobian by the chain rule
     through the eight moments instead of forward mode through the family)."""
-    data = profiles(ff.HalfPlane(angle=0.1), offset=0.05) if family == "rotated" else HP
+    data = ROT if family == "rotated" else HP
     host = ff.fit(data, family, n_starts=2, **options)
     same_fit(host, compiled(monkeypatch, lambda: ff.fit(data, family, n_starts=2, **options)))
 
@@ -73,10 +74,12 @@ def test_a_joint_host_fit_is_the_compiled_fit(monkeypatch):
     same_fit(host, compiled(monkeypatch, lambda: ff.fit([HP, HP5], "incompressible-orthotropic", **opts)))
 
 
+@pytest.mark.parametrize("offset", ["separate", "fused"])
 @pytest.mark.parametrize("scene", [ff.HalfPlane(angle=0.3), ff.HalfPlane(sensor_width=0.4)])
-def test_moment_response_is_the_stress_and_its_derivatives(scene):
-    """sigma_yy, its derivatives along moment directions and in x0 equal JAX's forward derivatives of
-    stress_points itself (padding changes nothing of the real points)."""
+def test_moment_response_is_the_stress_and_its_derivatives(scene, offset):
+    """sigma_yy, its derivatives along moment directions and in x0 (a second pass, or one more tangent of the
+    same pass) equal JAX's forward derivatives of stress_points itself (padding changes nothing of the real
+    points)."""
     fab = Fabric(2.1, 0.2, 0.1, 1.0, 0.15, 0.05, -0.08, 0.02)  # a general (non-orthotropic) fabric
     pts = points_of(np.repeat([0.7, 1.9], 5), np.tile(np.linspace(-2, 2, 5), 2))
     m = np.asarray(fab.to_array())
@@ -84,7 +87,7 @@ def test_moment_response_is_the_stress_and_its_derivatives(scene):
     T[:, :3] = np.random.default_rng(0).normal(size=(8, 3))
     x0 = 0.03
     yy, dy, dx = kernel.moment_response(scene, Resolution(), m, x0, T, kernel.padded(pts), route="closed",
-                                        with_offset=True)  # fmt: skip
+                                        offset=offset)  # fmt: skip
 
     def direct(v):
         p = Points(pts.depths, pts.x - v[8], pts.i_depth)
@@ -96,6 +99,59 @@ def test_moment_response_is_the_stress_and_its_derivatives(scene):
     np.testing.assert_allclose(np.asarray(yy)[:n], np.asarray(direct(v)), rtol=1e-13)
     np.testing.assert_allclose(np.asarray(dy)[:n], J[:, :8] @ T, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(np.asarray(dx)[:n], J[:, 8], rtol=1e-11, atol=1e-13)
+
+
+@pytest.mark.parametrize("fabric", [ff.Fabric.isotropic(), ff.Fabric.with_ratio(0.02, kb1=0.3, kb3=0.0)],
+                         ids=["isotropic", "r-0.02"])  # fmt: skip
+def test_halfplane_kernel_derivatives_at_degenerate_fabrics(fabric):
+    """Where the half-plane kernel's general closed route meets a double root (isotropy: every family's neutral
+    start) or a nearly degenerate ratio, its value and its derivatives along the orthotropic directions equal the
+    real orthotropic closed form's (an independent formula) and central finite differences (step 1e-5)."""
+    pts = points_of(np.repeat([0.5, 2.0], 7), np.tile(np.linspace(-3, 3, 7), 2))
+    m = np.asarray(fabric.to_array(), float)
+    T = np.zeros((8, 8))
+    T[[0, 3, 4, 6], [0, 1, 2, 3]] = 1.0  # k0, kb0, kb1, kb3
+    yy, dy, _ = kernel.moment_response(ff.HalfPlane(), Resolution(), m, 0.0, T, kernel.padded(pts), route="closed",
+                                       offset="fused")  # fmt: skip
+    n = pts.n_points
+
+    def ortho(v):
+        return np.asarray(stress_points(Fabric.from_array(v), ff.HalfPlane(), pts, method="orthotropic").yy)
+
+    np.testing.assert_allclose(np.asarray(yy)[:n], ortho(m), rtol=1e-12)
+    h = 1e-5
+    fd = np.stack([(ortho(m + h * T[:, j]) - ortho(m - h * T[:, j])) / (2 * h) for j in range(4)], 1)
+    np.testing.assert_allclose(np.asarray(dy)[:n, :4], fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max())
+
+
+def test_moment_response_without_the_offset_and_a_bad_mode():
+    """offset="none" gives zeros for d sigma / d x0 and the same value and moment derivatives; an unknown mode is
+    a one-line error naming the choices."""
+    pts = kernel.padded(points_of([1.0, 2.0], [0.3, -0.4]))
+    m, T = np.asarray(ff.Fabric.with_ratio(0.4, kb1=0.1).to_array()), np.eye(8)[:, :4]
+    a = kernel.moment_response(ff.HalfPlane(), Resolution(), m, 0.0, T, pts, route="closed", offset="none")
+    b = kernel.moment_response(ff.HalfPlane(), Resolution(), m, 0.0, T, pts, route="closed", offset="fused")
+    assert not np.any(np.asarray(a[2]))
+    np.testing.assert_allclose(np.asarray(a[0]), np.asarray(b[0]), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(a[1]), np.asarray(b[1]), rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="offset must be one of"):
+        kernel.moment_response(ff.HalfPlane(), Resolution(), m, 0.0, T, pts, route="closed", offset="both")
+
+
+def test_halfplane_kernel_form():
+    """A half-plane fit evaluates the general closed route with every tangent and the offset: point data as they
+    are, a footprint alone as the equal sensor window (one window program), both windows as they are."""
+    sc, route, single = ff.HalfPlane(angle=0.2).kernel_form("orthotropic")
+    assert (route, single, sc.widths) == ("closed", True, ())
+    sc, _, _ = ff.HalfPlane(load_width=0.5).kernel_form("closed")
+    assert sc.load_width is None and float(sc.sensor_width) == 0.5
+    both = ff.HalfPlane(load_width=0.5, sensor_width=0.2)
+    assert both.kernel_form("closed")[0] is both
+    fab = ff.Fabric.with_ratio(0.3, kb1=0.25, kb3=-0.05)  # the footprint field is the sensor-averaged point field
+    x, depth = np.linspace(-2, 2, 9), np.array([0.1, 0.6, 2.0])
+    np.testing.assert_allclose(np.asarray(ff.sigma_yy(fab, ff.HalfPlane(load_width=0.5), x, depth)),
+                               np.asarray(ff.sigma_yy(fab, sc, x, depth)), rtol=1e-12)  # fmt: skip
+    assert ff.Layer(thickness=3.0).kernel_form("modal")[1:] == ("modal", False)
 
 
 def test_buckets_at_their_edges():
@@ -164,7 +220,22 @@ def test_the_next_halfplane_question_compiles_no_model():
     with Compiles() as log:
         ff.fit(HP5, "orthotropic", fixed={"r": 0.4}, n_starts=3)  # same family and free set, new start count
         ff.fit(HP5, "orthotropic", fixed={"kb3": -0.1, "r": 0.4}, n_starts=2)  # a new free set
-    assert set(log.names) <= {"family_map", "family_starts"}, log.names
+        ff.fit(HP, "incompressible-orthotropic", nuisances=("force_scale", "offset"), n_starts=2)  # the offset
+        ff.fit(ROT, "rotated", fixed={"r": 0.5}, n_starts=2)  # another family, a force angle
+    assert set(log.names) <= {"family_map", "family_starts", "cos", "sin", "add", "subtract"}, log.names
+
+
+def test_a_new_sensor_width_compiles_nothing():
+    """A sensor width is a traced value of the half-plane's window program, and a footprint alone shares it."""
+    a = profiles(ff.HalfPlane(sensor_width=0.3), depths=(1.0, 2.0), x=np.linspace(-3, 3, 21), noise=0.01)
+    b = profiles(ff.HalfPlane(sensor_width=0.45), depths=(1.0, 2.0), x=np.linspace(-3, 3, 21), noise=0.01, seed=2)
+    c = profiles(ff.HalfPlane(load_width=0.2), depths=(1.0, 2.0), x=np.linspace(-3, 3, 21), noise=0.01, seed=3)
+    ff.fit(a, "incompressible-orthotropic", n_starts=1)
+    with Compiles() as log:
+        rb = ff.fit(b, "incompressible-orthotropic", n_starts=1)
+        rc = ff.fit(c, "incompressible-orthotropic", n_starts=1)
+    assert rb.converged and rc.converged
+    assert [n for n in log.names if n not in ("concatenate", "reshape")] == [], log.names
 
 
 def test_a_new_layer_thickness_compiles_nothing():

@@ -88,3 +88,36 @@ def test_moments_given_as_python_floats_run_in_float64():
             np.testing.assert_allclose(np.asarray(out), ref, rtol=1e-14, atol=1e-15)
     single = jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), named)
     assert ff.sigma_yy(single, ff.HalfPlane(), x, d).dtype == np.float32
+
+
+def test_factorise_is_the_roots_once():
+    """factorise(S) holds upper_factor(S), slowest_decay(S) and the roots' half-difference w: for a general
+    fabric p1,2 = s/2 +- w are the two upper roots of the quartic (Im p > 0); at isotropy (double root) w = 1
+    by convention (every caller takes its series branch there) and its derivative is finite."""
+    from fabricfit.response.roots import abs2, factorise, quartic, root_gap, slowest_decay
+
+    S = ff.fabric.compliance(ff.Fabric(2.1, 0.2, 0.1, 1.0, 0.15, 0.05, -0.08, 0.02))
+    f = factorise(S)
+    s, q = ff.response.upper_factor(S)
+    assert complex(f.s) == complex(s) and complex(f.q) == complex(q)
+    assert [float(v) for v in (f.beta, f.re_max, f.p_max)] == [float(v) for v in slowest_decay(S)]
+    p = np.array([complex(f.s) / 2 + complex(f.w), complex(f.s) / 2 - complex(f.w)])
+    a = np.asarray(quartic(S))
+    np.testing.assert_allclose([np.polyval(np.r_[1.0, a], r) for r in p], 0, atol=1e-13)
+    assert np.all(p.imag > 0)
+    assert complex(root_gap(0j)) == 1 and np.isfinite(complex(jax.grad(lambda v: root_gap(v + 0j).real)(0.0)))
+    assert float(abs2(3 + 4j)) == 25.0
+
+
+def test_exp_pair_with_the_gap_given_is_the_same():
+    """exp_pair with w precomputed (outside a loop over wavenumbers) equals it computed inside, in value and
+    derivative, on both branches and at the double root."""
+    from fabricfit.response.roots import exp_pair, root_gap
+
+    lam = 1j * np.array([0.01, 0.5, 3.0, 40.0])
+    for m, w2 in [(1j, 0.0j), (0.9j, 0.3 + 0.1j), (0.2 + 1.1j, -0.4 + 0.05j)]:
+        for a, b in zip(exp_pair(lam, m, w2), exp_pair(lam, m, w2, root_gap(w2))):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        d = [jax.jvp(lambda t: exp_pair(lam, m, w2 + t, None if g else root_gap(w2 + t))[1], (0.0j,), (1.0 + 0j,))[1]
+             for g in (True, False)]  # fmt: skip
+        np.testing.assert_allclose(np.asarray(d[0]), np.asarray(d[1]), rtol=1e-14)
