@@ -10,10 +10,18 @@ so a stale entry is never used.
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import inspect
 import os
+import pathlib
+import pickle
+import threading
 
 import jax
+import jaxlib
 import numpy as np
+from jax import export
 
 MIN_COMPILE_SECONDS = 0.5
 ENV = "FABRICFIT_CACHE"
@@ -78,9 +86,6 @@ def source_hash() -> str | None:
     code that traced it. None when the source cannot be read (then nothing is stored)."""
     global _SOURCE
     if _SOURCE is None:
-        import hashlib
-        import pathlib
-
         h = hashlib.sha256()
         root = pathlib.Path(__file__).resolve().parent
         files = sorted(root.rglob("*.py"))
@@ -89,6 +94,11 @@ def source_hash() -> str | None:
             h.update(p.read_bytes())
         _SOURCE = h.hexdigest() if files else ""
     return _SOURCE or None
+
+
+def is_own(module: str) -> bool:
+    """Whether ``module`` is the package or one of its modules (``fabricfit_ext`` is not: its code is not keyed)."""
+    return module == PACKAGE or module.startswith(PACKAGE + ".")
 
 
 def _own_types(tree) -> tuple | None:
@@ -101,7 +111,7 @@ def _own_types(tree) -> tuple | None:
         data = t.node_data()
         if data is not None:
             kind = data[0]
-            if kind.__module__ not in ("builtins", "collections") and not kind.__module__.startswith(PACKAGE):
+            if kind.__module__ not in ("builtins", "collections") and not is_own(kind.__module__):
                 return None
             out.append((kind.__module__, kind.__qualname__))
         stack.extend(t.children())
@@ -117,9 +127,10 @@ def traced_once(fn=None, *, static_argnames: tuple = ()):
     """``jax.jit(fn, static_argnames=...)`` whose traced and lowered program is also kept on disk (``jax.export``,
     serialised, in the compilation cache's ``exported/`` folder), so a later process calls the stored program
     instead of tracing ``fn`` again (a layer's fit program takes seconds to trace; its compiled form then comes
-    from the persistent compilation cache). ``fn`` is a module-level function of the package. Keyed on the
-    package's source (:func:`source_hash`), the JAX version, the backend, the JAX settings that change a program
-    (x64, dtype and rank promotion, matmul precision, checks), :data:`KEY_PARTS`, the arguments' tree structure
+    from the persistent compilation cache). ``fn`` is a module-level function of the package (one from elsewhere
+    is plain jit: its source is not keyed). Keyed on the package's source (:func:`source_hash`), the JAX and NumPy
+    versions, the backend, the JAX settings that change a program (x64, dtype and rank promotion, matmul
+    precision, checks), :data:`KEY_PARTS`, the arguments' tree structure
     (node types by module and name, static metadata included), shapes, dtypes and weak types, and the static
     arguments. It is ``jax.jit`` as it is without a compilation cache (``FABRICFIT_CACHE=off``), under
     ``jax.disable_jit()``, with traced arguments (inside a caller's jit, grad or vmap), or when the arguments
@@ -127,12 +138,13 @@ def traced_once(fn=None, *, static_argnames: tuple = ()):
     or run is traced again and rewritten."""
     if fn is None:
         return lambda f: traced_once(f, static_argnames=static_argnames)
-    import functools
-    import inspect
 
     if "<locals>" in fn.__qualname__:
         raise ValueError(f"traced_once: {fn.__qualname__} is not a module-level function (its closure is not keyed)")
     jitted = jax.jit(fn, static_argnames=static_argnames)
+    if not is_own(fn.__module__):  # its source is not in source_hash(): a stored program would go stale
+        jitted.jitted = jitted
+        return jitted
     signature = inspect.signature(fn)
     order = tuple(signature.parameters)
     names = tuple(k for k in order if k not in static_argnames)
@@ -152,7 +164,13 @@ def traced_once(fn=None, *, static_argnames: tuple = ()):
             return jitted(*args, **kwargs)
         static = tuple(arguments[k] for k in static_argnames)
         avals = tuple((np.shape(v), jax.dtypes.result_type(v), _is_weak(v)) for v in leaves)
-        fast = (tree, static, avals, tuple(getattr(jax.config, c) for c in _CONFIG))  # this process's key
+        fast = (
+            tree,
+            static,
+            avals,
+            tuple(getattr(jax.config, c) for c in _CONFIG),
+            tuple(part() for part in KEY_PARTS),
+        )  # this process's key (a base registered later: a new one)
         program = memo.get(fast)
         if program is None:
             program = memo[fast] = _program(folder, fn, names, tree, dict(zip(static_argnames, static)), avals)
@@ -177,15 +195,12 @@ def _program(folder, fn, names, tree, static, avals):
     """(run, output tree, path of the file read or None when traced here) of the stored program for these
     arguments, tracing, exporting and storing it when there is none; (None, None, None) when it cannot be kept
     (foreign code, unreadable source): the caller uses jax.jit."""
-    import hashlib
-
     own, source = _own_types(tree), source_hash()
     parts = [part() for part in KEY_PARTS]
     if own is None or source is None or any(p is None for p in parts):
         return None, None, None
-    import jaxlib
 
-    what = (source, jax.__version__, jaxlib.__version__, jax.default_backend(),
+    what = (source, jax.__version__, jaxlib.__version__, np.__version__, jax.default_backend(),
             tuple((c, str(getattr(jax.config, c))) for c in _CONFIG), tuple(parts),
             f"{fn.__module__}.{fn.__qualname__}", names, own, repr(tree), repr(tuple(sorted(static.items()))),
             tuple((shape, str(dt), weak) for shape, dt, weak in avals))  # fmt: skip
@@ -208,11 +223,6 @@ def _exported(folder, key, fn, names, tree, static, specs):
     """(exported program, its outputs' tree structure, the path when read from disk else None) of the stored
     program ``key``, or of ``fn`` traced, exported and stored (atomically: the outputs' structure pickled beside
     the serialised program); (None, None, None) when ``fn`` cannot be exported (a host callback, say)."""
-    import pickle
-    import threading
-
-    from jax import export
-
     path = os.path.join(folder, key + ".jaxexport")
     try:
         with open(path, "rb") as f:

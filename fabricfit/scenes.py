@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .cache import KEY_PARTS, PACKAGE
+from .cache import KEY_PARTS, is_own
 from .guards import finite_number, is_concrete
 
 WIDTHS = ("load_width", "sensor_width")
@@ -48,7 +48,7 @@ def bases_key():
     """The registered bases as part of every stored program's key (:data:`fabricfit.cache.KEY_PARTS`): a layer's
     program selects among all of them; None when one is defined outside the package (its code cannot be keyed)."""
     items = tuple((n, type(b).__module__, type(b).__qualname__) for n, b in BASES.items())
-    return None if any(not m.startswith(PACKAGE) for _, m, _ in items) else items
+    return None if any(not is_own(m) for _, m, _ in items) else items
 
 
 KEY_PARTS.append(bases_key)

@@ -38,11 +38,28 @@ def _same(a, b):
     assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(b)
 
 
+OWN = cache.is_own
+
+
 @pytest.fixture
 def folder(tmp_path, monkeypatch):
+    """A fresh folder for stored programs; this test module counted as the package's own code (its functions are
+    stored, as the package's are)."""
     monkeypatch.setattr(cache, "exported_folder", lambda: str(tmp_path))
+    monkeypatch.setattr(cache, "is_own", lambda m: m == __name__ or OWN(m))
     TRACES.clear()
     return tmp_path
+
+
+def test_code_from_outside_the_package_is_never_stored(tmp_path, monkeypatch):
+    """A function of another module (its source is not in the key) is plain jit, nothing stored; a module whose
+    name merely starts with the package's is not the package."""
+    monkeypatch.setattr(cache, "exported_folder", lambda: str(tmp_path))
+    f = cache.traced_once(response, static_argnames=("power",))
+    _same(f(*ARGS), jax.jit(response)(*ARGS))
+    assert os.listdir(tmp_path) == []
+    assert OWN("fabricfit") and OWN("fabricfit.response.layer")
+    assert not OWN("fabricfit_ext") and not OWN("fabricfitx") and not OWN("fabricfit_launch")
 
 
 def test_a_stored_program_is_called_without_tracing_and_equals_jit(folder):
@@ -150,7 +167,7 @@ def test_jit_s_own_rules_for_arguments_and_weak_types(folder):
         assert got.a.dtype == want.a.dtype and got.b["sum"].dtype == want.b["sum"].dtype, (type(scale), got.a.dtype)
 
 
-def test_closures_foreign_types_and_foreign_bases_are_not_stored(folder, monkeypatch):
+def test_closures_foreign_types_and_foreign_bases_are_not_stored(tmp_path, monkeypatch):
     """What the key cannot hold is traced in the process (jax.jit): a closure is refused up front; arguments
     with a pytree type from outside the package (a user's scene subclass, whose code and globals are not in the
     package's source) and a registered base from outside it store nothing; under jax.disable_jit the Python
@@ -160,6 +177,10 @@ def test_closures_foreign_types_and_foreign_bases_are_not_stored(folder, monkeyp
 
     import fabricfit as ff
     from fabricfit import scenes
+
+    folder = tmp_path  # this test module's code is foreign here (no is_own patch)
+    monkeypatch.setattr(cache, "exported_folder", lambda: str(folder))
+    TRACES.clear()
 
     def local(x):
         return x

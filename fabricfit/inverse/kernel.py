@@ -39,6 +39,7 @@ from ..fabric import Fabric, stiffness
 from ..fabric.admissible import admissibility_margin
 from ..response import Points, stress_points
 from .joint import is_joint, part_points, parts_of
+from .model import family_starts
 from .solvers import MAX_STEP, MU_MAX, RESULTS, TAU, LevenbergMarquardt
 
 POINT_BUCKET = 256  # the fewest points one evaluation is padded to (then powers of two)
@@ -127,15 +128,6 @@ def moment_map(moments):
     admissibility margin (:func:`~fabricfit.fabric.admissible.admissibility_margin`)."""
     Mf = lambda m: stiffness(Fabric.from_array(m)).reshape(-1)  # noqa: E731
     return dict(M=Mf(moments), dM=jax.jacfwd(Mf)(moments), margin=admissibility_margin(Fabric.from_array(moments)))
-
-
-@functools.partial(jax.jit, static_argnames=("family", "free", "n_starts"))
-def family_starts(family, free, fixed, n_starts):
-    """The unconstrained free values of the family's ``n_starts`` deterministic starts: (n_starts, nf)."""
-    zfix = family.from_physical({**family.neutral, **fixed})
-    rows = [jnp.stack([jnp.asarray(z.get(n, zfix[n]), float) for n in free]) if free else jnp.zeros(0)
-            for z in family.starts(n_starts)]  # fmt: skip
-    return jnp.stack(rows)
 
 
 class HostModel:

@@ -136,18 +136,23 @@ def build_model(
     return dataclasses.replace(model, resolution=scene.fit_resolution(neutral, data.x, data.depths, rtol))
 
 
+@functools.partial(jax.jit, static_argnames=("family", "free", "n_starts"))
+def family_starts(family, free, fixed, n_starts):
+    """The unconstrained free values of the family's ``n_starts`` deterministic starts: (n_starts, nf); a fixed
+    parameter a start names is left at its fixed value."""
+    zfix = family.from_physical({**family.neutral, **fixed})
+    rows = [jnp.stack([jnp.asarray(z.get(n, zfix[n]), float) for n in free]) if free else jnp.zeros(0)
+            for z in family.starts(n_starts)]  # fmt: skip
+    return jnp.stack(rows)
+
+
 @functools.partial(jax.jit, static_argnums=1)
 def start_vectors(model, n_starts):
     """The unconstrained start vectors (n_starts, n): the family's deterministic starts for the free
-    parameters, the neutral nuisances."""
-    out = []
-    nz = model.neutral_vector()
-    nf = len(model.free)
-    zfix = model.family.from_physical({**model.family.neutral, **model.fixed})
-    for z in model.family.starts(n_starts):
-        zf = [z.get(n, zfix[n]) for n in model.free]
-        out.append(jnp.concatenate([jnp.asarray(zf, dtype=float).reshape(nf), model.unconstrained(nz)[nf:]]))
-    return jnp.stack(out)
+    parameters (:func:`family_starts`), the neutral nuisances (unconstrained = physical for nuisances)."""
+    zf = family_starts(model.family, tuple(model.free), model.fixed, n_starts)
+    nuisances = model.neutral_vector()[len(model.free) :]
+    return jnp.concatenate([zf, jnp.broadcast_to(nuisances, (zf.shape[0], nuisances.size))], axis=1)
 
 
 def forward_jacobian(f):

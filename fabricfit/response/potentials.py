@@ -154,8 +154,9 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
 
     ``widths`` is a tuple of window widths (load footprint, sensor). A window narrower than
     y min(Im p)/4 is averaged by ``n_gl``-point Gauss-Legendre (error ~ (width/(y Im p))^(2 n_gl));
-    a wider one exactly, by differences of antiderivatives. Both branches are evaluated and the
-    right one selected per depth (no NaN leaks into gradients).
+    a wider one exactly, by differences of antiderivatives. A branch no point takes is skipped
+    (``lax.cond``; under a vmap over scenes both run); the right one is selected per point (no NaN leaks
+    into gradients).
     """
     nodes, weights = (v.astype(x.dtype) for v in np.polynomial.legendre.leggauss(n_gl))  # keep float32 float32
     comps = components(s, q, b0, b1)
@@ -166,6 +167,8 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
     )
     lead = (-1,) + (1,) * ndim  # the window terms' axis before the points' axes (x and y keep their own shapes)
     total = {c: 0.0 for c in comps}
+    real = jnp.finfo(jnp.result_type(s, q, b0, b1, x, y)).dtype  # a branch's own dtype (2 Re of complex)
+    zero = {c: jnp.zeros(jnp.broadcast_shapes(jnp.shape(x), jnp.shape(y)), real) for c in comps}  # a skipped branch
     for flags in itertools.product((False, True), repeat=len(widths)):
         coefs, shifts, level = jnp.ones(1, dtype=x.dtype), jnp.zeros(1, dtype=x.dtype), 0
         choose = jnp.ones_like(y, dtype=bool)
@@ -183,9 +186,6 @@ def window_stress(s, q, b0, b1, x, y, widths, beta, n_gl: int = 8):
             return {c: jnp.where(choose, 2 * jnp.real(jnp.tensordot(coefs.astype(vals[c].dtype), vals[c], axes=1)),
                                  0.0) for c in comps}  # fmt: skip
 
-        shape = jnp.broadcast_shapes(jnp.shape(x), jnp.shape(y))
-        real = jnp.finfo(jnp.result_type(s, q, b0, b1, x, y)).dtype  # the branch's own dtype (2 Re of complex)
-        zero = {c: jnp.zeros(shape, real) for c in comps}
         # a branch no point takes is skipped (lax.cond: a scalar predicate stays a branch under jvp and vmap over
         # tangents; batched over scenes it becomes a select, both evaluated)
         part = jax.lax.cond(jnp.any(choose), branch, lambda: zero)

@@ -152,6 +152,17 @@ def test_halfplane_kernel_form():
     np.testing.assert_allclose(np.asarray(ff.sigma_yy(fab, ff.HalfPlane(load_width=0.5), x, depth)),
                                np.asarray(ff.sigma_yy(fab, sc, x, depth)), rtol=1e-12)  # fmt: skip
     assert ff.Layer(thickness=3.0).kernel_form("modal")[1:] == ("modal", False)
+    # independently: the isotropic footprint and sensor windows are the Flamant field 2y^3/(pi (x^2+y^2)^2)
+    # averaged by quadrature over the window, on both of window_stress's branches (shallow and deep)
+    from scipy.integrate import quad
+
+    a, xs, ds = 0.5, np.array([-0.7, -0.25, 0.0, 0.1, 0.3, 1.5]), np.array([0.02, 0.1, 0.6, 2.0])
+    flamant = lambda X, y: 2 * y**3 / (np.pi * (X**2 + y**2) ** 2)  # noqa: E731
+    ref = np.array([[quad(lambda t: flamant(x - t, y), -a / 2, a / 2, points=[x] if abs(x) < a / 2 else None,
+                          limit=200)[0] / a for x in xs] for y in ds])  # fmt: skip
+    for scene in (ff.HalfPlane(load_width=a), ff.HalfPlane(sensor_width=a)):
+        got = np.asarray(ff.sigma_yy(ff.Fabric.isotropic(), scene, xs, ds))
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
 
 def test_buckets_at_their_edges():
@@ -249,3 +260,22 @@ def test_a_new_layer_thickness_compiles_nothing():
         rb = ff.fit(b, "orthotropic", n_starts=1, consistency=False)
     assert ra.converged and rb.converged
     assert log.names == [], log.names
+
+
+@pytest.mark.parametrize(
+    "family, fixed, zf", [("orthotropic", {}, [0.3, -4.8, -8.64]), ("rotated", {"r": 0.5}, [0.2, -4.8, -1.0])]
+)
+def test_host_jacobian_at_the_admissible_boundary(family, fixed, zf):
+    """The host model's J_z (the family's chain rule dM/dm G dp/dz through the one program) against central finite
+    differences of its own residuals, where the fabric is within ~1e-3 of the admissible boundary."""
+    from fabricfit.inverse.model import build_model
+
+    model = build_model(ROT, family, fixed=fixed, nuisances=("force_scale", "offset"))
+    hm = kernel.HostModel(model, ROT.points(), ROT.sigma_yy, ROT.weights())
+    z = np.concatenate([zf, [1.1, 0.05]])
+    margin = hm.family_at(z[: hm.nf])["margin"]
+    assert 0 < margin < 3e-3, margin
+    _, _, _, Jz, _ = hm.evaluate(z)
+    h = 1e-6
+    fd = np.stack([(hm.evaluate(z + h * e)[1] - hm.evaluate(z - h * e)[1]) / (2 * h) for e in np.eye(z.size)], 1)
+    np.testing.assert_allclose(Jz, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())

@@ -121,3 +121,26 @@ def test_exp_pair_with_the_gap_given_is_the_same():
         d = [jax.jvp(lambda t: exp_pair(lam, m, w2 + t, None if g else root_gap(w2 + t))[1], (0.0j,), (1.0 + 0j,))[1]
              for g in (True, False)]  # fmt: skip
         np.testing.assert_allclose(np.asarray(d[0]), np.asarray(d[1]), rtol=1e-14)
+
+
+def test_exp_pair_against_its_closed_form():
+    """exp_pair (gap given or not) against (e1 + e2)/2 and (e1 - e2)/(lam (p1 - p2)) in complex128, and at the double
+    root against its Taylor coefficients: d EC/d w2 = e^{lam m} lam^2/2, d ES/d w2 = e^{lam m} lam^2/6."""
+    from fabricfit.response.roots import exp_pair, root_gap
+
+    lam = 1j * np.array([0.01, 0.5, 3.0, 40.0])
+    for m, w2 in [(0.9j, 0.3 + 0.1j), (0.2 + 1.1j, -0.4 + 0.05j), (1j, 1e-3 + 0j)]:
+        w = np.sqrt(complex(w2))
+        e1, e2 = np.exp(lam * (m + w)), np.exp(lam * (m - w))
+        for gap in (None, root_gap(w2)):
+            ec, es = exp_pair(lam, m, w2, gap)
+            np.testing.assert_allclose(np.asarray(ec), (e1 + e2) / 2, rtol=1e-12)
+            np.testing.assert_allclose(np.asarray(es), (e1 - e2) / (lam * 2 * w), rtol=1e-10)
+    m, em = 1j, np.exp(lam * 1j)
+    for gap in (True, False):
+        f = lambda t: exp_pair(lam, m, t, root_gap(t) if gap else None)  # noqa: E731
+        (ec, es), (dec, des) = jax.jvp(f, (0.0j,), (1.0 + 0j,))
+        np.testing.assert_allclose(np.asarray(ec), em, rtol=1e-14)
+        np.testing.assert_allclose(np.asarray(es), em, rtol=1e-14)
+        np.testing.assert_allclose(np.asarray(dec), em * lam**2 / 2, rtol=1e-12)
+        np.testing.assert_allclose(np.asarray(des), em * lam**2 / 6, rtol=1e-12)
