@@ -341,6 +341,19 @@ def memory_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def contacts_table(data: dict) -> str:
+    """benchmarks/contacts.py: grain tables to profiles and fabric, by size."""
+    lines = [
+        "| contacts | grains | read both tables | σ_yy, box on the line | σ_yy, gaussian | pressure, band | fabric |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in data["rows"]:
+        secs = " | ".join(f"{r[k]:.2f} s" for k in ("read_s", "box_line_s", "gaussian_line_s", "pressure_band_s",
+                                                     "fabric_s"))  # fmt: skip
+        lines.append(f"| {r['contacts']:,} | {r['grains']:,} | {secs} |")
+    return "\n".join(lines + ["", "(profiles at 10 depths, every grain diameter across the packing.)"])
+
+
 QUESTIONS = [  # (key, the question in words); benchmarks/questions.py asks them in this order
     ("halfplane.first_fit", "half-plane (3 × 41 points): first fit, incompressible-orthotropic"),
     ("halfplane.warm_repeat", "… the same fit again (warm)"),
@@ -422,6 +435,8 @@ def main(argv=None) -> int:
         new = render(new, "questions", questions_table(json.loads((bench / "questions.json").read_text())))
     if (bench / "memory.json").exists():
         new = render(new, "memory", memory_table(json.loads((bench / "memory.json").read_text())))
+    if (bench / "contacts.json").exists():
+        new = render(new, "contacts", contacts_table(json.loads((bench / "contacts.json").read_text())))
     if args.check:
         return int(new != old)
     path.write_text(new)

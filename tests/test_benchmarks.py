@@ -59,3 +59,13 @@ def test_readme_tables_are_those_of_the_benchmark_json():
     import readme_tables
 
     assert readme_tables.main(["--check"]) == 0
+
+
+def test_contacts_benchmark_smoke_run(tmp_path):
+    """benchmarks/contacts.py at its smallest size writes every timing it reports (none asserted)."""
+    import contacts
+
+    out = tmp_path / "contacts.json"
+    contacts.main(["--smoke", "--json", str(out)])
+    row = json.loads(out.read_text())["rows"][0]
+    assert row["contacts"] > 10_000 and all(row[k] >= 0 for k in ("read_s", "box_line_s", "fabric_s"))

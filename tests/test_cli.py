@@ -8,7 +8,7 @@ from fabricfit.cli import main
 
 
 def test_help_for_every_subcommand(capsys):
-    for argv in (["--help"], ["figure1", "--help"]):
+    for argv in (["--help"], ["figure1", "--help"], ["profiles", "--help"], ["fabric", "--help"], ["sample", "--help"]):
         with pytest.raises(SystemExit) as exc:
             main(argv)
         assert exc.value.code == 0
@@ -82,8 +82,10 @@ def test_sample_writes_the_posterior_and_a_corner_plot(tmp_path, capsys):
     import json
 
     (a,) = _halfplane_files(tmp_path, angles=(0.0,))
+    os.remove(a[:-4] + ".json")  # a CSV without its sidecar: the scene from the flags, as for fit
     out, plot = tmp_path / "post.json", tmp_path / "corner.png"
-    argv = ["sample", a, "--family", "incompressible-orthotropic", "--draws", "100", "--chains", "2", "--warmup", "100"]
+    argv = ["sample", a, "--scene", "halfplane", "--family", "incompressible-orthotropic", "--free", "kb1,kb3",
+            "--draws", "100", "--chains", "2", "--warmup", "100"]  # fmt: skip
     assert main(argv + ["--chain-method", "vectorized", "--out", str(out), "--plot", str(plot)]) == 0
     text = capsys.readouterr().out
     assert "[[Posterior]]" in text and f"wrote {out}" in text
@@ -104,9 +106,10 @@ def test_sample_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     assert main(["sample", a, "--draws", "0", "--out", str(out)]) == 2
     ridge_without_r = ["--family", "incompressible-orthotropic", "--coordinates", "ridge"]
     assert main(["sample", a, *ridge_without_r, "--out", str(out)]) == 2
+    assert main(["sample", a, "--family", "orthotropic", "--free", "kb1,kb3", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and all(line.startswith("fabricfit sample: error:") for line in err)
-    assert "needs kb3 and r free" in err[2]
+    assert len(err) == 4 and all(line.startswith("fabricfit sample: error:") for line in err)
+    assert "needs kb3 and r free" in err[2] and "r is neither --free nor fixed" in err[3]
     assert sorted(os.listdir(tmp_path)) == before
 
 

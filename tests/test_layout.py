@@ -18,6 +18,7 @@ STAGES = {
     "cache": 0,
     "dispatch": 0,
     "guards": 0,
+    "kernels": 0,
     "fabric": 1,
     "scenes": 2,
     "response": 3,

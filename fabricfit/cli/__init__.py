@@ -13,6 +13,7 @@ from ..inverse.chains import CHAIN_METHODS
 from ..inverse.joint import SHAREABLE
 from ..inverse.sampling import COORDINATES
 from ..scenes import SCENES
+from . import grains as grain_commands
 from .commands import DEFAULT_EXAMPLE, JOINT_EXAMPLE, family_help, figure1, fit, sample, scene_flags
 from .process import SIGNALS, signals_handled
 
@@ -141,10 +142,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--chain-method", choices=CHAIN_METHODS, default="auto",
                     help="chains vmapped or one after another; auto (default): one after another on a CPU")  # fmt: skip
-    sp.set_defaults(scene=None, **dict.fromkeys(scene_flags()))
+    sp.add_argument("--free", default=None, metavar="NAMES",
+                    help="comma-separated free family parameters; every other one needs --fix")  # fmt: skip
+    sp.add_argument("--fix", action="append", metavar="NAME=VALUE",
+                    help="hold a family parameter fixed (repeatable), e.g. --fix r=0.1")  # fmt: skip
+    sp.add_argument("--share", action="append", choices=list(SHAREABLE),
+                    help="in a joint posterior, one parameter for every dataset (repeatable)")  # fmt: skip
+    add_scene_arguments(sp)
     sp.add_argument("--out", default=None, help="write the posterior (summaries and draws) as JSON here")
     sp.add_argument("--plot", default=None, help="write a corner plot here (.png, .pdf or .svg)")
     sp.set_defaults(func=sample)
+    grain_commands.add_arguments(sub, common)
     return p
 
 

@@ -148,20 +148,54 @@ def _datasets_from_args(args):
                 raise ValueError(f"{path}: no scene (no JSON sidecar): give its sidecar, or --scene and its flags")
     if scene is not None:  # the flags describe every dataset's scene
         datasets = [d.replace(scene=scene) for d in datasets]
+        for path in args.data or []:
+            _note_replaced_scene(path, scene)
     data = datasets[0] if len(datasets) == 1 else datasets
     return datasets, data
+
+
+def _note_replaced_scene(path, scene) -> None:
+    """A note when --scene drops what the sidecar's scene measured (the load's size and angle, the windows)."""
+    import json
+    import pathlib
+
+    side = pathlib.Path(path).with_suffix(".json")
+    try:
+        old = json.loads(side.read_text()).get("scene") or {}
+    except (OSError, ValueError, AttributeError):
+        return
+    new = scene.to_dict()
+
+    def differs(k):
+        a, b = old.get(k), new.get(k)
+        if a is None or b is None or not isinstance(a, (int, float)):
+            return a is not None and b is None
+        return abs(a - b) > 1e-9 * max(abs(a), abs(b), 1.0)
+
+    lost = [f"{k} {old[k]:.6g}" for k in ("force", "angle", "load_width", "sensor_width") if differs(k)]
+    if lost:
+        print(f"note: --scene replaces {side.name}'s scene, whose {', '.join(lost)} this fit does not use (give the "
+              "flags, e.g. --angle, --sensor-width, to keep them)")  # fmt: skip
 
 
 def sample(args) -> int:
     from ..inverse import sample
 
     outputs = checked_outputs(args)
+    from ..inverse.api import default_family
+
     datasets, data = _datasets_from_args(args)
     nuisances = tuple(n for n in (args.nuisance or DEFAULT_NUISANCES) if n != "none")
+    family_name = args.family if args.family is not None else default_family(data)  # fit's rule
+    fixed = _fixed_from_args(args, family_name)
+    shared = tuple(args.share or ())
+    if shared and len(datasets) == 1:
+        raise ValueError("--share needs several datasets (a joint posterior)")
 
     def work():
-        post = sample(data, args.family, draws=args.draws, chains=args.chains, warmup=args.warmup, seed=args.seed,
-                      nuisances=nuisances, coordinates=args.coordinates, chain_method=args.chain_method)  # fmt: skip
+        post = sample(data, family_name, draws=args.draws, chains=args.chains, warmup=args.warmup, seed=args.seed,
+                      fixed=fixed, nuisances=nuisances, shared=shared, coordinates=args.coordinates,
+                      chain_method=args.chain_method)  # fmt: skip
         fig = None
         if args.plot:
             _headless()

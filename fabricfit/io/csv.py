@@ -68,14 +68,17 @@ import numpy as np
 from .files import atomic_paths
 
 COLUMNS = ("depth", "x", "sigma_yy", "sigma_err")
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 
 
 def read_text(path, label) -> str:
+    label = label or str(path)
     try:
         data = pathlib.Path(path).read_bytes()
     except IsADirectoryError:
         raise ValueError(f"{label}: is a folder, not a file") from None
+    except FileNotFoundError:
+        raise ValueError(f"{label}: no such file") from None
     return decode(data, label)
 
 
@@ -111,6 +114,9 @@ def parse_csv(text: str, label: str):
             continue
         fields = [f.strip() for f in next(csv.reader([raw]))]
         if header is None:
+            if len(fields) >= 3 and fields[2] in ("sigma_xx", "sigma_xy", "pressure") and fields[:2] == ["depth", "x"]:
+                raise ValueError(f"{label}:{lno}: column {fields[2]}: fabricfit fits sigma_yy profiles; other stress "
+                                 "components cannot be fitted yet")  # fmt: skip
             if tuple(fields) not in (COLUMNS[:3], COLUMNS):
                 raise ValueError(f"{label}:{lno}: expected header depth,x,sigma_yy[,sigma_err], got {raw.strip()!r}")
             header, ncol = tuple(fields), len(fields)
@@ -119,7 +125,7 @@ def parse_csv(text: str, label: str):
             raise ValueError(f"{label}:{lno}: expected {ncol} fields ({','.join(header)}), got {len(fields)}")
         vals = []
         for name, f in zip(header, fields):
-            if _NUMBER.match(f):
+            if NUMBER.match(f):
                 vals.append(float(f))
                 continue
             try:

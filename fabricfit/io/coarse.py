@@ -1,0 +1,356 @@
+"""Coarse-grained stress of contact forces: profiles at depths, and the fabric of the same contacts.
+
+The contact part of the coarse-grained stress (Goldhirsch 2010; Weinhart et al. 2012), compression positive,
+
+    sigma_ab(r) = - sum_c f_a^c D_b^c int_0^1 phi(r - r_i - s D^c) ds,
+
+with f^c the force on grain i by grain j, D^c the branch vector from i to j and phi a normalised weight in the
+plane. Here phi(x, y) = K(x) w(y): K the sensor kernel along x (:class:`~fabricfit.kernels.Kernel`) and w the
+band in depth: the line y = depth (``band=0``: the traction across a horizontal cut, as a row of sensors
+measures it; for sigma_yy and sigma_xy) or a uniform band of height H (``band=H``); the ``disk`` kernel is the
+disk of a grain (phi = 1/(pi R^2) inside radius R: the photoelastic average), not a product. Each contact's
+line integral is exact: through K's distribution function for a band, at the crossing for a line, by the
+segment's chord for a disk. Because K integrates to 1, int sigma_yy dx at a depth is exactly the vertical force
+the contacts pass across the band's lines, which is the load where the band lies inside the packing, below the
+loaded grain's centre (reported per depth as ``force_passed``). sigma_xy is the shear traction on horizontal
+lines, -sum f_x D_y (...); ``pressure`` = (sigma_xx + sigma_yy)/2 (needs a band).
+
+Vectorised NumPy over contacts and positions (no Python loop over contacts): per depth only the contacts
+whose segment reaches the band take part, in chunks of at most :data:`CHUNK` contact-position pairs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..kernels import Kernel
+from .contact_fabric import ContactFabric, check_alike, contact_fabric
+from .grains import Contacts, Region
+
+COMPONENTS = ("sigma_yy", "sigma_xx", "sigma_xy", "pressure")
+LINE_COMPONENTS = ("sigma_yy", "sigma_xy")  # tractions across a horizontal line: defined with band = 0
+CHUNK = 1 << 22  # contact-position pairs evaluated at once
+
+
+def check_component(component: str, band: float, kernel: Kernel) -> None:
+    """One-line ValueError for an unknown component, or one a line (band 0) cannot measure."""
+    if component not in COMPONENTS:
+        raise ValueError(f"unknown component {component!r}: choose one of {', '.join(COMPONENTS)}")
+    if not (math.isfinite(band) and band >= 0):
+        raise ValueError(f"band must be finite and >= 0, got {band!r}")
+    if kernel.shape == "disk" and band:
+        raise ValueError("the disk kernel is an area average already: give no band with it")
+    if component not in LINE_COMPONENTS and band == 0 and kernel.shape != "disk":
+        raise ValueError(f"{component} is not a traction across a horizontal line: give a band > 0 (e.g. one grain "
+                         "diameter) or the disk kernel")  # fmt: skip
+
+
+def _band_fraction(y0, dy, y, band):
+    """(s0, s1): the part of s in [0, 1] where y0 + s dy lies within band/2 of y (empty: s1 <= s0)."""
+    h = band / 2
+    flat = np.abs(dy) < 1e-300
+    d = np.where(flat, 1.0, dy)
+    sa, sb = (y - h - y0) / d, (y + h - y0) / d
+    s0 = np.where(flat, np.where(np.abs(y0 - y) < h, 0.0, 1.0), np.clip(np.minimum(sa, sb), 0.0, 1.0))
+    s1 = np.where(flat, np.where(np.abs(y0 - y) < h, 1.0, 0.0), np.clip(np.maximum(sa, sb), 0.0, 1.0))
+    return s0, s1
+
+
+def _line_weights(kernel, x, x0, y0, d, y, band):
+    """int_0^1 K(x - x0 - s dx) w(y0 + s dy - y) ds for each (contact, position): (C, M)."""
+    dx, dy = d[:, 0:1], d[:, 1:2]
+    x0, y0 = x0[:, None], y0[:, None]
+    X = x[None, :]
+    if kernel.shape == "disk":
+        R = kernel.width
+        cx, cy = x0 - X, y0 - y  # the segment's start relative to the disk's centre (x, y)
+        a = dx * dx + dy * dy
+        b = cx * dx + cy * dy
+        c = cx * cx + cy * cy - R * R
+        disc = b * b - a * c
+        root = np.sqrt(np.clip(disc, 0.0, None))
+        s0 = np.clip((-b - root) / a, 0.0, 1.0)
+        s1 = np.clip((-b + root) / a, 0.0, 1.0)
+        return np.where(disc > 0, s1 - s0, 0.0) / (math.pi * R * R)
+    if band == 0:  # the line y: the crossing s = (y - y0)/dy, counted on [lo, hi) (the cut just below y)
+        lo, hi = np.minimum(y0, y0 + dy), np.maximum(y0, y0 + dy)
+        cross = (lo <= y) & (y < hi) & (np.abs(dy) > 0)
+        ds = np.where(cross, dy, 1.0)
+        xc = x0 + (y - y0) / ds * dx
+        return np.where(cross, kernel.density(X - xc) / np.abs(ds), 0.0)
+    s0, s1 = _band_fraction(y0, dy, y, band)
+    length = np.clip(s1 - s0, 0.0, None)
+    u0, u1 = X - x0 - s0 * dx, X - x0 - s1 * dx
+    short = np.abs(dx) * length < 1e-4 * kernel.width  # the CDF difference cancels: the midpoint rule (error ~1e-9)
+    ddx = np.where(short, 1.0, dx)
+    exact = (kernel.cdf(u0) - kernel.cdf(u1)) / ddx
+    mid = length * kernel.density(0.5 * (u0 + u1))
+    return np.where(length > 0, np.where(short, mid, exact), 0.0) / band
+
+
+def _reaches(kernel, y0, dy, y, band):
+    """Which contacts' segments reach the weight of depth y (a superset of those with a non-zero weight)."""
+    lo, hi = np.minimum(y0, y0 + dy), np.maximum(y0, y0 + dy)
+    if kernel.shape == "disk":
+        h = kernel.width
+    elif band == 0:
+        return (lo <= y) & (y < hi)
+    else:
+        h = band / 2
+    return (hi >= y - h) & (lo <= y + h)
+
+
+def contact_stress(contacts: Contacts, depths, x, kernel: Kernel, band: float = 0.0, origin=(0.0, 0.0)) -> dict:
+    """The coarse-grained stress (compression positive) at every (depth, x) of one snapshot: a dict of
+    (D, M) arrays ``xx``, ``yy``, ``xy`` (xy: -sum f_x D_y ..., the shear traction on horizontal lines) and
+    ``force_passed`` (D,): the vertical force the contacts pass across the weight's lines at each depth.
+    ``depths`` and ``x`` are measured from ``origin`` (a point (x, y) in the grains' frame)."""
+    depths, x = np.asarray(depths, float).reshape(-1), np.asarray(x, float).reshape(-1)
+    start = contacts.contact_point() - np.asarray(origin, float)[None, :]
+    f, d = contacts.force, contacts.branch
+    out = {c: np.zeros((depths.size, x.size)) for c in ("xx", "yy", "xy")}
+    passed = np.zeros(depths.size)
+    xr = np.sort(x)
+    for k, y in enumerate(depths):
+        sel = np.flatnonzero(_reaches(kernel, start[:, 1], d[:, 1], y, band))
+        if sel.size == 0:
+            continue
+        passed[k] = float(np.sum(-f[sel, 1] * d[sel, 1] * _depth_mass(kernel, start[sel, 1], d[sel, 1], y, band)))
+        per = max(1, CHUNK // max(x.size, 1))
+        for a in range(0, sel.size, per):
+            c = sel[a : a + per]
+            lo = np.minimum(start[c, 0], start[c, 0] + d[c, 0]).min() - kernel.reach
+            hi = np.maximum(start[c, 0], start[c, 0] + d[c, 0]).max() + kernel.reach
+            if xr.size == 0 or xr[-1] < lo or xr[0] > hi:
+                continue
+            w = _line_weights(kernel, x, start[c, 0], start[c, 1], d[c], y, band)
+            out["xx"][k] -= (f[c, 0] * d[c, 0]) @ w
+            out["yy"][k] -= (f[c, 1] * d[c, 1]) @ w
+            out["xy"][k] -= (f[c, 0] * d[c, 1]) @ w
+    out["force_passed"] = passed
+    return out
+
+
+def _depth_mass(kernel, y0, dy, y, band):
+    """int_0^1 w(y0 + s dy - y) ds: each contact's share of the depth weight (the x integral of its line weight)."""
+    if kernel.shape == "disk":
+        marginal = Kernel("disk", kernel.width)  # the disk's y-marginal has the x-marginal's form
+        flat = np.abs(dy) < 1e-12 * kernel.width
+        ddy = np.where(flat, 1.0, dy)
+        exact = (marginal.cdf(y0 + dy - y) - marginal.cdf(y0 - y)) / ddy
+        return np.where(flat, marginal.density(y0 + 0.5 * dy - y), exact)
+    if band == 0:
+        return np.where(np.abs(dy) > 0, 1.0 / np.where(np.abs(dy) > 0, np.abs(dy), 1.0), 0.0)
+    s0, s1 = _band_fraction(y0, dy, y, band)
+    return np.clip(s1 - s0, 0.0, None) / band
+
+
+def component_of(stress: dict, component: str):
+    """The (D, M) array of ``component`` from :func:`contact_stress`'s dict."""
+    if component == "pressure":
+        return 0.5 * (stress["xx"] + stress["yy"])
+    return stress[{"sigma_yy": "yy", "sigma_xx": "xx", "sigma_xy": "xy"}[component]]
+
+
+def applied_force(contacts: Contacts, grain_row: int):
+    """The external force on grain ``grain_row`` that its contacts balance: F = -(sum of the contact forces on it),
+    (F_x, F_y) with y down (a load pushing into the packing has F_y > 0)."""
+    on_i = contacts.i == grain_row
+    on_j = contacts.j == grain_row
+    if not (np.any(on_i) or np.any(on_j)):
+        raise ValueError(f"the load grain {contacts.grains.id[grain_row]} has no contacts")
+    total = contacts.force[on_i].sum(0) - contacts.force[on_j].sum(0)
+    return -total
+
+
+# ----------------------------------------------------------------------------- profiles from contacts
+@dataclasses.dataclass(frozen=True)
+class ContactProfiles:
+    """Profiles of ``component`` made from contacts: ``values`` and ``errors`` (D, M; errors None for one
+    snapshot) at ``depths`` (D,) and ``x`` (M,) from ``origin``; ``force_passed`` (R, D) per realisation and
+    depth; ``load`` the force on the loaded grain (F_x, F_y), ``kernel`` and ``band`` the weight, ``fabric`` the
+    :class:`ContactFabric` of the same contacts (None when it cannot be measured: ``fabric_note`` says why)."""
+
+    component: str
+    depths: np.ndarray
+    x: np.ndarray
+    values: np.ndarray
+    errors: np.ndarray | None
+    force_passed: np.ndarray
+    load: np.ndarray
+    origin: tuple
+    load_grain: int
+    kernel: Kernel
+    band: float
+    fabric: ContactFabric | None
+    fabric_note: str
+    grain_diameter: float
+    sources: tuple
+
+    @property
+    def balance_error(self) -> np.ndarray:
+        """max over realisations of |force passed - F_y| / |F| per depth: ~1e-12 where the weight lies inside the
+        packing and no body force acts."""
+        F = float(np.hypot(*self.load))
+        return np.max(np.abs(self.force_passed - self.load[1]), axis=0) / F
+
+    def scene(self):
+        """The half-plane scene of this measurement: the measured load, its angle, and the sensor a box line cut
+        is (the box kernel on the line; the other kernels have no model sensor yet: point-sensor scene)."""
+        from ..scenes import SCENES
+
+        P, angle = float(np.hypot(*self.load)), float(math.atan2(self.load[0], self.load[1]))
+        sensor = self.kernel.width if (self.kernel.shape == "box" and self.band == 0) else None
+        return SCENES["halfplane"](force=P, angle=angle, sensor_width=sensor)
+
+    def measurement(self) -> dict:
+        """The sidecar's ``measurement`` block: how these profiles were made."""
+        return {
+            "from": "contacts",
+            "component": self.component,
+            "kernel": self.kernel.to_dict(),
+            "band": self.band,
+            "origin": [float(v) for v in self.origin],
+            "load_grain": int(self.load_grain),
+            "load": [float(v) for v in self.load],
+            "realisations": int(self.force_passed.shape[0]),
+            "uncertainty": ("standard error of the mean over realisations" if self.errors is not None
+                            else "none: one snapshot (give several contact files for errors)"),
+            "force_passed": [float(v) for v in self.force_passed.mean(0)],
+            "sources": list(self.sources),
+            "fabric": self.fabric_note if self.fabric is None else self.fabric.to_dict()["fabric_measurement"],
+        }  # fmt: skip
+
+    def sidecar(self, name: str) -> dict:
+        return {
+            "name": name,
+            "units": {"length": "the grains file's length unit", "force": "the contacts file's force unit"},
+            "scene": self.scene().to_dict(),
+            "grain_diameter": self.grain_diameter,
+            "fabric": None if self.fabric is None else self.fabric.fabric.to_dict(),
+            "measurement": self.measurement(),
+        }
+
+    def profiles(self, name: str = "contacts"):
+        """The sigma_yy :class:`~fabricfit.io.Profiles` (fit them with the scene of the experiment)."""
+        from .profiles import Profiles
+
+        if self.component != "sigma_yy":
+            raise ValueError(f"fabricfit fits sigma_yy profiles; these are {self.component} (write them with write)")
+        if self.kernel.shape != "box" or self.band:
+            import warnings
+
+            band = " (with a band)" if self.band else ""
+            warnings.warn(f"the model's sensor is a box on the line: these {self.kernel.shape}-kernel profiles{band} "
+                          "are fitted as point values", stacklevel=2)  # fmt: skip
+        side = self.sidecar(name)
+        D, M = self.values.shape
+        return Profiles.from_arrays(np.repeat(self.depths, M), np.tile(self.x, D), self.values.ravel(),
+                                    None if self.errors is None else self.errors.ravel(), scene=self.scene(),
+                                    grain_diameter=self.grain_diameter, units=side["units"], name=name,
+                                    fabric=side["fabric"], meta={"measurement": side["measurement"]})  # fmt: skip
+
+    def write(self, path, name: str | None = None):
+        """Write the profiles CSV (``depth,x,<component>[,sigma_err]``) and its sidecar atomically."""
+        import pathlib
+
+        from .csv import csv_lines, write_pair
+
+        path = pathlib.Path(path)
+        D, M = self.values.shape
+        cols = ["depth", "x", self.component] + (["sigma_err"] if self.errors is not None else [])
+        arrays = [np.repeat(self.depths, M), np.tile(self.x, D), self.values.ravel()]
+        if self.errors is not None:
+            arrays.append(self.errors.ravel())
+        header = f"# {self.component} coarse-grained from contacts ({self.kernel.shape} kernel, width "
+        header += f"{self.kernel.width:g}, band {self.band:g}); sidecar {path.with_suffix('.json').name}"
+        return write_pair(path, csv_lines(header, cols, arrays), self.sidecar(name or path.stem))
+
+
+def profiles_from_contacts(realisations, load_grain, depths, *, kernel: Kernel, band: float | None = None,
+                           component: str = "sigma_yy", x=None, origin=None, ratio=None,
+                           region: Region | None = None) -> ContactProfiles:  # fmt: skip
+    """Coarse-grained profiles of ``component`` at ``depths`` below the loaded grain (:func:`contact_stress`,
+    averaged over ``realisations``: a list of :class:`~fabricfit.io.grains.Contacts` of the same grains), with
+    the fabric of the same contacts (:func:`contact_fabric`).
+
+    ``load_grain``: the id of the grain the force acts on; the origin is its centre unless ``origin`` (x, y) is
+    given. ``x``: the positions (default: every mean grain diameter across the packing, a kernel's reach from its
+    sides). ``band``: the depth weight's height (default 0, the line, for sigma_yy and sigma_xy; one mean grain
+    diameter for sigma_xx and pressure). A depth whose weight reaches above the origin or below the deepest grain
+    centre is refused."""
+    realisations = list(realisations)
+    if not realisations:
+        raise ValueError("no contacts given")
+    g = realisations[0].grains
+    for c in realisations[1:]:
+        if c.grains is not g and not np.array_equal(c.grains.id, g.id):
+            raise ValueError(f"{c.source}: the realisations must share one grains table")
+    check_alike(realisations, ratio)
+    if band is None:
+        band = 0.0 if (component in LINE_COMPONENTS or kernel.shape == "disk") else g.diameter
+    check_component(component, float(band), kernel)
+    band = float(band)
+    try:
+        row = int(g.rows_of(np.asarray([load_grain], dtype=np.int64))[0])
+    except ValueError:
+        raise ValueError(f"the load grain {load_grain} is not in the grains table") from None
+    origin = (float(g.x[row]), float(g.y[row])) if origin is None else tuple(float(v) for v in origin)
+    if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
+        raise ValueError(f"origin must be two finite numbers x,y, got {origin}")
+    depths = np.asarray(depths, float).reshape(-1)
+    if depths.size == 0 or not np.all(np.isfinite(depths)):
+        raise ValueError("depths must be finite numbers, at least one")
+    if np.unique(depths).size != depths.size:
+        raise ValueError("depths must be distinct")
+    reach_y = kernel.width if kernel.shape == "disk" else band / 2
+    bottom = float(g.y.max()) - origin[1]
+    for d in depths:
+        if d - reach_y <= 0:
+            raise ValueError(f"depth {d:g}: the weight reaches above the loaded grain's centre (depth 0): a depth must "
+                             f"exceed {reach_y:g}")  # fmt: skip
+        if d + reach_y >= bottom:
+            raise ValueError(f"depth {d:g}: the weight reaches below the deepest grain centre (depth {bottom:g}): "
+                             "the packing ends there")  # fmt: skip
+    if x is None:
+        lo, hi = g.x.min() - origin[0] + kernel.reach, g.x.max() - origin[0] - kernel.reach
+        step = g.diameter
+        x = np.arange(math.ceil(lo / step), math.floor(hi / step) + 1) * step
+        if x.size < 3:
+            raise ValueError("the packing is narrower than three kernel positions: give x")
+    x = np.asarray(x, float).reshape(-1)
+    if x.size < 3 or not np.all(np.isfinite(x)) or np.unique(x).size != x.size:
+        raise ValueError("x must hold at least 3 distinct finite positions")
+    fields, passed, loads = [], [], []
+    for c in realisations:
+        s = contact_stress(c, depths, x, kernel, band, origin)
+        fields.append(component_of(s, component))
+        passed.append(s["force_passed"])
+        loads.append(applied_force(c, row))
+    fields = np.stack(fields)
+    F = np.mean(loads, 0)
+    if not F[1] > 1e-12 * max(float(np.hypot(*F)), 1e-300) or not np.isfinite(F).all():
+        raise ValueError(f"the load on grain {load_grain} does not push into the packing (F = ({F[0]:.4g}, "
+                         f"{F[1]:.4g}), y down): forces must be on grain i by grain j, y down (--y-up for files "
+                         "whose y points up), and a reference must be the unloaded state")  # fmt: skip
+    R = fields.shape[0]
+    values = fields.mean(0)
+    errors = fields.std(0, ddof=1) / math.sqrt(R) if R >= 2 else None
+    if errors is not None:  # where every realisation agrees (no contact in reach): a tenth of the depth's median
+        for k in range(errors.shape[0]):
+            pos = errors[k][errors[k] > 0]
+            if pos.size == 0:
+                raise ValueError(f"depth {depths[k]:g}: the realisations agree exactly (the same contacts twice?): "
+                                 "no spread to estimate errors from")  # fmt: skip
+            errors[k] = np.maximum(errors[k], 0.1 * np.median(pos))
+    fabric, note = None, ""
+    try:
+        fabric = contact_fabric(realisations, region, ratio)
+    except ValueError as exc:
+        note = f"not measured: {exc}"
+    return ContactProfiles(component, depths, x, values, errors, np.stack(passed), F, origin,
+                           int(load_grain), kernel, band, fabric, note, g.diameter,
+                           tuple(c.source for c in realisations))  # fmt: skip
