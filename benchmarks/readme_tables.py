@@ -354,6 +354,15 @@ def contacts_table(data: dict) -> str:
     return "\n".join(lines + ["", "(profiles at 10 depths, every grain diameter across the packing.)"])
 
 
+def components_table(data: dict) -> str:
+    """benchmarks/components.py: the moments' 1-sigma errors from each stress component of one experiment."""
+    lines = ["| experiment | measured | σ(κ̄1) | σ(κ̄3) | σ(r) |", "|---|---|---:|---:|---:|"]
+    cell = lambda r, k: "—" if k not in r else ("∞" if r[k] is None else f"{r[k]:.3g}")  # noqa: E731
+    for r in data["rows"]:
+        lines.append(f"| {r['experiment']} | {r['component']} | {cell(r, 'kb1')} | {cell(r, 'kb3')} | {cell(r, 'r')} |")
+    return "\n".join(lines + ["", "(∞: the parameter lies on a direction the data do not determine.)"])
+
+
 QUESTIONS = [  # (key, the question in words); benchmarks/questions.py asks them in this order
     ("halfplane.first_fit", "half-plane (3 × 41 points): first fit, incompressible-orthotropic"),
     ("halfplane.warm_repeat", "… the same fit again (warm)"),
@@ -435,6 +444,8 @@ def main(argv=None) -> int:
         new = render(new, "questions", questions_table(json.loads((bench / "questions.json").read_text())))
     if (bench / "memory.json").exists():
         new = render(new, "memory", memory_table(json.loads((bench / "memory.json").read_text())))
+    if (bench / "components.json").exists():
+        new = render(new, "components", components_table(json.loads((bench / "components.json").read_text())))
     if (bench / "contacts.json").exists():
         new = render(new, "contacts", contacts_table(json.loads((bench / "contacts.json").read_text())))
     if args.check:

@@ -69,3 +69,11 @@ def test_contacts_benchmark_smoke_run(tmp_path):
     contacts.main(["--smoke", "--json", str(out)])
     row = json.loads(out.read_text())["rows"][0]
     assert row["contacts"] > 10_000 and all(row[k] >= 0 for k in ("read_s", "box_line_s", "fabric_s"))
+
+
+def test_components_benchmark_one_case():
+    """benchmarks/components.py's measure: the Laplace errors of a noise-free fit of one component, finite."""
+    import components
+
+    out = components.errors(components.CASES["halfplane"], "sigma_xx")
+    assert out["status"] == "converged" and 0 < out["kb1"] < 0.1 and 0 < out["kb3"] < 0.1

@@ -52,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
         "fit",
         parents=[common],
         help="fit fabric moments to measured sigma_yy depth profiles",
-        description="Fit a fabric family to sigma_yy profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar); "
+        description="Fit a fabric family to stress profiles (CSV depth,x,sigma_yy[,sigma_err] with a JSON sidecar; or "
+        "sigma_xx, sigma_xy, pressure as the third column); "
         "several files are fitted jointly, one fabric for all, each file with its own scene and nuisances. "
         f"Without DATA the bundled virtual experiment {DEFAULT_EXAMPLE!r} is fitted.",
     )

@@ -206,7 +206,8 @@ def sample(args) -> int:
 
     post, fig = interruptible(work)
     for d in datasets:
-        print(f"data: {d.source} ({d.n_points} points at {len(d.depths)} depths)")
+        what = "" if d.component == "sigma_yy" else f" of {d.component}"
+        print(f"data: {d.source} ({d.n_points} points{what} at {len(d.depths)} depths)")
     print(post.report())
     return write_outputs(args, outputs, post.to_json(), fig)
 
@@ -239,7 +240,8 @@ def fit(args) -> int:
 
     result, fig = interruptible(work)
     for d in datasets:
-        print(f"data: {d.source} ({d.n_points} points at {len(d.depths)} depths)")
+        what = "" if d.component == "sigma_yy" else f" of {d.component}"
+        print(f"data: {d.source} ({d.n_points} points{what} at {len(d.depths)} depths)")
     print(result.report())
     if result.status in FAILED:  # no answer: nothing is written that a pipeline could take for one
         raise ValueError(f"{result.warnings[0]} (status {result.status}): nothing written")

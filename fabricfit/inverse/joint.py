@@ -245,6 +245,7 @@ def dataset_info(model, points) -> list[dict]:
             dict(
                 label="0" if label is None else label,
                 scene=part.scene.to_dict(),
+                component=part.component,
                 depths=[float(v) for v in np.asarray(g.depths)],
                 n_points=g.n_points,
                 resolution=part.resolution.to_dict(),

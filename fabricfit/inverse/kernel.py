@@ -37,7 +37,7 @@ import numpy as np
 from ..cache import traced_once
 from ..fabric import Fabric, stiffness
 from ..fabric.admissible import admissibility_margin
-from ..response import Points, stress_points
+from ..response import Points, component_of, stress_points
 from .joint import is_joint, part_points, parts_of
 from .model import family_starts
 from .solvers import MAX_STEP, MU_MAX, RESULTS, TAU, LevenbergMarquardt
@@ -75,15 +75,15 @@ def tangent_bucket(nf: int) -> int:
 OFFSETS = ("none", "separate", "fused")  # how moment_response differentiates in the offset x0
 
 
-@traced_once(static_argnames=("route", "offset"))
-def moment_response(scene, resolution, moments, x0, directions, points, route, offset="none"):
-    """sigma_yy(m, scene, x_i - x0, y_i) at the (padded) points, its derivatives along ``directions`` T (8, q) in
-    the moments, (d sigma / d m) T (N, q) (forward mode, q tangents: a family's dm/dp_f, zero columns to the
-    bucket), and d sigma / d x0 (N,): zeros with ``offset="none"``, one more tangent in x0 alone with
-    ``"separate"`` (a second forward pass: the moment tangents then carry none through the positions, which a
-    layer's x-synthesis makes expensive), column q+1 of the same pass with ``"fused"`` (one program of about half
-    the size, for a cheap response). One program per scene kind, route, resolution tier, point, depth and tangent
-    bucket, and offset mode."""
+@traced_once(static_argnames=("route", "offset", "component"))
+def moment_response(scene, resolution, moments, x0, directions, points, route, offset="none", component="sigma_yy"):
+    """sigma(m, scene, x_i - x0, y_i) (the measured ``component``, sigma_yy by default) at the (padded) points,
+    its derivatives along ``directions`` T (8, q) in the moments, (d sigma / d m) T (N, q) (forward mode, q
+    tangents: a family's dm/dp_f, zero columns to the bucket), and d sigma / d x0 (N,): zeros with
+    ``offset="none"``, one more tangent in x0 alone with ``"separate"`` (a second forward pass: the moment tangents
+    then carry none through the positions, which a layer's x-synthesis makes expensive), column q+1 of the same
+    pass with ``"fused"`` (one program of about half the size, for a cheap response). One program per scene kind,
+    route, resolution tier, point, depth and tangent bucket, offset mode and component."""
     if offset not in OFFSETS:
         raise ValueError(f"offset must be one of {OFFSETS}, got {offset!r}")
     q = directions.shape[1]
@@ -92,7 +92,7 @@ def moment_response(scene, resolution, moments, x0, directions, points, route, o
     def yy(u, x):
         sc, at = scene.offset(points, x)
         f = Fabric.from_array(moments + directions @ u[:q])
-        return stress_points(f, sc, at, method=route, resolution=resolution).yy
+        return component_of(stress_points(f, sc, at, method=route, resolution=resolution), component)
 
     if offset == "fused":
         J, value = jax.jacfwd(lambda u: (yy(u, x0 + u[q]),) * 2, has_aux=True)(jnp.zeros(q + 1, moments.dtype))
@@ -151,7 +151,7 @@ class HostModel:
             fitted = any(e.kind == "offset" for _, e in entries)
             offset = "fused" if single else "separate" if fitted else "none"
             q = max(TANGENT_BUCKETS[-1], self.nf) if single else tangent_bucket(self.nf)
-            key = (scene, part.resolution, route, offset, q)
+            key = (scene, part.resolution, route, offset, q, part.component)
             self.parts.append((key, part.n_depths, g.n_points, padded(g), np.asarray(g.i_depth), cols, entries))
 
     def family_at(self, zf):
@@ -169,7 +169,7 @@ class HostModel:
         p = np.concatenate([fam["p"], z[self.nf :]])
         m = fam["moments"]
         preds, jacs = [], []
-        for (scene, resolution, route, offset, q), n_depths, n, pts, i_depth, cols, entries in self.parts:
+        for (scene, resolution, route, offset, q, component), n_depths, n, pts, i_depth, cols, entries in self.parts:
             pp = p[cols]
             s, x0, base = 1.0, 0.0, np.zeros(n_depths)
             for j, e in entries:
@@ -181,7 +181,8 @@ class HostModel:
                     base[e.depth] = pp[j]
             T = np.zeros((8, q))
             T[:, : self.nf] = fam["G"]
-            yy, dy, dx = moment_response(scene, resolution, m, np.float64(x0), T, pts, route=route, offset=offset)
+            yy, dy, dx = moment_response(scene, resolution, m, np.float64(x0), T, pts, route=route, offset=offset,
+                                         component=component)  # fmt: skip
             yy, dy, dx = np.asarray(yy)[:n], np.asarray(dy)[:n], np.asarray(dx)[:n]
             J = np.zeros((n, self.n))
             J[:, : self.nf] = s * dy[:, : self.nf]

@@ -17,15 +17,17 @@ from ..response import Points, points_of
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Measurements:
-    """Measured sigma_yy at N points of a scene.
+    """Measured stress (sigma_yy, or another ``component``) at N points of a scene.
 
     Attributes:
       depth, x: (N,) the points (depth y down from the loaded surface, x from the load's reference position).
-      sigma_yy: (N,) the measured values, compression-positive.
+      sigma_yy: (N,) the measured values of ``component`` (named for the usual one), compression-positive.
       sigma_err: (N,) one standard deviation each, or None (unweighted: the errors then come from the scatter).
       scene: the scene of the experiment (:class:`fabricfit.scenes.Scene`).
       grain_diameter, units, name, source: metadata (the length unit's grain size, unit names, a label, where the
         data came from).
+      component: which stress the values are (:data:`fabricfit.response.COMPONENTS`: sigma_yy, sigma_xx, sigma_xy,
+        pressure = (sigma_xx + sigma_yy)/2); the model computes that one.
     """
 
     depth: np.ndarray
@@ -37,6 +39,7 @@ class Measurements:
     units: dict = dataclasses.field(default_factory=dict)
     name: str = "arrays"
     source: str = "<arrays>"
+    component: str = "sigma_yy"
 
     @property
     def n_points(self) -> int:

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import Fabric, Family, family
-from ..response import Points, stress_points
+from ..response import Points, component_of, stress_points
 from ..scenes import Resolution, Scene, kinds_in_words
 from .params import DEFAULT_NUISANCES, Layout, check_nuisances, neutral_of, template
 
@@ -25,7 +25,7 @@ from .params import DEFAULT_NUISANCES, Layout, check_nuisances, neutral_of, temp
 @functools.partial(
     jax.tree_util.register_dataclass,
     data_fields=["scene", "fixed", "resolution"],
-    meta_fields=["family", "free", "nuisances", "n_depths", "route"],
+    meta_fields=["family", "free", "nuisances", "n_depths", "route", "component"],
 )
 @dataclasses.dataclass(frozen=True)
 class Model:
@@ -45,6 +45,7 @@ class Model:
     n_depths: int
     resolution: Resolution = Resolution()
     route: str = "closed"
+    component: str = "sigma_yy"  # the measured stress (fabricfit.response.COMPONENTS): the one the model computes
 
     @property
     def layout(self) -> Layout:
@@ -100,11 +101,12 @@ class Model:
         return self.family.fabric(vals)
 
     def predict(self, p, points: Points):
-        """Model sigma_yy at the data points (:class:`~fabricfit.response.Points`), shape (N,)."""
+        """The model's measured component (sigma_yy, ...) at the data points (:class:`~fabricfit.response.Points`),
+        shape (N,)."""
         vals, scale, offset, base = self.unpack(p)
         f = self.family.fabric(vals)
         scene, at = self.scene.offset(points, offset)
-        s = stress_points(f, scene, at, method=self.route, resolution=self.resolution).yy
+        s = component_of(stress_points(f, scene, at, method=self.route, resolution=self.resolution), self.component)
         return scale * s + jnp.asarray(base)[points.i_depth]
 
     def neutral_vector(self):
@@ -131,7 +133,8 @@ def build_model(
     scene.check_family(fam)
     free = tuple(n for n in fam.params if n not in fixed)
     fixed = {k: jax.device_put(np.asarray(float(v), dtype=jnp.result_type(float))) for k, v in fixed.items()}
-    model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), route=scene.route_for(fam))
+    model = Model(fam, scene, free, fixed, tuple(nuisances), len(data.depths), route=scene.route_for(fam),
+                  component=getattr(data, "component", "sigma_yy"))  # fmt: skip
     neutral = model.fabric(model.neutral_vector())
     return dataclasses.replace(model, resolution=scene.fit_resolution(neutral, data.x, data.depths, rtol))
 

@@ -74,6 +74,8 @@ def sign_notes(group, parts) -> list[str]:
     ValueError instead when the force is held (no force scale), where such data cannot be fitted."""
     out = []
     for j, (d, part) in enumerate(zip(group, parts)):
+        if getattr(d, "component", "sigma_yy") == "sigma_xy":  # a shear stress changes sign across the load
+            continue
         s = np.asarray(d.sigma_yy)
         peak = float(s[np.argmax(np.abs(s))])
         if not (np.sum(s) < 0 and peak < 0):

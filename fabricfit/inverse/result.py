@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import FIELDS, Fabric
-from ..response import stress
+from ..response import component_of, stress
 from ..scenes import scene_from_dict
 
 
@@ -81,7 +81,7 @@ class FitResult:
         return Fabric(**{k: jnp.asarray(v) for k, v in self.moments.items()})
 
     def predict(self, x, depths=None, dataset: int = 0):
-        """The fitted model sigma_yy of one dataset (a joint fit's ``dataset``-th), shape
+        """The fitted model of one dataset's measured component (sigma_yy, ...; a joint fit's ``dataset``-th), shape
         (len(depths), len(x)), at the resolution the fit used: s sigma_yy(fabric, scene, x - x0, depth)
         + b_depth. ``depths`` defaults to that dataset's fitted depths; with per-depth baselines only
         those depths have a baseline, so no others are allowed."""
@@ -100,7 +100,8 @@ class FitResult:
         res = info.get("resolution", self.resolution)
         opts = dict(n_k=int(res["n_k"]), tail=float(res["tail"]))
         x0 = value("offset", 0.0)
-        s = np.asarray(stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts).yy)
+        out = stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts)
+        s = np.asarray(component_of(out, info.get("component", "sigma_yy")))
         return value("force_scale", 1.0) * s + base[:, None]
 
     def compare(self, fabric: Fabric) -> dict:

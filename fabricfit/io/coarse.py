@@ -27,10 +27,10 @@ import math
 import numpy as np
 
 from ..kernels import Kernel
+from ..response import COMPONENTS
 from .contact_fabric import ContactFabric, check_alike, contact_fabric
 from .grains import Contacts, Region
 
-COMPONENTS = ("sigma_yy", "sigma_xx", "sigma_xy", "pressure")
 LINE_COMPONENTS = ("sigma_yy", "sigma_xy")  # tractions across a horizontal line: defined with band = 0
 CHUNK = 1 << 22  # contact-position pairs evaluated at once
 
@@ -235,11 +235,9 @@ class ContactProfiles:
         }
 
     def profiles(self, name: str = "contacts"):
-        """The sigma_yy :class:`~fabricfit.io.Profiles` (fit them with the scene of the experiment)."""
+        """The :class:`~fabricfit.io.Profiles` of this component (fit them with the scene of the experiment)."""
         from .profiles import Profiles
 
-        if self.component != "sigma_yy":
-            raise ValueError(f"fabricfit fits sigma_yy profiles; these are {self.component} (write them with write)")
         if self.kernel.shape != "box" or self.band:
             import warnings
 
@@ -251,7 +249,8 @@ class ContactProfiles:
         return Profiles.from_arrays(np.repeat(self.depths, M), np.tile(self.x, D), self.values.ravel(),
                                     None if self.errors is None else self.errors.ravel(), scene=self.scene(),
                                     grain_diameter=self.grain_diameter, units=side["units"], name=name,
-                                    fabric=side["fabric"], meta={"measurement": side["measurement"]})  # fmt: skip
+                                    fabric=side["fabric"], meta={"measurement": side["measurement"]},
+                                    component=self.component)  # fmt: skip
 
     def write(self, path, name: str | None = None):
         """Write the profiles CSV (``depth,x,<component>[,sigma_err]``) and its sidecar atomically."""

@@ -65,9 +65,10 @@ import re
 
 import numpy as np
 
+from ..response import COMPONENTS
 from .files import atomic_paths
 
-COLUMNS = ("depth", "x", "sigma_yy", "sigma_err")
+COLUMNS = ("depth", "x", "sigma_yy", "sigma_err")  # the third column names the component (response.COMPONENTS)
 NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 
 
@@ -105,7 +106,7 @@ def parse_json(text: str, label: str) -> dict:
 
 
 def parse_csv(text: str, label: str):
-    """-> (depth, x, sigma_yy, sigma_err or None, line numbers) of a long-format CSV text."""
+    """-> (depth, x, values, sigma_err or None, line numbers, component) of a long-format CSV text."""
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     header, ncol, rows, lnos = None, 0, [], []
     for lno, raw in enumerate(lines, start=1):
@@ -114,11 +115,10 @@ def parse_csv(text: str, label: str):
             continue
         fields = [f.strip() for f in next(csv.reader([raw]))]
         if header is None:
-            if len(fields) >= 3 and fields[2] in ("sigma_xx", "sigma_xy", "pressure") and fields[:2] == ["depth", "x"]:
-                raise ValueError(f"{label}:{lno}: column {fields[2]}: fabricfit fits sigma_yy profiles; other stress "
-                                 "components cannot be fitted yet")  # fmt: skip
-            if tuple(fields) not in (COLUMNS[:3], COLUMNS):
-                raise ValueError(f"{label}:{lno}: expected header depth,x,sigma_yy[,sigma_err], got {raw.strip()!r}")
+            ok = len(fields) in (3, 4) and fields[:2] == ["depth", "x"] and fields[2] in COMPONENTS
+            if not ok or (len(fields) == 4 and fields[3] != "sigma_err"):
+                raise ValueError(f"{label}:{lno}: expected header depth,x,{'|'.join(COMPONENTS)}[,sigma_err], got "
+                                 f"{raw.strip()!r}")  # fmt: skip
             header, ncol = tuple(fields), len(fields)
             continue
         if len(fields) != ncol:
@@ -140,12 +140,12 @@ def parse_csv(text: str, label: str):
         rows.append(vals)
         lnos.append(lno)
     if header is None:
-        raise ValueError(f"{label}: empty file: no header line depth,x,sigma_yy[,sigma_err]")
+        raise ValueError(f"{label}: empty file: no header line depth,x,sigma_yy[,sigma_err] (or another component)")
     if not rows:
         raise ValueError(f"{label}: no data rows after the header")
     a = np.array(rows, dtype=np.float64)
     e = a[:, 3].copy() if ncol == 4 else None
-    return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy(), e, np.array(lnos)
+    return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy(), e, np.array(lnos), header[2]
 
 
 def csv_lines(header: str, columns, arrays) -> list[str]:

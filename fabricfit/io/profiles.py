@@ -17,8 +17,9 @@ import numpy as np
 from ..fabric import Fabric, check_fabric
 from ..guards import finite_number, real_array
 from ..inverse.measurements import Measurements
+from ..response import COMPONENTS
 from ..scenes import normalise_scene, scene_from_dict
-from .csv import COLUMNS, csv_lines, parse_csv, parse_json, read_text, write_pair
+from .csv import csv_lines, parse_csv, parse_json, read_text, write_pair
 from .layouts import flatten
 from .points import array_loc, check_points, fmt
 
@@ -90,6 +91,8 @@ class Profiles(Measurements):
             raise ValueError(f"meta may not contain the reserved key {clash[0]!r} (it is a Profiles field)")
         set_("meta", dict(self.meta))
         set_("source", str(self.source))
+        if self.component not in COMPONENTS:
+            raise ValueError(f"unknown stress component {self.component!r}: choose one of {', '.join(COMPONENTS)}")
         check_points(depth, x, s, e, self.scene, array_loc(depth, x))
 
     # -------------------------------------------------------------------- views
@@ -147,6 +150,7 @@ class Profiles(Measurements):
             and self.name == other.name
             and fab(self) == fab(other)
             and self.meta == other.meta
+            and self.component == other.component
         )
 
     __hash__ = None
@@ -154,7 +158,7 @@ class Profiles(Measurements):
     def __repr__(self):
         du = self.depths
         return (
-            f"Profiles({self.name!r}: {self.n_points} points at {du.size} depths "
+            f"Profiles({self.name!r}: {self.n_points} points of {self.component} at {du.size} depths "
             f"[{', '.join(fmt(v) for v in du)}], {'with' if self.sigma_err is not None else 'no'} sigma_err, "
             f"scene={self.scene!r}, fabric={'given' if self.fabric is not None else None}, source={self.source!r})"
         )
@@ -174,6 +178,7 @@ class Profiles(Measurements):
         name="arrays",
         fabric=None,
         meta=None,
+        component="sigma_yy",
     ) -> "Profiles":
         """Profiles from Python/numpy arrays, in one of three layouts.
 
@@ -186,7 +191,8 @@ class Profiles(Measurements):
         ``sigma_err`` may also be a scalar (the same uncertainty at every point). Points are
         stored depth block by depth block, in the order given. ``fabric`` is a
         :class:`~fabricfit.Fabric` or a dict of its eight moments; ``meta`` must not use the
-        field names name, units, scene, grain_diameter, fabric.
+        field names name, units, scene, grain_diameter, fabric. ``component``: which stress the values are
+        (:data:`fabricfit.response.COMPONENTS`; ``sigma_yy`` holds them whatever it is).
         """
         d, xx, s, e = flatten(depth, x, sigma_yy, sigma_err)
         return cls(
@@ -201,6 +207,7 @@ class Profiles(Measurements):
             fabric=fabric,
             meta={} if meta is None else meta,
             source="<arrays>",
+            component=component,
         )
 
     @classmethod
@@ -258,7 +265,7 @@ class Profiles(Measurements):
         if path.resolve() == jpath.resolve():
             raise ValueError(f"{path.name}: the data file may not have the extension .json (that is the sidecar's)")
         side = self.sidecar()
-        cols = COLUMNS if self.sigma_err is not None else COLUMNS[:3]
+        cols = ("depth", "x", self.component) + (("sigma_err",) if self.sigma_err is not None else ())
         arrays = [self.depth, self.x, self.sigma_yy] + ([self.sigma_err] if self.sigma_err is not None else [])
         one_line = lambda t: " ".join(str(t).split())
         if comments is None:
@@ -271,7 +278,7 @@ class Profiles(Measurements):
 
 
 def profiles_from_text(text, label, side, side_name, scene, *, source, default_name, expected_sidecar):
-    depth, x, s, e, lnos = parse_csv(text, label)
+    depth, x, s, e, lnos, component = parse_csv(text, label)
     side = {} if side is None else side
     sl = side_name or "sidecar"
     if scene is not None:
@@ -302,6 +309,5 @@ def profiles_from_text(text, label, side, side_name, scene, *, source, default_n
         return label if i is None else (f"line {lnos[i]}" if short else f"{label}:{lnos[i]}")
 
     check_points(depth, x, s, e, scene, loc, scene_src=scene_src)
-    return Profiles(
-        depth, x, s, e, scene, grain_diameter=gd, units=units, name=name, fabric=fab, meta=meta, source=source
-    )
+    return Profiles(depth, x, s, e, scene, grain_diameter=gd, units=units, name=name, fabric=fab, meta=meta,
+                    source=source, component=component)  # fmt: skip

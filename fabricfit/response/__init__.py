@@ -10,7 +10,17 @@ routes), ``layer`` (the field reflected by a base), ``fullplane`` (infinite plan
 and ``quadrature`` (rules and their error models).
 """
 
-from .api import PolarResponse, Stress, fullplane_polar, halfplane_polar, sigma_yy, stress, stress_points
+from .api import (
+    COMPONENTS,
+    PolarResponse,
+    Stress,
+    component_of,
+    fullplane_polar,
+    halfplane_polar,
+    sigma_yy,
+    stress,
+    stress_points,
+)
 from .box import Box
 from .halfplane import HalfPlane
 from .layer import Layer
@@ -22,6 +32,7 @@ from .sensitivity import sensitivity
 
 __all__ = [
     "Box",
+    "COMPONENTS",
     "HalfPlane",
     "Layer",
     "Points",
@@ -29,8 +40,10 @@ __all__ = [
     "RayLimit",
     "ResolutionWarning",
     "Stress",
+    "component_of",
     "fullplane_polar",
     "halfplane_polar",
+    "points_of",
     "radial_nodes_needed",
     "ray_limit",
     "ray_slope",
@@ -38,7 +51,6 @@ __all__ = [
     "sigma_yy",
     "spectral_nodes_needed",
     "spectral_resolution",
-    "points_of",
     "stress",
     "stress_points",
     "upper_factor",

@@ -87,6 +87,26 @@ class Stress(NamedTuple):
     xy: jax.Array
 
 
+#: the stress components a measurement may be of: the three in-plane components and the pressure (sigma_xx +
+#: sigma_yy)/2 (what a photoelastic G^2 calibration measures); a base's load cells measure sigma_yy at the base
+COMPONENTS = ("sigma_yy", "sigma_xx", "sigma_xy", "pressure")
+
+
+def component_of(stress, component: str):
+    """The ``component`` (one of :data:`COMPONENTS`) of a :class:`Stress` (or any (xx, yy, xy) triple), compression
+    positive."""
+    xx, yy, xy = stress[0], stress[1], stress[2]
+    if component == "sigma_yy":
+        return yy
+    if component == "sigma_xx":
+        return xx
+    if component == "sigma_xy":
+        return xy
+    if component == "pressure":
+        return 0.5 * (xx + yy)
+    raise ValueError(f"unknown stress component {component!r}: choose one of {', '.join(COMPONENTS)}")
+
+
 def _masked(fabric, scene, out, x, y, method):
     """The field with inf at the point load itself and NaN where the fabric is not a valid packing, x is not
     finite or a point lies outside the scene (:meth:`~fabricfit.scenes.Scene.inside`; x and y broadcast)."""

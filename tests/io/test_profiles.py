@@ -229,7 +229,8 @@ BAD_CSV = [
     (
         "missing column",
         _rows(header="depth,x,sigma"),
-        r"square\.csv:3: expected header depth,x,sigma_yy\[,sigma_err\], got 'depth,x,sigma'",
+        r"square\.csv:3: expected header depth,x,sigma_yy\|sigma_xx\|sigma_xy\|pressure\[,sigma_err\], got "
+        r"'depth,x,sigma'",
     ),
     ("misspelled column", _rows(header="depth,x,sigma_yy,sigma_error"), r"square\.csv:3: expected header"),
     ("no header", _rows(drop={0}), r"square\.csv:3: expected header"),

@@ -1,0 +1,75 @@
+"""Any stress component as the measurement (issue 27): sigma_xx, sigma_xy and the pressure beside sigma_yy, checked
+against Flamant's closed forms, the horizontal force balance of a layer, and fits that recover a known fabric."""
+
+import numpy as np
+import pytest
+
+import fabricfit as ff
+from fabricfit.response import COMPONENTS, component_of
+
+TRUTH = ff.Fabric.incompressible(kb1=0.2, kb3=-0.1)
+X = np.linspace(-4, 4, 41)
+DEPTHS = np.array([1.0, 2.0, 3.0])
+
+
+def data(component, scene=ff.HalfPlane(angle=0.2), noise=0.0, seed=0):
+    v = np.asarray(component_of(ff.stress(TRUTH, scene, X, DEPTHS), component))
+    err = 0.02 * np.abs(v).max() * np.ones_like(v)
+    v = v + noise * err * np.random.default_rng(seed).standard_normal(v.shape)
+    return ff.Profiles.from_arrays(np.repeat(DEPTHS, X.size), np.tile(X, DEPTHS.size), v.ravel(), err.ravel(),
+                                   scene=scene, component=component)  # fmt: skip
+
+
+def test_each_component_is_flamant_for_an_isotropic_half_plane():
+    """sigma_rr = 2P cos(theta)/(pi r), so sigma_ab = 2P y x_a x_b/(pi r^4) (compression positive), the pressure
+    their half trace; an unknown component is one line."""
+    x, y = np.linspace(-3, 3, 13), np.array([0.5, 2.0])
+    s = ff.stress(ff.Fabric.isotropic(), ff.HalfPlane(), x, y)
+    X, Y = np.meshgrid(x, y)
+    r4 = (X**2 + Y**2) ** 2
+    want = {"sigma_xx": 2 * Y * X**2 / (np.pi * r4), "sigma_yy": 2 * Y**3 / (np.pi * r4),
+            "sigma_xy": 2 * X * Y**2 / (np.pi * r4)}  # fmt: skip
+    want["pressure"] = 0.5 * (want["sigma_xx"] + want["sigma_yy"])
+    for c in COMPONENTS:
+        np.testing.assert_allclose(np.asarray(component_of(s, c)), want[c], rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="unknown stress component 'sigma_zz'"):
+        component_of(s, "sigma_zz")
+
+
+def test_a_layer_passes_the_horizontal_force_through_its_shear():
+    """Under an oblique load, int sigma_xy dx = P sin(angle) at every depth of a layer (horizontal balance), an
+    invariant of the shear component independent of its computation."""
+    scene = ff.Layer(thickness=3.0, base="no-slip", angle=0.3)
+    x = np.linspace(-60, 60, 6001)
+    s = np.asarray(ff.stress(ff.Fabric.with_ratio(0.4, kb1=0.2, kb3=-0.05), scene, x, np.array([0.7, 1.5, 2.6])).xy)
+    np.testing.assert_allclose(s.sum(1) * (x[1] - x[0]), np.sin(0.3), rtol=2e-3)
+
+
+@pytest.mark.parametrize("component", ["sigma_xx", "sigma_xy", "pressure"])
+def test_a_fit_of_each_component_recovers_the_fabric(component):
+    """Noise-free data of an oblique load: the fabric to 1e-8; noisy data: within 4 sigma."""
+    exact = ff.fit(data(component), "incompressible-orthotropic", consistency=False)
+    assert exact.converged and abs(exact.values["kb1"] - 0.2) < 1e-8 and abs(exact.values["kb3"] + 0.1) < 1e-8
+    noisy = ff.fit(data(component, noise=1.0, seed=3), "incompressible-orthotropic", consistency=False)
+    for name, want in (("kb1", 0.2), ("kb3", -0.1)):
+        assert abs(noisy.values[name] - want) < 4 * noisy.errors[name], (component, name, noisy.values[name])
+
+
+def test_a_joint_fit_of_two_components_and_the_files(tmp_path):
+    """sigma_yy and sigma_xx of one experiment fitted jointly (one fabric, a force scale each); predict gives each
+    dataset's own component; the CSV names the component and reads back equal; an unknown column is one line."""
+    yy, xx = data("sigma_yy", noise=1.0, seed=1), data("sigma_xx", noise=1.0, seed=2)
+    r = ff.fit([yy, xx], "incompressible-orthotropic", consistency=False)
+    assert r.converged and [d["component"] for d in r.datasets] == ["sigma_yy", "sigma_xx"]
+    single = ff.fit(yy, "incompressible-orthotropic", consistency=False)
+    assert r.errors["kb3"] < single.errors["kb3"]  # the second component adds information
+    want = np.asarray(ff.stress(r.fabric, ff.HalfPlane(angle=0.2), X - 0.0, DEPTHS).xx) * r.values["force_scale[1]"]
+    np.testing.assert_allclose(r.predict(X, dataset=1), want, rtol=1e-10)
+    path = tmp_path / "xx.csv"
+    xx.to_csv(path)
+    assert path.read_text().splitlines()[1] == "depth,x,sigma_xx,sigma_err"
+    back = ff.Profiles.from_csv(path)
+    assert back == xx and back.component == "sigma_xx"
+    path.write_text(path.read_text().replace("sigma_xx", "sigma_zz"))
+    with pytest.raises(ValueError, match="expected header depth,x,sigma_yy|sigma_xx"):
+        ff.Profiles.from_csv(path)
