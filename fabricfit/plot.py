@@ -20,6 +20,10 @@ _STYLES = ["-", "--", "-.", ":", "-"]
 _COLORS = ["C0", "C1", "C3", "k", "0.5"]
 _WIDTHS = [2.4, 2.4, 2.4, 1.8, 0.9]
 
+#: axis labels of the measured stress components (fabricfit.response.COMPONENTS)
+LABELS = {"sigma_yy": r"$\sigma_{yy}$", "sigma_xx": r"$\sigma_{xx}$", "sigma_xy": r"$\sigma_{xy}$",
+          "pressure": r"$(\sigma_{xx}+\sigma_{yy})/2$"}  # fmt: skip
+
 
 def figure1(n_theta: int = 721):
     """The paper's Fig. 1 in the infinite plane: (a) r sigma_rr(theta) for the five fabrics,
@@ -72,7 +76,7 @@ def _profile_row(ax_d, ax_r, data, model_curve, reduced_chi2, title=""):
         res = data.sigma_yy[m] - model_at
         ax_r.plot(data.x[m], res / (err if err is not None else 1.0), "o", ms=2.5, color=col)
     ax_d.set_xlabel("x")
-    ax_d.set_ylabel(r"$\sigma_{yy}$ (compression > 0)")
+    ax_d.set_ylabel(LABELS.get(getattr(data, "component", "sigma_yy"), "stress") + " (compression > 0)")
     ax_d.set_title("data and fit" + (f" — {title}" if title else ""), fontsize=9 if title else None)
     ax_d.legend(fontsize=7, frameon=False)
     ax_r.axhline(0, color="0.5", lw=0.8)
@@ -240,7 +244,7 @@ def predictive_figure(data, posterior, dataset: int = 0, n: int = 200):
         ax.errorbar(xd, sd, yerr=ed, fmt=".", color="k", ms=3, lw=0.6, label="data")
         ax.set_title(f"depth {d:g}", fontsize=9)
         ax.set_xlabel("x")
-    axes[0, 0].set_ylabel(r"$\sigma_{yy}$")
+    axes[0, 0].set_ylabel(LABELS.get(getattr(data, "component", "sigma_yy"), "stress"))
     axes[0, 0].legend(fontsize=7, frameon=False)
     fig.suptitle("posterior predictive (the model; bands: the fabric's uncertainty)", fontsize=9)
     fig.tight_layout()

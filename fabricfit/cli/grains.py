@@ -124,9 +124,9 @@ def _read(args):
         grains = read_grains(args.grains, y_up=args.y_up)
         loaded = [read_contacts(c, grains, y_up=args.y_up) for c in args.contacts]
         unloaded = [read_contacts(c, grains, y_up=args.y_up) for c in refs]
-    if unloaded:
-        loaded = [incremental(c, unloaded[k % len(unloaded)]) for k, c in enumerate(loaded)]
-    return grains, loaded
+    if unloaded:  # the response to the load; the fabric is the unloaded packing's
+        return grains, [incremental(c, unloaded[k % len(unloaded)]) for k, c in enumerate(loaded)], unloaded
+    return grains, loaded, None
 
 
 def _region(args):
@@ -161,7 +161,7 @@ def profiles(args) -> int:
     _check_inputs_and_out(args, sidecar=True)
     if args.out and args.out.lower().endswith(".json"):
         raise ValueError("--out: the profiles are a CSV (the sidecar .json is written beside it)")
-    grains, realisations = _read(args)
+    grains, realisations, reference = _read(args)
     width = args.width
     if width is None:
         width = grains.diameter / 2 if args.kernel == "disk" else grains.diameter
@@ -171,7 +171,7 @@ def profiles(args) -> int:
         origin = [origin[0], -origin[1]]
     out = profiles_from_contacts(realisations, args.load_grain, _numbers(args.depths, "--depths"), kernel=kernel,
                                  band=args.band, component=args.component, x=_positions(args.x), origin=origin,
-                                 ratio=args.ratio, region=_region(args))  # fmt: skip
+                                 ratio=args.ratio, region=_region(args), fabric_contacts=reference)  # fmt: skip
     F = float(np.hypot(*out.load))
     print(f"{args.component} from {sum(c.n for c in realisations)} contacts of {grains.n} grains "
           f"({len(realisations)} realisation{'s' * (len(realisations) > 1)}); {kernel.shape} kernel, width "
@@ -198,8 +198,8 @@ def profiles(args) -> int:
 
 def fabric(args) -> int:
     _check_inputs_and_out(args, sidecar=False)
-    _, realisations = _read(args)
-    cf = contact_fabric(realisations, _region(args), args.ratio)
+    _, realisations, reference = _read(args)
+    cf = contact_fabric(realisations if reference is None else reference, _region(args), args.ratio)
     print(f"fabric of {cf.n_contacts} contacts in the region x {cf.region.x0:g}..{cf.region.x1:g}, y "
           f"{cf.region.y0:g}..{cf.region.y1:g} (area {cf.region.area:g}); {cf.assumes}")  # fmt: skip
     for k, v in cf.fabric.to_dict().items():

@@ -260,7 +260,7 @@ def sign_warnings(layout, values: dict) -> list[str]:
             out.append(
                 f"{n} = {v:.6g} < 0: the data have the opposite sign to the model, whose stresses are "
                 "compression-positive (a force pushing into the packing gives sigma_yy > 0); if your data are "
-                "tension-positive, multiply sigma_yy by -1"
+                "tension-positive, multiply them by -1"
             )
     return out
 

@@ -89,7 +89,8 @@ class JointModel:
         return self.parts[0].fabric(self.part_vector(p, 0))
 
     def predict(self, p, points):
-        """Every dataset's model sigma_yy at its points, one after the other; ``points`` a tuple of their Points."""
+        """Every dataset's model (its own component) at its points, one after the other; ``points`` a tuple of their
+        Points."""
         parts = zip(self.parts, points)
         return jnp.concatenate([m.predict(self.part_vector(p, i), g) for i, (m, g) in enumerate(parts)])
 
@@ -144,7 +145,8 @@ def check_dataset(data, i=0) -> None:
         hint = " (read a file with fabricfit.Profiles.from_csv(path))" if isinstance(data, (str, os.PathLike)) else ""
         raise TypeError(f"dataset {i} must be a fabricfit.Profiles{hint}, got {type(data).__name__}")
     if not np.any(np.asarray(data.sigma_yy) != 0):
-        raise ValueError(f"dataset {i} ({data.name or data.source}): every sigma_yy is 0: the data carry no signal")
+        raise ValueError(f"dataset {i} ({data.name or data.source}): every {data.component} is 0: the data carry no "
+                         "signal")  # fmt: skip
 
 
 def data_arrays(data):
@@ -205,6 +207,9 @@ def check_same_shape(group, first, i: int, own_scenes: bool) -> None:
             raise ValueError(f"{name} has other depths or positions than {ref}: fit_many needs one shape")
         if (d.sigma_err is None) != (f.sigma_err is None):
             raise ValueError(f"{name} differs from {ref} in whether it carries sigma_err")
+        if d.component != f.component:
+            raise ValueError(f"{name} measures {d.component}, {ref} {f.component}: fit_many needs one component "
+                             "per position")  # fmt: skip
         if own_scenes and d.scene.to_dict() != f.scene.to_dict():
             raise ValueError(f"{name} has another scene than {ref}: give scene= to fit them with one")
 

@@ -74,22 +74,23 @@ def sign_notes(group, parts) -> list[str]:
     ValueError instead when the force is held (no force scale), where such data cannot be fitted."""
     out = []
     for j, (d, part) in enumerate(zip(group, parts)):
-        if getattr(d, "component", "sigma_yy") == "sigma_xy":  # a shear stress changes sign across the load
+        c = getattr(d, "component", "sigma_yy")
+        if c not in ("sigma_yy", "pressure"):  # sigma_xy changes sign across the load, sigma_xx where a layer bends
             continue
         s = np.asarray(d.sigma_yy)
         peak = float(s[np.argmax(np.abs(s))])
         if not (np.sum(s) < 0 and peak < 0):
             continue
         what = (
-            f"dataset {d.name or j}: sigma_yy is mostly negative (sum {np.sum(s):.3g}, largest |value| {peak:.3g}) "
-            "but fabricfit's stresses are compression-positive (a force pushing into the packing gives sigma_yy > 0)"
+            f"dataset {d.name or j}: {c} is mostly negative (sum {np.sum(s):.3g}, largest |value| {peak:.3g}) "
+            f"but fabricfit's stresses are compression-positive (a force pushing into the packing gives {c} > 0)"
         )
         if "force_scale" not in part.nuisances:
             raise ValueError(
-                f"{what}: multiply sigma_yy by -1, or fit a force scale (nuisances=('force_scale',); on the command "
+                f"{what}: multiply {c} by -1, or fit a force scale (nuisances=('force_scale',); on the command "
                 "line --nuisance force_scale)"
             )
-        out.append(f"{what}: the fitted force scale carries the sign; multiply sigma_yy by -1 to fit them as they are")
+        out.append(f"{what}: the fitted force scale carries the sign; multiply {c} by -1 to fit them as they are")
     return out
 
 

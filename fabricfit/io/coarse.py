@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..kernels import Kernel
-from ..response import COMPONENTS
+from ..response import COMPONENTS, component_of
 from .contact_fabric import ContactFabric, check_alike, contact_fabric
 from .grains import Contacts, Region
 
@@ -83,6 +83,10 @@ def _line_weights(kernel, x, x0, y0, d, y, band):
         return np.where(cross, kernel.density(X - xc) / np.abs(ds), 0.0)
     s0, s1 = _band_fraction(y0, dy, y, band)
     length = np.clip(s1 - s0, 0.0, None)
+    if kernel.shape == "box":  # the part of [s0, s1] whose point lies in the box: exact, also for near-vertical D
+        b0, b1 = _band_fraction(x0, dx, X, kernel.width)
+        inside = np.clip(np.minimum(s1, b1) - np.maximum(s0, b0), 0.0, None)
+        return inside / (kernel.width * band)
     u0, u1 = X - x0 - s0 * dx, X - x0 - s1 * dx
     short = np.abs(dx) * length < 1e-4 * kernel.width  # the CDF difference cancels: the midpoint rule (error ~1e-9)
     ddx = np.where(short, 1.0, dx)
@@ -148,13 +152,6 @@ def _depth_mass(kernel, y0, dy, y, band):
     return np.clip(s1 - s0, 0.0, None) / band
 
 
-def component_of(stress: dict, component: str):
-    """The (D, M) array of ``component`` from :func:`contact_stress`'s dict."""
-    if component == "pressure":
-        return 0.5 * (stress["xx"] + stress["yy"])
-    return stress[{"sigma_yy": "yy", "sigma_xx": "xx", "sigma_xy": "xy"}[component]]
-
-
 def applied_force(contacts: Contacts, grain_row: int):
     """The external force on grain ``grain_row`` that its contacts balance: F = -(sum of the contact forces on it),
     (F_x, F_y) with y down (a load pushing into the packing has F_y > 0)."""
@@ -181,6 +178,7 @@ class ContactProfiles:
     errors: np.ndarray | None
     force_passed: np.ndarray
     load: np.ndarray
+    loads: np.ndarray
     origin: tuple
     load_grain: int
     kernel: Kernel
@@ -192,10 +190,10 @@ class ContactProfiles:
 
     @property
     def balance_error(self) -> np.ndarray:
-        """max over realisations of |force passed - F_y| / |F| per depth: ~1e-12 where the weight lies inside the
-        packing and no body force acts."""
-        F = float(np.hypot(*self.load))
-        return np.max(np.abs(self.force_passed - self.load[1]), axis=0) / F
+        """max over realisations of |force passed - its own F_y| / |F| per depth: ~1e-12 where the weight lies
+        inside the packing and no body force acts."""
+        F = np.hypot(self.loads[:, 0], self.loads[:, 1])[:, None]
+        return np.max(np.abs(self.force_passed - self.loads[:, 1:2]) / F, axis=0)
 
     def scene(self):
         """The half-plane scene of this measurement: the measured load, its angle, and the sensor a box line cut
@@ -217,7 +215,8 @@ class ContactProfiles:
             "load_grain": int(self.load_grain),
             "load": [float(v) for v in self.load],
             "realisations": int(self.force_passed.shape[0]),
-            "uncertainty": ("standard error of the mean over realisations" if self.errors is not None
+            "uncertainty": ("standard error of the mean over realisations (floored at a tenth of the depth's median)"
+                            if self.errors is not None
                             else "none: one snapshot (give several contact files for errors)"),
             "force_passed": [float(v) for v in self.force_passed.mean(0)],
             "sources": list(self.sources),
@@ -253,28 +252,26 @@ class ContactProfiles:
                                     component=self.component)  # fmt: skip
 
     def write(self, path, name: str | None = None):
-        """Write the profiles CSV (``depth,x,<component>[,sigma_err]``) and its sidecar atomically."""
+        """Write the profiles CSV (``depth,x,<component>[,sigma_err]``) and its sidecar atomically
+        (:meth:`~fabricfit.io.Profiles.to_csv` of :meth:`profiles`)."""
         import pathlib
-
-        from .csv import csv_lines, write_pair
+        import warnings
 
         path = pathlib.Path(path)
-        D, M = self.values.shape
-        cols = ["depth", "x", self.component] + (["sigma_err"] if self.errors is not None else [])
-        arrays = [np.repeat(self.depths, M), np.tile(self.x, D), self.values.ravel()]
-        if self.errors is not None:
-            arrays.append(self.errors.ravel())
-        header = f"# {self.component} coarse-grained from contacts ({self.kernel.shape} kernel, width "
-        header += f"{self.kernel.width:g}, band {self.band:g}); sidecar {path.with_suffix('.json').name}"
-        return write_pair(path, csv_lines(header, cols, arrays), self.sidecar(name or path.stem))
+        comment = (f"{self.component} coarse-grained from contacts ({self.kernel.shape} kernel, width "
+                   f"{self.kernel.width:g}, band {self.band:g}); sidecar {path.with_suffix('.json').name}")  # fmt: skip
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the kernel note is the command's to print
+            return self.profiles(name or path.stem).to_csv(path, comments=[comment])
 
 
 def profiles_from_contacts(realisations, load_grain, depths, *, kernel: Kernel, band: float | None = None,
                            component: str = "sigma_yy", x=None, origin=None, ratio=None,
-                           region: Region | None = None) -> ContactProfiles:  # fmt: skip
+                           region: Region | None = None, fabric_contacts=None) -> ContactProfiles:  # fmt: skip
     """Coarse-grained profiles of ``component`` at ``depths`` below the loaded grain (:func:`contact_stress`,
     averaged over ``realisations``: a list of :class:`~fabricfit.io.grains.Contacts` of the same grains), with
-    the fabric of the same contacts (:func:`contact_fabric`).
+    the fabric of the same contacts (:func:`contact_fabric`; of ``fabric_contacts`` when given: the unloaded
+    state's, for an incremental response).
 
     ``load_grain``: the id of the grain the force acts on; the origin is its centre unless ``origin`` (x, y) is
     given. ``x``: the positions (default: every mean grain diameter across the packing, a kernel's reach from its
@@ -326,7 +323,7 @@ def profiles_from_contacts(realisations, load_grain, depths, *, kernel: Kernel, 
     fields, passed, loads = [], [], []
     for c in realisations:
         s = contact_stress(c, depths, x, kernel, band, origin)
-        fields.append(component_of(s, component))
+        fields.append(component_of((s["xx"], s["yy"], s["xy"]), component))
         passed.append(s["force_passed"])
         loads.append(applied_force(c, row))
     fields = np.stack(fields)
@@ -347,9 +344,9 @@ def profiles_from_contacts(realisations, load_grain, depths, *, kernel: Kernel, 
             errors[k] = np.maximum(errors[k], 0.1 * np.median(pos))
     fabric, note = None, ""
     try:
-        fabric = contact_fabric(realisations, region, ratio)
+        fabric = contact_fabric(realisations if fabric_contacts is None else fabric_contacts, region, ratio)
     except ValueError as exc:
         note = f"not measured: {exc}"
-    return ContactProfiles(component, depths, x, values, errors, np.stack(passed), F, origin,
+    return ContactProfiles(component, depths, x, values, errors, np.stack(passed), F, np.stack(loads), origin,
                            int(load_grain), kernel, band, fabric, note, g.diameter,
                            tuple(c.source for c in realisations))  # fmt: skip

@@ -215,11 +215,8 @@ def incremental(loaded: Contacts, unloaded: Contacts) -> Contacts:
 
     k1, s1 = keyed(loaded.i, loaded.j)
     k0, s0 = keyed(ui, uj)
-    for k, c in ((k1, loaded), (k0, unloaded)):
-        u, n = np.unique(k, return_counts=True)
-        if np.any(n > 1):
-            k = u[n > 1][0]
-            raise ValueError(f"{c.source}: the contact of grains {g.id[k // g.n]} and {g.id[k % g.n]} is listed twice")
+    if loaded.has_stiffness != unloaded.has_stiffness:
+        raise ValueError(f"{unloaded.source} and {loaded.source}: one has the stiffness columns kn, kt, the other not")
     keys = np.union1d(k1, k0)
     f = np.zeros((keys.size, 2))
     p1, p0 = np.searchsorted(keys, k1), np.searchsorted(keys, k0)
@@ -230,7 +227,7 @@ def incremental(loaded: Contacts, unloaded: Contacts) -> Contacts:
     branch[p0] = s0[:, None] * unloaded.branch
     branch[p1] = s1[:, None] * loaded.branch
     kn = kt = None
-    if loaded.has_stiffness and unloaded.has_stiffness:
+    if loaded.has_stiffness:
         kn, kt = np.zeros(keys.size), np.zeros(keys.size)
         kn[p0], kt[p0] = unloaded.kn, unloaded.kt
         kn[p1], kt[p1] = loaded.kn, loaded.kt

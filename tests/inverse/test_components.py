@@ -1,6 +1,8 @@
 """Any stress component as the measurement (issue 27): sigma_xx, sigma_xy and the pressure beside sigma_yy, checked
 against Flamant's closed forms, the horizontal force balance of a layer, and fits that recover a known fabric."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -71,5 +73,25 @@ def test_a_joint_fit_of_two_components_and_the_files(tmp_path):
     back = ff.Profiles.from_csv(path)
     assert back == xx and back.component == "sigma_xx"
     path.write_text(path.read_text().replace("sigma_xx", "sigma_zz"))
-    with pytest.raises(ValueError, match="expected header depth,x,sigma_yy|sigma_xx"):
+    with pytest.raises(ValueError, match=re.escape("expected header depth,x,sigma_yy|sigma_xx|sigma_xy|pressure")):
         ff.Profiles.from_csv(path)
+
+
+def test_fit_many_refuses_groups_of_another_component():
+    """fit_many compiles one model for every group: a group measuring another component is one line."""
+    with pytest.raises(ValueError, match="measures sigma_xx, dataset 0 sigma_yy: fit_many needs one component"):
+        ff.fit_many([data("sigma_yy"), data("sigma_xx")], "incompressible-orthotropic")
+
+
+@pytest.mark.parametrize("base", ["no-slip", "frictionless"])
+def test_the_layer_resolution_serves_every_component(base):
+    """The layer's default resolution (chosen for sigma_yy's tolerance) gives sigma_xx and sigma_xy within 1e-9 of
+    their peak too, against 8192 wavenumber nodes, under an oblique load (sigma_xx tends to a constant on a
+    frictionless base: the hard case)."""
+    f = ff.Fabric.with_ratio(0.4, kb1=0.2, kb3=-0.05)
+    scene = ff.Layer(thickness=3.0, base=base, angle=0.3)
+    x, d = np.linspace(-5, 5, 21), np.array([0.5, 1.5, 2.5])
+    a, b = ff.stress(f, scene, x, d), ff.stress(f, scene, x, d, n_k=8192)
+    for c in ("xx", "xy"):
+        u, v = np.asarray(getattr(a, c)), np.asarray(getattr(b, c))
+        assert np.abs(u - v).max() <= 1e-9 * np.abs(v).max(), (base, c)

@@ -76,18 +76,21 @@ def test_round_trip_equals_the_network_cut_and_balances_the_load(packing, tables
             np.testing.assert_allclose(s["force_passed"], Fy, rtol=1e-12)
             if shape != "disk":  # the disk's chord has square-root edges: the fine sum converges slowly
                 np.testing.assert_allclose(s["yy"].sum(1) * 0.005, Fy, rtol=1e-6)
+                # the shear traction passes the horizontal load: ties the contacts' sigma_xy sign to the model's
+                np.testing.assert_allclose(s["xy"].sum(1) * 0.005, math.sin(ANGLE), rtol=1e-6)
 
 
 def test_line_weights_against_brute_force_integration():
-    """Each contact's weight int_0^1 phi(r - r_i - s D) ds (band and disk) against a midpoint sum over s."""
-    g = Grains(np.arange(3), np.array([0.0, 0.7, -0.4]), np.array([0.0, 0.9, 1.3]), np.full(3, 0.5))
-    c = Contacts.from_ids(g, [0, 0, 1], [1, 2, 2], [0.3, -0.2, 0.5], [1.0, 0.4, -0.7])
+    """Each contact's weight int_0^1 phi(r - r_i - s D) ds (band and disk) against a midpoint sum over s, one of the
+    branches vertical to 1e-9 (the near-vertical case of a box's edge)."""
+    g = Grains(np.arange(4), np.array([0.0, 0.7, -0.4, 0.2 + 1e-9]), np.array([0.0, 0.9, 1.3, 0.95]), np.full(4, 0.5))
+    c = Contacts.from_ids(g, [0, 0, 1, 0], [1, 2, 2, 3], [0.3, -0.2, 0.5, 0.1], [1.0, 0.4, -0.7, 0.6])
     xs, y = np.linspace(-1.5, 1.5, 13), 0.75
     s = (np.arange(200000) + 0.5) / 200000
     for kernel, band in [(Kernel("gaussian", 0.3), 0.5), (Kernel("lucy", 0.8), 0.3), (Kernel("tent", 0.9), 1.0),
                          (Kernel("box", 0.4), 0.25), (Kernel("disk", 0.6), 0.0)]:  # fmt: skip
         got = contact_stress(c, [y], xs, kernel, band)
-        want = np.zeros((3, xs.size))
+        want = np.zeros((c.n, xs.size))
         for k in range(c.n):
             px = c.contact_point()[k, 0] + s * c.branch[k, 0]
             py = c.contact_point()[k, 1] + s * c.branch[k, 1]
@@ -139,6 +142,7 @@ def test_realisations_give_standard_errors_and_geometric_fabric_needs_a_ratio(pa
     out = profiles_from_contacts([one, two], load, [3.0, 6.0], kernel=Kernel("box", 1.0), ratio=0.5)
     a = profiles_from_contacts([one], load, [3.0, 6.0], kernel=Kernel("box", 1.0)).values
     np.testing.assert_allclose(out.values, 1.05 * a, rtol=1e-12)
+    assert np.all(out.balance_error < 1e-9)  # each realisation against its own load (1 and 1.1)
     err = np.abs(a) * 0.1 / 2  # std (ddof 1) of (a, 1.1 a) over sqrt(2)
     floor = np.array([0.1 * np.median(e[e > 0]) for e in err])[:, None]  # where the realisations agree
     np.testing.assert_allclose(out.errors, np.maximum(err, floor), rtol=1e-9)
@@ -252,19 +256,22 @@ def test_lammps_dumps_of_a_real_run():
     from fabricfit.io.lammps import read_atoms, read_pairs, snapshots
 
     here = pathlib.Path(__file__).parent / "data" / "lammps"
-    grains = read_atoms(here / "atoms.dump", timestep=0)
+    grains = read_atoms(here / "atoms.dump", timestep=1)  # step 1: the tangential forces (p1..p3) are not zero
     cmap = {"i": "c_1[1]", "j": "c_1[2]", "fx": "c_2[6]+c_2[9]", "fy": "c_2[7]+c_2[10]", "bx": "-c_2[2]",
             "by": "-c_2[3]"}  # fmt: skip
-    pairs = read_pairs(here / "pairs.dump", grains, columns=cmap, timestep=0)
-    _, labels, rows = snapshots(here / "atoms.dump", "ATOMS")[0]
+    pairs = read_pairs(here / "pairs.dump", grains, columns=cmap, timestep=1)
+    assert np.abs(snapshots(here / "pairs.dump", "ENTRIES")[1][2][:, 14]).max() > 0.1  # c_2[10]: p2, tangential
+    _, labels, rows = snapshots(here / "atoms.dump", "ATOMS")[1]
     total = np.zeros((grains.n, 2))
     np.add.at(total, pairs.i, pairs.force)
     np.add.at(total, pairs.j, -pairs.force)
     order = np.argsort(rows[:, labels.index("id")])
     want = rows[order][:, [labels.index("fx"), labels.index("fy")]]
-    np.testing.assert_allclose(total[np.argsort(grains.id)], want, atol=1e-3)
+    # pair/local recomputes the forces at dump time with end-of-step velocities: damping makes them differ from the
+    # forces applied by a few per cent (LAMMPS's documented caveat); a wrong sign or a missing tangential part would not
+    np.testing.assert_allclose(total[np.argsort(grains.id)], want, rtol=0.05, atol=0.05 * np.abs(want).max())
     k = int(np.flatnonzero(np.isin(grains.id[pairs.i], [4, 5]) & np.isin(grains.id[pairs.j], [4, 5]))[0])
-    assert abs(pairs.branch[k, 0]) == pytest.approx(0.8)  # across the periodic side, not 9.2
+    assert abs(pairs.branch[k, 0]) == pytest.approx(0.8, abs=0.01)  # across the periodic side (not 9.2)
     with pytest.raises(ValueError, match="no timestep 7"):
         read_atoms(here / "atoms.dump", timestep=7)
     with pytest.raises(ValueError, match="'c_9' .* is not in the dump"):
