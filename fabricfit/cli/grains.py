@@ -1,5 +1,6 @@
 """The commands on grain-level data: ``profiles`` (coarse-grained stress profiles) and ``fabric`` (the contacts'
-moments), from a grains table and one or more contact tables (:mod:`fabricfit.io.grains`)."""
+moments), from a grains table and one or more contact tables (:mod:`fabricfit.io.grains`), LAMMPS dumps
+(:mod:`fabricfit.io.lammps`), MercuryDPM output (:mod:`fabricfit.io.mercury`) or PeGS2's (:mod:`fabricfit.io.pegs`)."""
 
 from __future__ import annotations
 
@@ -12,12 +13,14 @@ import numpy as np
 from ..io.coarse import COMPONENTS, profiles_from_contacts
 from ..io.contact_fabric import contact_fabric
 from ..io.grains import Region, incremental, read_contacts, read_grains
+from ..io.pegs import SENSES
 from ..kernels import SHAPES, Kernel
 
 #: the relative gap between the force a depth passes and the load's F_y that is flagged: a network solved exactly
 #: passes the load to ~1e-12, a relaxed DEM packing's incremental response to ~1e-4; gravity without --reference or
 #: a band leaving the packing are off by O(1)
 BALANCE_TOL = 1e-3
+FORMATS = ("table", "lammps", "mercury", "pegs")
 
 
 def add_arguments(sub, common) -> None:
@@ -62,19 +65,33 @@ def add_arguments(sub, common) -> None:
 
 
 def _inputs(p) -> None:
-    p.add_argument("grains", help="grains table id,x,y,radius (CSV), or with --format lammps a dump custom of atoms")
-    p.add_argument("contacts", nargs="+", help="contact table(s) i,j,fx,fy[,bx,by][,kn,kt] (CSV), or with --format "
-                   "lammps dump local file(s) of pairs; several are averaged (realisations)")  # fmt: skip
-    p.add_argument("--format", choices=("table", "lammps"), default="table",
-                   help="table (default): the generic CSV tables; lammps: text dumps (README)")  # fmt: skip
+    p.add_argument("grains", help="grains table id,x,y,radius (CSV); with --format lammps a dump custom of atoms, "
+                   "mercury a MercuryDPM .data file, pegs PeGS2's particle_positions.txt")  # fmt: skip
+    p.add_argument("contacts", nargs="+", help="contact table(s) i,j,fx,fy[,bx,by][,kn,kt] (CSV); with --format "
+                   "lammps dump local file(s) of pairs, mercury .fstat file(s), pegs Adjacency_list.txt file(s); "
+                   "several are averaged (realisations)")  # fmt: skip
+    p.add_argument("--format", choices=FORMATS, default="table",
+                   help="table (default): the generic CSV tables; lammps: text dumps; mercury: MercuryDPM .data and "
+                   ".fstat; pegs: PeGS2's text output (README; fabricfit.io.lammps, .mercury, .pegs)")  # fmt: skip
     p.add_argument("--lammps-columns", default=None, metavar="NAME=LABEL[+LABEL],...",
                    help="how the pairs dump's labels make i, j, fx, fy, bx, by, kn, kt (default: README)")  # fmt: skip
-    p.add_argument("--timestep", type=int, default=None, help="the dumps' timestep to read (default: the last)")
+    p.add_argument("--timestep", "--time", "--frame", dest="timestep", default=None, metavar="SNAPSHOT",
+                   help="the snapshot to read: the LAMMPS timestep, the MercuryDPM time, the PeGS frame "
+                   "(default: the last; with mercury and pegs the grains file's last, which each contacts file "
+                   "must have)")  # fmt: skip
     p.add_argument("--reference", nargs="+", default=None, metavar="UNLOADED",
                    help="the unloaded state's contacts (one file, or one per CONTACTS file): the incremental response "
                    "(loaded minus unloaded) is coarse-grained, so gravity and the preparation drop out")  # fmt: skip
-    p.add_argument("--reference-timestep", type=int, default=None,
-                   help="with --format lammps: the reference's timestep (default: the last of its file)")  # fmt: skip
+    p.add_argument("--reference-timestep", "--reference-time", "--reference-frame", dest="reference_timestep",
+                   default=None, metavar="SNAPSHOT",
+                   help="the reference's snapshot, as --timestep (default: the last of its file)")  # fmt: skip
+    p.add_argument("--tangential", choices=SENSES, default=None,
+                   help="with --format pegs: the tangential forces' rotational sense (default: found from the grains' "
+                   "force balance; fabricfit.io.pegs)")  # fmt: skip
+    p.add_argument("--pair-tolerance", type=float, default=None, metavar="REL",
+                   help="with --format mercury or pegs: how far a contact's two listed sides may disagree, "
+                   "relative to the largest force (default 1e-6; PeGS fits each grain apart: e.g. 0.3); they are "
+                   "averaged")  # fmt: skip
     p.add_argument("--y-up", action="store_true", help="y points up in the files (image or lab coordinates)")
     p.add_argument("--ratio", type=float, default=None,
                    help="k_perp/k_par for the geometric fabric (contacts without kn, kt)")  # fmt: skip
@@ -106,21 +123,73 @@ def _positions(text):
     return np.asarray(_numbers(text, "--x"))
 
 
+def _snapshot(text, fmt, flag):
+    """--timestep's text as the format's snapshot: an integer (LAMMPS timestep, PeGS frame) or a time (MercuryDPM)."""
+    if text is None:
+        return None
+    try:
+        return float(text) if fmt == "mercury" else int(text)
+    except ValueError:
+        what = {"lammps": "an integer timestep", "pegs": "an integer frame", "mercury": "a time"}[fmt]
+        raise ValueError(f"{flag}: expected {what} with --format {fmt}, got {text!r}") from None
+
+
+def _read_sided(args, refs):
+    """--format mercury or pegs: the grains at --timestep (default: the grains file's last), every contacts file
+    at the same snapshot, a note per file of what the reading dropped and decided."""
+    from ..io import mercury, pegs
+
+    tol = {} if args.pair_tolerance is None else {"tolerance": args.pair_tolerance}
+    step = _snapshot(args.timestep, args.format, "--timestep")
+    ref_step = _snapshot(args.reference_timestep, args.format, "--reference-timestep")
+    if args.format == "mercury":
+        if step is None:
+            step = mercury.data_snapshots(args.grains)[-1][0]
+        grains = mercury.read_data(args.grains, time=step, y_up=args.y_up)
+        read = lambda path, s: mercury.read_fstat(path, grains, time=s, y_up=args.y_up, **tol)  # noqa: E731
+    else:
+        if args.y_up:
+            raise ValueError("--y-up: PeGS's files are in the image frame, y down already (fabricfit's depth)")
+        if step is None:
+            step = pegs.frames(args.grains)[-1]
+        grains = pegs.read_positions(args.grains, frame=step)
+        read = lambda path, s: pegs.read_adjacency(path, grains, frame=s, tangential=args.tangential, **tol)  # noqa: E731
+    loaded = [read(c, step) for c in args.contacts]
+    unloaded = [read(c, ref_step) for c in refs]
+    for c in loaded + unloaded:
+        print(f"note: {c.source}: {c.note()}")
+    senses = {c.source: c.tangential for c in loaded + unloaded if getattr(c, "tangential", None) is not None}
+    if len(set(senses.values())) > 1:
+        raise ValueError(f"the files' tangential senses differ ({', '.join(f'{k}: {v}' for k, v in senses.items())}): "
+                         "pass --tangential")  # fmt: skip
+    return grains, loaded, unloaded
+
+
 def _read(args):
     refs = args.reference or []
     if refs and len(refs) not in (1, len(args.contacts)):
         raise ValueError(f"--reference: give one file or one per contacts file ({len(args.contacts)}), got {len(refs)}")
+    if args.lammps_columns is not None and args.format != "lammps":
+        raise ValueError("--lammps-columns goes with --format lammps")
+    if args.tangential is not None and args.format != "pegs":
+        raise ValueError("--tangential goes with --format pegs")
+    if args.pair_tolerance is not None and args.format not in ("mercury", "pegs"):
+        raise ValueError("--pair-tolerance goes with --format mercury or pegs")
     if args.format == "lammps":
         from ..io import lammps
 
         columns = None if args.lammps_columns is None else lammps.parse_columns(args.lammps_columns)
-        grains = lammps.read_atoms(args.grains, timestep=args.timestep, y_up=args.y_up)
+        step = _snapshot(args.timestep, "lammps", "--timestep")
+        ref_step = _snapshot(args.reference_timestep, "lammps", "--reference-timestep")
+        grains = lammps.read_atoms(args.grains, timestep=step, y_up=args.y_up)
         read = lambda path, step: lammps.read_pairs(path, grains, columns=columns, timestep=step, y_up=args.y_up)  # noqa: E731
-        loaded = [read(c, args.timestep) for c in args.contacts]
-        unloaded = [read(c, args.reference_timestep) for c in refs]
+        loaded = [read(c, step) for c in args.contacts]
+        unloaded = [read(c, ref_step) for c in refs]
+    elif args.format in ("mercury", "pegs"):
+        grains, loaded, unloaded = _read_sided(args, refs)
     else:
-        if args.lammps_columns is not None or args.timestep is not None or args.reference_timestep is not None:
-            raise ValueError("--lammps-columns, --timestep and --reference-timestep go with --format lammps")
+        if args.timestep is not None or args.reference_timestep is not None:
+            raise ValueError("--timestep and --reference-timestep go with --format lammps, mercury or pegs")
         grains = read_grains(args.grains, y_up=args.y_up)
         loaded = [read_contacts(c, grains, y_up=args.y_up) for c in args.contacts]
         unloaded = [read_contacts(c, grains, y_up=args.y_up) for c in refs]

@@ -1,7 +1,8 @@
 """Stage 5, data in and out: the measured profiles (:class:`Profiles`), their file format
 (``csv``: CSV + JSON sidecar, parsed and written atomically), the bundled examples; grain-level data
-(``grains``: grains and contacts, the generic tables; ``lammps``: LAMMPS dumps) coarse-grained into profiles
-(``coarse``) and their fabric (``contact_fabric``)."""
+(``grains``: grains and contacts, the generic tables; ``lammps``: LAMMPS dumps; ``mercury``: MercuryDPM's .data
+and .fstat; ``pegs``: PeGS2's text output; ``sides``: contacts listed from both grains' sides) coarse-grained into
+profiles (``coarse``) and their fabric (``contact_fabric``)."""
 
 from .coarse import COMPONENTS, ContactProfiles, contact_stress, profiles_from_contacts
 from .contact_fabric import ContactFabric, contact_fabric
