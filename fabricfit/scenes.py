@@ -20,7 +20,13 @@ surface at ``angle`` radians from the downward vertical (positive towards +x): f
 stresses are compression-positive. The force is positive and pushes into the packing (|angle| < pi/2).
 Optional widths (``None`` = a point; a number > 0 = a window of that width; one rule for eager calls, sidecars
 and the command line): ``load_width`` a spreads the force uniformly over a window of width a; ``sensor_width``
-d reports the field averaged over [x - d/2, x + d/2]. Their Fourier factors are sinc(k a/2) and sinc(k d/2).
+d reports the field averaged over [x - d/2, x + d/2], or with the weight of the scene's ``sensor_kernel`` (a
+static choice among :data:`fabricfit.kernels.SHAPES`, default ``"box"``; d is then that kernel's width: a tent's
+base, a gaussian's standard deviation, a Lucy kernel's support radius, a grain's radius for ``"disk"``, the average
+over its area). A box and a tent are windows (Fourier factors sinc(k a/2), sinc(k d/2), sinc(k d/4)^2; averages by
+exact antiderivatives); a gaussian and a Lucy kernel are exact Fourier factors in the spectral parts and mixtures of
+exact box averages in the closed ones; a disk is a mixture of box chords at depth offsets in every route
+(:func:`fabricfit.kernels.box_mixture`, :func:`disk_averaged`), with ``2 n_window`` nodes.
 
 Longer than 400 lines: the protocol is documented where it is defined (each method says what a kind implements).
 """
@@ -38,8 +44,12 @@ import numpy as np
 
 from .cache import KEY_PARTS, is_own
 from .guards import finite_number, is_concrete
+from .kernels import MIXED, SHAPES, box_mixture
 
 WIDTHS = ("load_width", "sensor_width")
+SENSOR_KERNEL = "sensor_kernel"  # the static field naming the sensor's kernel (SHAPES), beside sensor_width
+SENSOR_FLAG = {SENSOR_KERNEL: "the sensor's kernel (default box; --sensor-width is its width: a tent's base, a "
+               "gaussian's standard deviation, a lucy kernel's support radius, a disk's radius)"}  # fmt: skip
 SCENES: dict[str, type] = {}  # kind -> class, filled by subclassing Scene
 BASES: dict[str, "Base"] = {}  # name -> base, filled by subclassing Base
 
@@ -270,8 +280,35 @@ class Scene:
 
     @property
     def widths(self) -> tuple:
-        """The windows that are set, in the order (load footprint, sensor)."""
-        return tuple(w for w in (self.load_width, self.sensor_width) if w is not None)
+        """The box windows that are set, in the order (load footprint, sensor): a box sensor is one, a tent of base
+        d two of width d/2 (their convolution), a mixed sensor (gaussian, lucy, disk) none (:meth:`sensor_mixture`)."""
+        out = () if self.load_width is None else (self.load_width,)
+        d, shape = self.sensor_width, self.sensor_kernel
+        if d is None or shape in MIXED:
+            return out
+        return out + ((d,) if shape == "box" else (0.5 * d, 0.5 * d))
+
+    @property
+    def windows(self) -> tuple:
+        """The windows' Fourier factors as :func:`~fabricfit.response.quadrature.window_factor` takes them: the
+        box windows (:attr:`widths`) and a gaussian or Lucy sensor as (shape, width); a disk has none (it is
+        averaged over its area, :func:`disk_averaged`)."""
+        d, shape = self.sensor_width, self.sensor_kernel
+        return self.widths + (((shape, d),) if d is not None and shape in ("gaussian", "lucy") else ())
+
+    @property
+    def windowed(self) -> bool:
+        """Whether a load footprint or a sensor is set (the point-load routes refuse them)."""
+        return self.load_width is not None or self.sensor_width is not None
+
+    def sensor_mixture(self, n: int):
+        """None, or (weights, widths, depth offsets) of a gaussian, Lucy or disk sensor as an n-point mixture of
+        boxes (:func:`fabricfit.kernels.box_mixture`, scaled by the traced ``sensor_width``)."""
+        if self.sensor_width is None or self.sensor_kernel not in MIXED:
+            return None
+        w, a, b = box_mixture(self.sensor_kernel, n)
+        d = jnp.asarray(self.sensor_width)
+        return jnp.asarray(w, d.dtype), a * d, b * d
 
     def to_dict(self) -> dict:
         """{"type": ..., field: value} with Python floats (None for a point width, a base by its name); JSON-ready.
@@ -281,6 +318,8 @@ class Scene:
             v = getattr(self, name)
             if isinstance(v, (Base, BaseValue)):
                 v = v.name
+            elif isinstance(v, str):
+                pass
             elif v is not None:
                 a = np.asarray(v)
                 if a.shape != ():
@@ -315,10 +354,17 @@ class Scene:
             if k == "base":
                 kw[k] = base_of(v, where)
                 continue
+            if k == SENSOR_KERNEL:
+                if v not in SHAPES:
+                    raise ValueError(f"{where}: {k} must be one of {', '.join(SHAPES)}, got {v!r}")
+                kw[k] = v
+                continue
             kw[k] = finite_number(where, k, v, optional=defaults[k] is None)
             problem = "" if kw[k] is None else cls.leaf_rule(k, np.asarray(kw[k]))
             if problem:
                 raise ValueError(f"{where}: {k} {problem}, got {v!r}")
+        if kw.get(SENSOR_KERNEL, "box") != "box" and kw.get("sensor_width") is None:
+            raise ValueError(f"{where}: a {kw[SENSOR_KERNEL]} sensor needs its sensor_width")
         out = cls(**kw)
         problem = out.relation_problem()
         if problem:
@@ -335,8 +381,12 @@ class Scene:
         return ""
 
     def validate(self, where: str = "scene"):
-        """Check the concrete leaves (eager calls only) by :meth:`leaf_rule` and :meth:`relation_problem`.
-        Returns the scene; a one-line ValueError names the field otherwise."""
+        """Check the concrete leaves (eager calls only) by :meth:`leaf_rule` and :meth:`relation_problem`, and the
+        sensor's kernel. Returns the scene; a one-line ValueError names the field otherwise."""
+        if self.sensor_kernel not in SHAPES:
+            raise ValueError(f"{where}.sensor_kernel must be one of {', '.join(SHAPES)}, got {self.sensor_kernel!r}")
+        if self.sensor_kernel != "box" and self.sensor_width is None:
+            raise ValueError(f"{where}: a {self.sensor_kernel} sensor needs its sensor_width")
         for name in self.leaves:
             v = getattr(self, name)
             if v is not None and is_concrete(v):
@@ -378,8 +428,21 @@ class Scene:
         "" (nothing: the default)."""
         return ""
 
+    def check_sensor(self, depth, loc) -> None:
+        """One-line ValueError for a disk sensor that reaches above the surface or below the depth limit (its
+        average is over the grain's area; ``loc(i)`` names point i)."""
+        if self.sensor_kernel != "disk" or self.sensor_width is None or not is_concrete(self.sensor_width):
+            return
+        r, h = float(np.max(self.sensor_width)), float(np.min(np.asarray(self.depth_limit)))
+        bad = (depth < r) | (depth > h - r)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{loc(i)}: column depth: a disk sensor of radius {r:.10g} at depth {depth[i]:.10g} "
+                             "leaves the packing (its centre must lie a radius inside it)")  # fmt: skip
+
     def check_points(self, depth, x, loc, scene_src: str = "") -> None:
         """One-line ValueError for a measured point outside the scene (``loc(i)`` names point i)."""
+        self.check_sensor(depth, loc)
         h = float(np.min(np.asarray(self.depth_limit)))
         bad = depth > h
         if bad.any():
@@ -505,7 +568,8 @@ class Scene:
         if not short:
             for k, word in (("load_width", "load"), ("sensor_width", "sensor")):
                 if d.get(k) is not None:
-                    out += f", {word} {d[k]:.3g}"
+                    kernel = d.get(SENSOR_KERNEL, "box") if k == "sensor_width" else "box"
+                    out += f", {word} {'' if kernel == 'box' else kernel + ' '}{d[k]:.3g}"
         return out
 
     def undetermined_advice(self) -> tuple[int, str]:
@@ -513,6 +577,28 @@ class Scene:
         among a fit's scenes is given)."""
         return (0, "fix one of these parameters, or add finite-depth data over a no-slip base (half-plane "
                    "profiles do not separate them at any force angle)")  # fmt: skip
+
+
+def disk_averaged(method):
+    """A kind's :meth:`~Scene.stress_grid` or :meth:`~Scene.stress_points` averaged over a disk sensor's area: the
+    mixture of box chords of :func:`fabricfit.kernels.box_mixture` at depth offsets, with ``2 n_window`` nodes,
+    vmapped (one program). Other sensors pass through."""
+
+    @functools.wraps(method)
+    def averaged(self, fabric, *args):
+        if self.sensor_kernel != "disk" or self.sensor_width is None:
+            return method(self, fabric, *args)
+        weights, widths, offsets = self.sensor_mixture(2 * args[-1])
+        chords = dataclasses.replace(self, sensor_kernel="box")
+
+        def chord(width, dy):
+            where = (args[0]._replace(depths=args[0].depths + dy),) if len(args) == 5 else (args[0], args[1] + dy)
+            out = method(dataclasses.replace(chords, sensor_width=width), fabric, *where, *args[len(where) :])
+            return jnp.stack(out)
+
+        return tuple(jnp.tensordot(weights, jax.vmap(chord)(widths, offsets), axes=1))
+
+    return averaged
 
 
 def check_scene(scene, where: str = "scene"):

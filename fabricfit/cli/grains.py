@@ -90,8 +90,8 @@ def _inputs(p) -> None:
                    "force balance; fabricfit.io.pegs)")  # fmt: skip
     p.add_argument("--pair-tolerance", type=float, default=None, metavar="REL",
                    help="with --format mercury or pegs: how far a contact's two listed sides may disagree, "
-                   "relative to the largest force (default 1e-6; PeGS fits each grain apart: e.g. 0.3); they are "
-                   "averaged")  # fmt: skip
+                   "relative to the largest force (default 1e-6 for mercury; 0.5 for pegs, which fits each grain "
+                   "apart); they are averaged")  # fmt: skip
     p.add_argument("--y-up", action="store_true", help="y points up in the files (image or lab coordinates)")
     p.add_argument("--ratio", type=float, default=None,
                    help="k_perp/k_par for the geometric fabric (contacts without kn, kt)")  # fmt: skip
@@ -255,10 +255,9 @@ def profiles(args) -> int:
         print(f"fabric: {out.fabric_note}")
     else:
         print("fabric: " + ", ".join(f"{k} {v:.4g}" for k, v in out.fabric.fabric.to_dict().items()))
-    if kernel.shape != "box" or out.band:
-        what = f"a {kernel.shape} kernel{' with a band' if out.band else ''}"
-        print(f"note: the model's sensor is a box on the line; {what} is recorded in the sidecar, and a fit treats "
-              "it as a point sensor")  # fmt: skip
+    if out.band and kernel.shape != "disk":
+        print(f"note: the sidecar's scene has the {kernel.shape} kernel as its sensor; the band's average in depth "
+              f"(height {out.band:g}) is not modelled")  # fmt: skip
     if args.out:
         csv_path, json_path = out.write(args.out)
         print(f"wrote {csv_path} and {json_path}")

@@ -196,13 +196,14 @@ class ContactProfiles:
         return np.max(np.abs(self.force_passed - self.loads[:, 1:2]) / F, axis=0)
 
     def scene(self):
-        """The half-plane scene of this measurement: the measured load, its angle, and the sensor a box line cut
-        is (the box kernel on the line; the other kernels have no model sensor yet: point-sensor scene)."""
+        """The half-plane scene of this measurement: the measured load, its angle, and its kernel as the scene's
+        sensor (``sensor_kernel``, ``sensor_width``; a band's average in depth is not modelled, :meth:`profiles`
+        warns)."""
         from ..scenes import SCENES
 
         P, angle = float(np.hypot(*self.load)), float(math.atan2(self.load[0], self.load[1]))
-        sensor = self.kernel.width if (self.kernel.shape == "box" and self.band == 0) else None
-        return SCENES["halfplane"](force=P, angle=angle, sensor_width=sensor)
+        k = self.kernel
+        return SCENES["halfplane"](force=P, angle=angle, sensor_width=k.width, sensor_kernel=k.shape)
 
     def measurement(self) -> dict:
         """The sidecar's ``measurement`` block: how these profiles were made."""
@@ -237,12 +238,12 @@ class ContactProfiles:
         """The :class:`~fabricfit.io.Profiles` of this component (fit them with the scene of the experiment)."""
         from .profiles import Profiles
 
-        if self.kernel.shape != "box" or self.band:
+        if self.band and self.kernel.shape != "disk":
             import warnings
 
-            band = " (with a band)" if self.band else ""
-            warnings.warn(f"the model's sensor is a box on the line: these {self.kernel.shape}-kernel profiles{band} "
-                          "are fitted as point values", stacklevel=2)  # fmt: skip
+            warnings.warn(f"the model's sensor averages along x only: the band of height {self.band:g} these "
+                          "profiles average over in depth is not modelled (an error of order band^2 d2sigma/dy2 / 24)",
+                          stacklevel=2)  # fmt: skip
         side = self.sidecar(name)
         D, M = self.values.shape
         return Profiles.from_arrays(np.repeat(self.depths, M), np.tile(self.x, D), self.values.ravel(),

@@ -11,7 +11,8 @@ normal_force``, one per contact and grain: each contact is written from both gra
 (at most one line per grain: PeGS keeps the last; dropped and counted: :class:`~fabricfit.io.sides.SidedContacts`).
 The forces are ``f cos(alpha)`` (normal, compressive: pushing id1 away from id2) and ``f sin(alpha)``
 (tangential), f and alpha fitted to each grain's fringe pattern **separately**: the two sides of a contact agree
-only to the fits' accuracy (give ``tolerance``, e.g. 0.3, to average them), and a side whose fit failed PeGS's
+only to the fits' accuracy (averaged where they differ by less than ``tolerance``, :data:`TOLERANCE` of the largest
+force by default; the reading's note gives the largest difference), and a side whose fit failed PeGS's
 thresholds (fmin, fmax, emax) is not written.
 
 Not confirmed: the **rotational sense** of alpha (the tangential force's direction) is not documented. Defined
@@ -45,7 +46,11 @@ import numpy as np
 
 from .csv import read_text
 from .grains import Grains
-from .sides import TOLERANCE, SidedContacts, merge_sides
+from .sides import SidedContacts, merge_sides
+
+#: how far a contact's two fitted sides may differ, relative to the largest force: each grain's fit is its own, so
+#: real output differs by the fits' error (a mismatched frame or a misread file by the forces themselves)
+TOLERANCE = 0.5
 
 POSITION_COLUMNS = ("frame", "id", "x", "y", "r", "edge")
 ADJACENCY_COLUMNS = ("frame", "id1", "id2", "tangential_force", "normal_force")

@@ -110,7 +110,7 @@ def component_of(stress, component: str):
 def _masked(fabric, scene, out, x, y, method):
     """The field with inf at the point load itself and NaN where the fabric is not a valid packing, x is not
     finite or a point lies outside the scene (:meth:`~fabricfit.scenes.Scene.inside`; x and y broadcast)."""
-    if not scene.widths and method != "spectral":  # the delta itself
+    if not scene.windowed and method != "spectral":  # the delta itself
         out = (out[0], jnp.where(scene.at_load(x, y), jnp.inf, out[1]), out[2])
     ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & scene.inside(x, y)
     return Stress(*(jnp.where(ok, v, jnp.nan) for v in out))
@@ -196,7 +196,7 @@ def stress(
             f"method={method!r} is not a route of a {scene.kind}: choose {', '.join(scene.routes)}{hint}; "
             "'radial' and 'orthotropic' are point-load half-plane routes"
         )
-    if method in ("radial", "orthotropic") and scene.widths:
+    if method in ("radial", "orthotropic") and scene.windowed:
         raise ValueError(f"method={method!r} is a point-load half-plane route; use method='closed' for widths")
     if method == "orthotropic":
         _check_orthotropic(fabric, scene)

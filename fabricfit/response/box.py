@@ -39,7 +39,8 @@ import numpy as np
 
 from ..fabric import axis_asymmetry, compliance
 from ..guards import is_concrete
-from ..scenes import BASES, WIDTHS, BaseValue, Resolution, Scene
+from ..kernels import SHAPES
+from ..scenes import BASES, SENSOR_KERNEL, WIDTHS, BaseValue, Resolution, Scene, disk_averaged
 from .halfplane import route_stress
 from .layer import SAMPLING_N_K, Layer, reflected_at, synthesis_grid, synthesis_points
 from .potentials import components, halfplane_coefficients, point_values
@@ -73,13 +74,19 @@ def row_tension(s, q, comps, x, y, L):
     return tuple(2 * jnp.real(a * (0.5 * gs + 0.5 * s * gd) - b * gd) for a, b in comps.values())
 
 
-def _window_rule(widths, n_gl: int, dtype):
-    """(weights, shifts) of the product Gauss-Legendre rule averaging over successive windows."""
+def _window_rule(scene, n_gl: int, dtype):
+    """(weights, shifts) of the product Gauss-Legendre rule averaging over the scene's successive windows (and over
+    each box of a gaussian or Lucy sensor's mixture, :meth:`~fabricfit.scenes.Scene.sensor_mixture`)."""
     nodes, weights = (jnp.asarray(v, dtype=dtype) for v in np.polynomial.legendre.leggauss(n_gl))
     w, t = jnp.ones(1, dtype), jnp.zeros(1, dtype)
-    for width in widths:
+    for width in scene.widths:
         w = (w[:, None] * 0.5 * weights[None, :]).ravel()
         t = (t[:, None] + 0.5 * width * nodes[None, :]).ravel()
+    mixture = scene.sensor_mixture(2 * n_gl)
+    if mixture is not None:
+        mw, mwidth, _ = mixture
+        w = (w[:, None, None] * mw[None, :, None] * 0.5 * weights[None, None, :]).ravel()
+        t = (t[:, None, None] + 0.5 * mwidth[None, :, None] * nodes[None, None, :]).ravel()
     return w, t
 
 
@@ -94,7 +101,7 @@ def images_tension(fabric, scene, x, y, n_window):
     b0, b1 = halfplane_coefficients(s, fx, fy)
     own = components(s, q, b0, b1)
     mirror = components(s, q, *halfplane_coefficients(s, -fx, fy))
-    weights, shifts = _window_rule(scene.widths, n_window, jnp.result_type(x))
+    weights, shifts = _window_rule(scene, n_window, jnp.result_type(x))
     X = jnp.asarray(x)[None] + shifts.reshape((-1,) + (1,) * jnp.ndim(x))
     Y = jnp.asarray(y)[None]
     u = X - scene.load_x
@@ -122,7 +129,7 @@ def box_amplitudes(fabric, scene, depth, resolution):
     ph_l, ph_m = jnp.exp(-1j * k * scene.load_x), jnp.exp(-1j * k * x_m)
     tx, ty = -fx * (ph_l - ph_m), -fy * (ph_l + ph_m)
     refl = reflected_at(fabric, scene.base, h, k, depth, tx, ty, n)  # both solvers on every mode: see below
-    amp = refl * (window_factor(k, scene.widths) * 2.0 / L)[:, None, None]
+    amp = refl * (window_factor(k, scene.windows) * 2.0 / L)[:, None, None]
     # the mean: the box's <sigma_xx> less the two rows' (tension-positive)
     alpha_xx = lambda f_x: components(s, q, *halfplane_coefficients(s, f_x, fy))["xx"][0]  # noqa: E731
     rows_xx = 2.0 * jnp.pi * (jnp.imag(alpha_xx(fx)) + jnp.imag(alpha_xx(-fx))) / L
@@ -157,14 +164,14 @@ class Box(Scene):
 
     kind: ClassVar[str] = "box"
     leaves: ClassVar[tuple[str, ...]] = ("width", "thickness", "load_x", "force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = ("width", "thickness", "base", "load_x", "force", "angle", *WIDTHS)
+    keys: ClassVar[tuple[str, ...]] = ("width", "thickness", "base", "load_x", "force", "angle", *WIDTHS, SENSOR_KERNEL)
     required: ClassVar[tuple[str, ...]] = ("width", "thickness", "base")
     flags: ClassVar[dict] = {
         "width": "distance between the box's frictionless walls",
         "load_x": "where the force acts in a box (x = 0 is its centre)",
         **Layer.flags,
     }
-    choices: ClassVar[dict] = {"base": BASES}
+    choices: ClassVar[dict] = {"base": BASES, SENSOR_KERNEL: SHAPES}
     default_family: ClassVar[str] = "orthotropic"
 
     width: jax.Array = 1.0
@@ -175,6 +182,7 @@ class Box(Scene):
     angle: jax.Array = 0.0
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
+    sensor_kernel: str = dataclasses.field(default="box", metadata=dict(static=True))
 
     def __post_init__(self):
         object.__setattr__(self, "base", BaseValue.of(self.base))
@@ -258,9 +266,11 @@ class Box(Scene):
         bad = axis_asymmetry(fabric, jnp) > MIRROR_TOL
         return tuple(jnp.where(bad, jnp.nan, c) for c in out)
 
+    @disk_averaged
     def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):
         return self._fields(fabric, x[None, :], depth[:, None], depth, None, resolution, n_window, True)
 
+    @disk_averaged
     def stress_points(self, fabric, points, resolution, method, n_theta, n_window):
         x, d, i_d = points.x, points.depths, points.i_depth
         return self._fields(fabric, x, d[i_d], d, i_d, resolution, n_window, False)

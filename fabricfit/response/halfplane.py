@@ -26,7 +26,8 @@ import numpy as np
 
 from ..fabric import Fabric, compliance, reorientation
 from ..guards import is_concrete
-from ..scenes import WIDTHS, Resolution, Scene
+from ..kernels import SHAPES
+from ..scenes import SENSOR_FLAG, SENSOR_KERNEL, WIDTHS, Resolution, Scene, disk_averaged
 from .modes import halfplane_amplitudes
 from .potentials import halfplane_coefficients, homogeneous_scale, window_stress
 from .quadrature import (
@@ -131,7 +132,8 @@ def polar_radial(fabric: Fabric, theta, force, angle, n_theta: int = DEFAULT_N_T
 
 def stress_spectral(fabric: Fabric, force, angle, x, y, widths=(), n_k: int = DEFAULT_N_K, tail: float = DEFAULT_TAIL):
     """(sxx, syy, sxy), compression positive, at (x, y) (broadcast: a grid or flat points) by the
-    Fourier route, scale-free in u = k y.
+    Fourier route, scale-free in u = k y; ``widths`` the windows of
+    :func:`~fabricfit.response.quadrature.window_factor` (a number: a box; (shape, width): a sensor kernel).
 
     sigma(x, y) = (1/(pi y)) Re int_0^U hat sigma(u) Khat(u/y) e^{i u x/y} du. At depth 0 the
     field is returned as 0 off the load and inf on it (point load only).
@@ -170,10 +172,15 @@ def route_stress(fabric: Fabric, scene, x, y, method, n_theta, resolution, n_win
     if method == "orthotropic":
         return stress_orthotropic(fabric, scene.force, x, y)
     if method == "spectral":
-        return stress_spectral(fabric, scene.force, scene.angle, x, y, scene.widths, resolution.n_k, resolution.tail)
+        return stress_spectral(fabric, scene.force, scene.angle, x, y, scene.windows, resolution.n_k, resolution.tail)
     S, s, q, beta, _, _, _ = factor if factor is not None else factorise(compliance(fabric))
     b0, b1 = halfplane_coefficients(s, *scene.force_vector())
-    return tuple(-v for v in window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window))
+    mixture = scene.sensor_mixture(2 * n_window)  # a gaussian or Lucy sensor: a mixture of exact box averages
+    if mixture is None:
+        return tuple(-v for v in window_stress(s, q, b0, b1, x, y, scene.widths, beta, n_window))
+    weights, widths, _ = mixture
+    boxes = jax.vmap(lambda d: jnp.stack(window_stress(s, q, b0, b1, x, y, (*scene.widths, d), beta, n_window)))
+    return tuple(-jnp.tensordot(weights, boxes(widths), axes=1))
 
 
 @jax.tree_util.register_dataclass
@@ -186,6 +193,8 @@ class HalfPlane(Scene):
       angle: radians from the downward vertical, towards +x; |angle| < pi/2.
       load_width: None (a point force) or the width a > 0 of a uniform footprint.
       sensor_width: None (point sensors) or the width d > 0 each value is averaged over.
+      sensor_kernel: the sensor's weight (static; :data:`fabricfit.kernels.SHAPES`, default ``"box"``: uniform over
+        [x - d/2, x + d/2]); ``sensor_width`` is its width (:mod:`fabricfit.scenes`).
 
     Every field is a differentiable leaf. Routes (``method=``): ``"closed"`` (complex potentials, the default),
     ``"radial"`` and ``"orthotropic"`` (point load and sensors), ``"spectral"`` (Fourier modes: the one route
@@ -194,19 +203,22 @@ class HalfPlane(Scene):
 
     kind: ClassVar[str] = "halfplane"
     leaves: ClassVar[tuple[str, ...]] = ("force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = leaves
+    keys: ClassVar[tuple[str, ...]] = (*leaves, SENSOR_KERNEL)
     flags: ClassVar[dict] = {
         "force": "nominal force P",
         "angle": "force angle from the vertical (radians)",
         "load_width": "load footprint width",
         "sensor_width": "sensor (grain) width",
+        **SENSOR_FLAG,
     }
+    choices: ClassVar[dict] = {SENSOR_KERNEL: SHAPES}
     routes: ClassVar[tuple[str, ...]] = ("closed", "radial", "spectral", "orthotropic")
 
     force: jax.Array = 1.0
     angle: jax.Array = 0.0
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
+    sensor_kernel: str = dataclasses.field(default="box", metadata=dict(static=True))
 
     @property
     def depth_limit(self):
@@ -214,13 +226,15 @@ class HalfPlane(Scene):
         return jnp.inf
 
     def check_points(self, depth, x, loc, scene_src: str = "") -> None:
-        """A half-plane takes every depth >= 0 (checked by every scene's rules)."""
+        """A half-plane takes every depth >= 0 (checked by every scene's rules), a disk sensor a radius below the
+        surface."""
+        self.check_sensor(depth, loc)
 
     def route_for(self, family) -> str:
         """The real orthotropic closed form (:func:`stress_orthotropic`) for a family symmetric about the axes
         under a vertical point load with point sensors, else the general closed form."""
         vertical = is_concrete(self.angle) and bool(np.all(np.asarray(self.angle) == 0))
-        return "orthotropic" if family.axis_symmetric and not self.widths and vertical else "closed"
+        return "orthotropic" if family.axis_symmetric and not self.windowed and vertical else "closed"
 
     def kernel_form(self, route: str):
         """One program for every half-plane fit question on point data, and one for windowed data: the general
@@ -230,12 +244,15 @@ class HalfPlane(Scene):
         averaged over the sensor window [x - a/2, x + a/2] is the field of a uniform load over [-a/2, a/2] at x, so
         a sensor width and a footprint width share one program; both together keep their own (two windows)."""
         w = self.widths
-        scene = dataclasses.replace(self, load_width=None, sensor_width=w[0]) if len(w) == 1 else self
+        one_box = len(w) == 1 and len(self.windows) == 1 and self.sensor_kernel == "box"
+        scene = dataclasses.replace(self, load_width=None, sensor_width=w[0]) if one_box else self
         return scene, "closed", True
 
+    @disk_averaged
     def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):
         return route_stress(fabric, self, x[None, :], depth[:, None], method, n_theta, resolution, n_window)
 
+    @disk_averaged
     def stress_points(self, fabric, points, resolution, method, n_theta, n_window):
         x, y = points.x, points.depths[points.i_depth]
         return route_stress(fabric, self, x, y, method, n_theta, resolution, n_window)

@@ -29,7 +29,8 @@ import numpy as np
 
 from ..fabric import compliance
 from ..guards import is_concrete
-from ..scenes import BASES, WIDTHS, BaseValue, Resolution, Scene
+from ..kernels import SHAPES
+from ..scenes import BASES, SENSOR_KERNEL, WIDTHS, BaseValue, Resolution, Scene, disk_averaged
 from .halfplane import HalfPlane, route_stress
 from .modes import halfplane_amplitudes, mode_fields, pair_sums, pair_sums_at_surface
 from .quadrature import check_nodes, gauss_legendre01, nodes_for, reach, window_factor
@@ -185,7 +186,7 @@ def reflected_amplitudes(fabric, scene, depth, resolution, factor=None):
     k = u / h
     n_transfer = transfer_nodes(resolution.n_k, resolution.tier)
     refl = reflected_at(fabric, scene.base, h, k, depth, -fx, -fy, n_transfer, factor)
-    kern = window_factor(k, scene.widths) * wu / (jnp.pi * h)  # (nk,)
+    kern = window_factor(k, scene.windows) * wu / (jnp.pi * h)  # (nk,)
     return k, refl * kern[:, None, None]
 
 
@@ -260,14 +261,14 @@ class Layer(Scene):
 
     kind: ClassVar[str] = "layer"
     leaves: ClassVar[tuple[str, ...]] = ("thickness", "force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS)
+    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS, SENSOR_KERNEL)
     required: ClassVar[tuple[str, ...]] = ("thickness", "base")
     flags: ClassVar[dict] = {
         "thickness": "layer thickness",
         "base": "the base under the layer (default no-slip)",
         **HalfPlane.flags,
     }
-    choices: ClassVar[dict] = {"base": BASES}
+    choices: ClassVar[dict] = {"base": BASES, SENSOR_KERNEL: SHAPES}
     default_family: ClassVar[str] = "orthotropic"  # the base's reflection separates kb3 from r
 
     thickness: jax.Array = 1.0
@@ -276,6 +277,7 @@ class Layer(Scene):
     angle: jax.Array = 0.0
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
+    sensor_kernel: str = dataclasses.field(default="box", metadata=dict(static=True))
 
     def __post_init__(self):  # a BaseValue passes through when JAX rebuilds the pytree (with any leaf)
         object.__setattr__(self, "base", BaseValue.of(self.base))
@@ -291,9 +293,11 @@ class Layer(Scene):
         """The deepest admissible depth: the base, y = thickness."""
         return self.thickness
 
+    @disk_averaged
     def stress_grid(self, fabric, x, depth, resolution, method, n_theta, n_window):
         return layer_stress(fabric, self, x, depth, resolution, n_window)
 
+    @disk_averaged
     def stress_points(self, fabric, points, resolution, method, n_theta, n_window):
         return layer_stress_points(fabric, self, points, resolution, n_window)
 

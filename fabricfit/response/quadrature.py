@@ -18,6 +18,7 @@ import numpy as np
 
 from ..fabric import Fabric, compliance
 from ..guards import is_concrete
+from ..kernels import fourier_factor
 from .roots import slowest_decay
 
 DEFAULT_N_THETA = 256
@@ -54,11 +55,16 @@ def gauss_legendre01(n: int):
     return x, np.tile(w / panels, panels)
 
 
-def window_factor(k, widths):
-    """Fourier factor of successive uniform windows: prod sinc(k w / 2)."""
+SENSOR_REACH = {"gaussian": 3.0, "lucy": 1.0, "disk": 1.0}  # a mixed sensor's reach in its widths (:func:`reach`)
+
+
+def window_factor(k, windows):
+    """Fourier factor of successive windows: a number w is a box, sinc(k w / 2); a pair (shape, w) a sensor kernel
+    of :data:`fabricfit.kernels.SHAPES` but the disk (the table of :mod:`fabricfit.kernels`)."""
     out = jnp.ones_like(k)
-    for w in widths:
-        out = out * jnp.sinc(k * w / (2 * jnp.pi))
+    for window in windows:
+        shape, w = window if isinstance(window, tuple) else ("box", window)
+        out = out * fourier_factor(shape, k * w, jnp)
     return out
 
 
@@ -104,8 +110,11 @@ def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEF
 
 
 def reach(scene, x) -> float:
-    """max |x| plus the windows' half-widths: how far from the load the field is needed."""
+    """max |x| plus the windows' half-widths (a gaussian sensor's 3 deviations, a Lucy kernel's or a disk's
+    radius): how far from the load the field is needed."""
     half = sum(float(np.max(np.asarray(w))) for w in scene.widths) / 2
+    if scene.sensor_width is not None and scene.sensor_kernel in SENSOR_REACH:
+        half += SENSOR_REACH[scene.sensor_kernel] * float(np.max(np.asarray(scene.sensor_width)))
     return float(np.max(np.abs(np.asarray(x, dtype=float)))) + half
 
 

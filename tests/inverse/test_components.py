@@ -95,3 +95,62 @@ def test_the_layer_resolution_serves_every_component(base):
     for c in ("xx", "xy"):
         u, v = np.asarray(getattr(a, c)), np.asarray(getattr(b, c))
         assert np.abs(u - v).max() <= 1e-9 * np.abs(v).max(), (base, c)
+
+
+def test_a_joint_fit_of_profiles_and_the_base_load_cells():
+    """The base reaction of a layer is sigma_yy at depth = thickness, as a row of load cells of width 1 measures it
+    (box sensors; the data averaged by brute-force quadrature of the point field, not by the scene's windows);
+    fitted jointly with point profiles inside the layer, one fabric with r free is recovered within its errors, and
+    the base row adds information about r."""
+    from fabricfit.response import points_of, stress_points
+
+    truth = ff.Fabric.with_ratio(0.5, kb1=0.2, kb3=-0.05)
+    h, x, depths = 4.0, np.linspace(-6, 6, 17), np.array([1.0, 2.0, 3.0])
+    point = ff.Layer(thickness=h, base="no-slip")
+    t, w = np.polynomial.legendre.leggauss(24)
+    px, py = (x[:, None] + 0.5 * t[None, :]).ravel(), np.full(x.size * t.size, h)
+    res = point.resolution(truth, px, py, 1e-12)
+    cells = (np.asarray(stress_points(truth, point, points_of(py, px), resolution=res).yy).reshape(x.size, -1)
+             @ (0.5 * w))[None]  # fmt: skip
+    inner = np.asarray(ff.stress(truth, point, x, depths).yy)
+
+    def profiles(v, d, scene, seed):
+        err = 0.01 * np.abs(v).max() * np.ones_like(v)
+        noisy = v + err * np.random.default_rng(seed).standard_normal(v.shape)
+        return ff.Profiles.from_arrays(np.repeat(d, x.size), np.tile(x, d.size), noisy.ravel(), err.ravel(),
+                                       scene=scene)  # fmt: skip
+
+    inside = profiles(inner, depths, point, 1)
+    base = profiles(cells, np.array([h]), ff.Layer(thickness=h, base="no-slip", sensor_width=1.0), 2)
+    joint = ff.fit([inside, base], "orthotropic", consistency=False, shared=("force_scale",))  # one load
+    alone = ff.fit(inside, "orthotropic", consistency=False)
+    assert joint.converged and joint.reduced_chi2 < 1.6
+    for name, want in (("kb1", 0.2), ("kb3", -0.05), ("r", 0.5)):
+        assert abs(joint.values[name] - want) < 4 * joint.errors[name], (name, joint.values[name], joint.errors[name])
+    assert joint.errors["r"] < alone.errors["r"]
+
+
+@pytest.mark.parametrize("name", ["isotropic", "1e-6 from boundary, rotated"])
+def test_each_component_is_differentiable_at_isotropy_and_at_the_boundary(name):
+    """The gradient of every component with respect to the eight moments against central finite differences, at the
+    double root of isotropy (the potentials' series) and 1e-6 from the admissible boundary, under an oblique load
+    seen through a sensor of finite width (the window averages' own branches)."""
+    import jax
+
+    from fabricfit.validation.accuracy import EXTREME_FABRICS
+
+    m0 = np.asarray(EXTREME_FABRICS[name]().to_array())
+    scene = ff.HalfPlane(angle=0.2, sensor_width=0.3)
+    x, d = np.array([-1.0, 0.4, 2.5]), np.array([0.8, 2.0])
+    for c in COMPONENTS:
+        f = lambda m: component_of(ff.stress(ff.Fabric.from_array(m), scene, x, d), c).sum()  # noqa: B023, E731
+        g = np.asarray(jax.grad(f)(m0))
+        h = 1e-5 if name == "isotropic" else 1e-7  # fourth-order differences, well inside the 1e-6 margin
+
+        def fd(e):
+            one, two = float(f(m0 + h * e)) - float(f(m0 - h * e)), float(f(m0 + 2 * h * e)) - float(f(m0 - 2 * h * e))
+            return (8 * one - two) / (12 * h)
+
+        want = np.array([fd(e) for e in np.eye(8)])
+        assert np.all(np.isfinite(g)), (name, c)
+        np.testing.assert_allclose(g, want, rtol=0, atol=1e-6 * np.abs(want).max(), err_msg=f"{name} {c}")

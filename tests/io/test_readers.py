@@ -314,6 +314,8 @@ def test_pegs_bad_input_is_one_line(packing, tmp_path):
         (lambda: read_adjacency(edit(apath, tmp_path / "b.txt", k, field(4, "NaN")), grains),
          f"b.txt:{k + 1}: column normal_force: nan (not finite)"),
         (lambda: read_adjacency(edit(apath, tmp_path / "c.txt", k, field(4, lambda v: repr(1.2 * float(v) + 0.01))),
+                                grains, tolerance=1e-6), "disagree"),
+        (lambda: read_adjacency(edit(apath, tmp_path / "e.txt", k, field(4, lambda v: repr(9.0 * float(v) + 1.0))),
                                 grains), "disagree"),
         (lambda: read_adjacency(edit(apath, tmp_path / "d.txt", partner, field(1, "9999")), grains),
          f"d.txt:{partner + 1}: grain 9999 is not in the positions file"),
@@ -324,7 +326,7 @@ def test_pegs_bad_input_is_one_line(packing, tmp_path):
         with pytest.raises(ValueError) as exc:
             call()
         assert msg in str(exc.value) and "\n" not in str(exc.value), (msg, str(exc.value))
-    averaged = read_adjacency(tmp_path / "c.txt", grains, tolerance=0.5)  # the photoelastic case: sides averaged
+    averaged = read_adjacency(tmp_path / "c.txt", grains)  # the photoelastic case: sides averaged by default
     assert 1e-3 < averaged.mismatch < 0.5 and averaged.tangential == "ccw"
 
 
