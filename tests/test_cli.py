@@ -15,6 +15,28 @@ def test_help_for_every_subcommand(capsys):
     assert "Fig. 1" in capsys.readouterr().out
 
 
+def test_version_and_the_package_files(capsys):
+    """``fabricfit --version`` is the package's version, which the installed metadata reports too; the license the
+    metadata names is the LICENSE file's, and py.typed ships in the package."""
+    import importlib.metadata
+    import importlib.resources
+    import pathlib
+
+    import fabricfit
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"fabricfit {fabricfit.__version__}"
+    assert importlib.metadata.version("fabricfit") == fabricfit.__version__
+    root = pathlib.Path(__file__).resolve().parents[1]
+    assert (root / "LICENSE").read_text().startswith("MIT License")
+    assert "MIT" in (importlib.metadata.metadata("fabricfit").get("License") or "")
+    assert importlib.resources.files("fabricfit").joinpath("py.typed").is_file()
+    cff = (root / "CITATION.cff").read_text()
+    assert f"version: {fabricfit.__version__}" in cff and "Stress Propagation in Two Dimensional" in cff
+    assert "## [Unreleased]" in (root / "CHANGELOG.md").read_text()
+
+
 def test_console_script_is_installed():
     out = subprocess.run([sys.executable, "-m", "fabricfit.cli", "--help"], capture_output=True, text=True, check=True)
     assert "figure1" in out.stdout

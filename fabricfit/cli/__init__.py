@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stress response of 2D granular packings from their contact fabric (da Silveira, Vidalenc & Gay).",
     )
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
+    from .. import __version__
+
+    p.add_argument("--version", action="version", version=f"fabricfit {__version__}")
     common = OneLineParser(add_help=False)
     common.add_argument(
         "--debug", action="store_true", default=argparse.SUPPRESS, help="show the traceback of an unexpected error"

@@ -107,8 +107,9 @@ class FitResult:
     def compare(self, fabric: Fabric) -> dict:
         """The fit against a known fabric (e.g. the moments measured from a packing's contacts):
         name -> (known, fitted, standard error) for kb1/kb0, kb3/kb0 and r = k0/(k0 + kb0) (the
-        uniform k_perp/k_par ratio of :meth:`Fabric.with_ratio`; 2/3 for incompressible grains)."""
-        f = fabric.scale(1.0 / float(fabric.kb0))
+        uniform k_perp/k_par ratio of :meth:`Fabric.with_ratio`; 2/3 for incompressible grains).
+        :meth:`agreement` tests them jointly."""
+        f = _known(fabric)
         m, e, C = self.moments, self.moment_errors, np.asarray(self.moment_covariance)
         out = {"kb1": (float(f.kb1), m["kb1"], e["kb1"]), "kb3": (float(f.kb3), m["kb3"], e["kb3"])}
         # r = k0 / (k0 + kb0) with kb0 = 1: dr/dk0 = 1/(1 + k0)^2 (kb0 is fixed at 1)
@@ -117,6 +118,44 @@ class FitResult:
         r_err = self.errors["r"] if "r" in self.errors else float(np.sqrt(max(C[k0, k0], 0.0))) / (1 + m["k0"]) ** 2
         out["r"] = (float(f.k0) / (float(f.k0) + 1.0), r_fit, r_err)
         return out
+
+    def agreement(self, fabric: Fabric) -> dict:
+        """The joint test of a known fabric under the fit's covariance: chi^2 = d^T C^-1 d over the quantities of
+        :meth:`compare` (kb1/kb0, kb3/kb0, r) that the fit determines (a finite, non-zero error: fixed and
+        undetermined ones are left out), d = fitted - known, C their covariance by the delta method from
+        ``moment_covariance``, summed over the principal directions of their correlation whose eigenvalue exceeds
+        :data:`AGREEMENT_CUT` of the largest: along a poorly determined combination the fit's valley is curved and
+        the linear covariance does not describe it (test it with :func:`fabricfit.profile` or
+        :func:`fabricfit.sample`). Returns {"chi2", "dof", "p_value", "parameters", "left_out" (directions),
+        "chi2_all" (every direction)}; a p-value below ~0.01 says the fit and the known fabric disagree beyond the
+        errors, which per-parameter differences can hide."""
+        from .analysis import chi2_tail
+
+        m, C8 = self.moments, np.asarray(self.moment_covariance, dtype=float)
+        i = {n: FIELDS.index(n) for n in ("k0", "kb0", "kb1", "kb3")}
+        k0, kb0 = m["k0"], m["kb0"]
+        J = np.zeros((3, 8))  # d(kb1, kb3, r)/d(moments): kb0 is the normalisation (1 in a fit's moments)
+        J[0, i["kb1"]], J[1, i["kb3"]] = 1.0, 1.0
+        J[2, i["k0"]], J[2, i["kb0"]] = kb0 / (k0 + kb0) ** 2, -k0 / (k0 + kb0) ** 2
+        cmp = self.compare(fabric)
+        names = ["kb1", "kb3", "r"]
+        d = np.array([cmp[n][1] - cmp[n][0] for n in names])
+        errs = np.array([cmp[n][2] for n in names])
+        keep = np.isfinite(errs) & (errs > 0)
+        if not keep.any():
+            raise ValueError("agreement: the fit determines none of kb1, kb3, r (each is fixed or undetermined)")
+        with np.errstate(invalid="ignore"):
+            C = J @ np.where(np.isfinite(C8), C8, 0.0) @ J.T
+        Ck, dk = C[np.ix_(keep, keep)], d[keep]
+        s = np.sqrt(np.diag(Ck))
+        w, V = np.linalg.eigh(Ck / np.outer(s, s))  # the correlation's principal directions
+        well = w > AGREEMENT_CUT * w.max()
+        z = V.T @ (dk / s)
+        chi2 = float(np.sum(z[well] ** 2 / w[well]))
+        dof = int(well.sum())
+        return {"chi2": chi2, "dof": dof, "p_value": chi2_tail(chi2, dof),
+                "parameters": [n for n, k in zip(names, keep) if k], "left_out": int((~well).sum()),
+                "chi2_all": float(np.sum(z**2 / np.maximum(w, 1e-300)))}  # fmt: skip
 
     def report(self) -> str:
         """A text report in the spirit of lmfit's fit_report."""
@@ -233,3 +272,20 @@ def versions():
         except PackageNotFoundError:  # pragma: no cover - not installed
             pass
     return out
+
+
+#: the correlation eigenvalue, relative to the largest, below which :meth:`FitResult.agreement` leaves a direction
+#: out (relative singular value ~0.03: the poorly determined combinations the report warns about)
+AGREEMENT_CUT = 1e-3
+
+
+def _known(fabric) -> Fabric:
+    """The known fabric of :meth:`FitResult.compare`, normalised to kb0 = 1; one-line ValueError for none."""
+    if fabric is None:
+        raise ValueError(
+            'compare: no known fabric (a sidecar\'s "fabric": null gives None): pass a Fabric, e.g. '
+            "ff.Fabric.with_ratio(r, kb1=..., kb3=...) or the contacts' moments (fabricfit fabric)"
+        )
+    if not isinstance(fabric, Fabric):
+        raise ValueError(f"compare: expected a fabricfit Fabric, got {type(fabric).__name__}")
+    return fabric.scale(1.0 / float(fabric.kb0))

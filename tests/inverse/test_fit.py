@@ -286,6 +286,33 @@ def test_compare_against_a_known_fabric():
     for name, want in {"kb1": 0.2, "kb3": -0.2, "r": 2 / 3}.items():
         known, fitted, err = cmp[name]
         assert known == pytest.approx(want, abs=1e-12) and fitted == pytest.approx(want, abs=1e-6) and err >= 0
+    with pytest.raises(ValueError, match=r"compare: no known fabric \(a sidecar's \"fabric\": null") as exc:
+        r.compare(None)  # the README's own sidecar has "fabric": null
+    assert "\n" not in str(exc.value)
+    with pytest.raises(ValueError, match="agreement: the fit determines none of kb1, kb3, r"):
+        ff.fit(data, "incompressible-orthotropic", fixed={"kb1": 0.2, "kb3": -0.2}).agreement(TRUTH)
+
+
+def test_the_known_fabrics_joint_test_is_calibrated_and_has_power():
+    """agreement's chi^2 of the truth over 60 noisy half-plane datasets: p-values uniform (the fraction below 0.1
+    within its binomial band, a Kolmogorov-Smirnov distance below 0.2); a fabric 3 sigma off along the best
+    determined combination of kb1 and kb3 is refused (p < 0.05) in most datasets."""
+    p, far = [], []
+    for seed in range(60):
+        r = ff.fit(synthetic(TRUTH, ff.HalfPlane(), noise=1.0, seed=seed), "incompressible-orthotropic",
+                   consistency=False)  # fmt: skip
+        a = r.agreement(TRUTH)
+        assert a["dof"] == 2 and a["parameters"] == ["kb1", "kb3"] and a["left_out"] == 0
+        p.append(a["p_value"])
+        C = np.asarray(r.covariance)[:2, :2]  # kb1, kb3: the family's parameters, in names order
+        w, V = np.linalg.eigh(C)
+        shift = 3.0 * np.sqrt(w[0]) * V[:, 0]  # 3 sigma along the best-determined axis
+        off = ff.Fabric.incompressible(kb1=r.values["kb1"] + shift[0], kb3=r.values["kb3"] + shift[1])
+        far.append(r.agreement(off)["p_value"])
+    p = np.sort(p)
+    assert 1 <= np.sum(p < 0.1) <= 14  # 6 expected
+    assert np.max(np.abs(p - (np.arange(60) + 0.5) / 60)) < 0.2
+    assert np.mean(np.asarray(far) < 0.05) > 0.9
 
 
 def test_cli_free_list(tmp_path, capsys):
