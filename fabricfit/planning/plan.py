@@ -25,7 +25,7 @@ from ..inverse.model import build_model
 from ..inverse.params import DEFAULT_NUISANCES
 from ..inverse.result import FitResult
 from ..io import Profiles
-from ..response import stress
+from ..response import COMPONENTS, component_of, stress
 from ..scenes import Resolution, Scene, kinds_in_words, scene_from_dict
 from .information import (
     ascend,
@@ -69,6 +69,7 @@ class Design:
     gain: float
     candidates: list
     resolution: dict
+    component: str = "sigma_yy"
 
     @property
     def fabric(self) -> Fabric:
@@ -76,19 +77,22 @@ class Design:
         return family_of(self.family).fabric({**self.fixed, **{k: jnp.asarray(v) for k, v in self.prior.items()}})
 
     def simulate(self, n_datasets: int | None = None, *, seed: int = 0, fabric: Fabric | None = None, depths=None):
-        """Noisy virtual data of this experiment (``depths``: another set, e.g. ``naive["depths"]``): the model
-        sigma_yy of ``fabric`` (default the prior) plus Gaussian noise of the design's noise model, with that
-        sigma_err; one :class:`~fabricfit.Profiles`, or a list of ``n_datasets`` (seeded numpy streams)."""
+        """Noisy virtual data of this experiment (``depths``: another set, e.g. ``naive["depths"]``): the model's
+        measured component (sigma_yy, or the design's ``component``) of ``fabric`` (default the prior) plus Gaussian
+        noise of the design's noise model, with that sigma_err; one :class:`~fabricfit.Profiles`, or a list of
+        ``n_datasets`` (seeded numpy streams)."""
         depths = np.asarray(self.depths if depths is None else depths, dtype=float)
         fab = self.fabric if fabric is None else fabric
         res = dict(n_k=self.resolution["n_k"], tail=self.resolution["tail"])  # none for a scene without one
-        s = np.asarray(stress(fab, self.scene, jnp.asarray(self.x), jnp.asarray(depths), **res).yy)
+        full = stress(fab, self.scene, jnp.asarray(self.x), jnp.asarray(depths), **res)
+        s = np.asarray(component_of(full, self.component))
         err = np.sqrt((self.noise[0] * s) ** 2 + self.noise[1] ** 2)
         rng = np.random.default_rng(seed)
         out = [
             Profiles.from_arrays(
                 depths, self.x, s + err * rng.standard_normal(s.shape), err, scene=self.scene,
                 fabric=fab, name=f"design-{seed}-{i}", meta={"generator": "fabricfit.Design.simulate", "seed": seed},
+                component=self.component,
             )
             for i in range(1 if n_datasets is None else n_datasets)
         ]  # fmt: skip
@@ -101,7 +105,8 @@ class Design:
             "[[Design]]",
             f"    scene              = {scene_words(self.scene.to_dict())}",
             f"    depths             = {fmt(self.depths)}",
-            f"    sensors            = {self.x.size} from {self.x.min():g} to {self.x.max():g}",
+            f"    sensors            = {self.x.size} from {self.x.min():g} to {self.x.max():g}"
+            + ("" if self.component == "sigma_yy" else f", measuring {self.component}"),
             f"    parameters         = {', '.join(self.parameters)} (log det of their information {self.log_det:.4g})",
             f"    noise              = sqrt(({self.noise[0]:g} sigma)^2 + {self.noise[1]:g}^2)",
             "[[Predicted standard errors]]  design | evenly spaced depths",
@@ -137,6 +142,7 @@ def design(
     learning_rate: float = 0.05,
     seed: int = 0,
     model_rtol: float = 1e-8,
+    component: str = "sigma_yy",
 ) -> Design:
     """The D-optimal experiment among ``candidates`` (a Scene, or a list of them) for the ``prior`` fabric (a
     :class:`~fabricfit.Fabric` of the family, a dict of its parameter values, or a FitResult's values): ``n``
@@ -148,7 +154,10 @@ def design(
     information of a fit already made (its family-parameter covariance). Lengths are in the data's unit
     (grain diameters in the bundled data). The depths: a coordinate exchange on a table of 48 depths from
     ``starts`` starts (the evenly spaced design first, then seeded random ones), then ``steps`` Adam steps
-    (``learning_rate``) through the model from the best (:mod:`fabricfit.planning.information`)."""
+    (``learning_rate``) through the model from the best (:mod:`fabricfit.planning.information`). ``component``: the
+    stress the sensors measure (:data:`fabricfit.response.COMPONENTS`; its noise model relative to its own values)."""
+    if component not in COMPONENTS:
+        raise ValueError(f"unknown stress component {component!r}: choose one of {', '.join(COMPONENTS)}")
     scenes = [candidates] if isinstance(candidates, Scene) else list(candidates)
     if not scenes or not all(isinstance(s, Scene) for s in scenes):
         raise ValueError(f"candidates must be a scene or a non-empty list of scenes ({kinds_in_words()})")
@@ -173,8 +182,8 @@ def design(
             rows.append(dict(scene=scene, x=xg, lo=lo, hi=top, naive=np.linspace(lo, top, n)))
     groups: dict = {}
     for row in rows:
-        m = build_model(_template(row["scene"], row["naive"], row["x"]), fam, fixed=fixed, nuisances=nuisances,
-                        rtol=model_rtol)  # fmt: skip
+        template = _template(row["scene"], row["naive"], row["x"], component)
+        m = build_model(template, fam, fixed=fixed, nuisances=nuisances, rtol=model_rtol)
         # the resolution the prior fabric needs, if finer than the neutral one's (the scene's own rule)
         m = dataclasses.replace(m, resolution=m.scene.refine(m.resolution, prior_fabric, row["x"], row["naive"],
                                                              model_rtol))  # fmt: skip
@@ -257,6 +266,7 @@ def design(
             for r in rows
         ],  # fmt: skip
         resolution=win["resolution"],
+        component=component,
     )
 
 
@@ -279,10 +289,10 @@ def _inverse(F):
     return C if np.all(np.isfinite(C)) and np.all(np.diag(C) > 0) else np.full_like(F, np.inf)
 
 
-def _template(scene, depths, x) -> Measurements:
+def _template(scene, depths, x, component="sigma_yy") -> Measurements:
     """The experiment's points (sigma = 1, no errors): the shape a model is built from."""
     d, xx = np.meshgrid(np.asarray(depths, dtype=float), np.asarray(x, dtype=float), indexing="ij")
-    return Measurements(d.ravel(), xx.ravel(), np.ones(d.size), None, scene, name="design")
+    return Measurements(d.ravel(), xx.ravel(), np.ones(d.size), None, scene, name="design", component=component)
 
 
 def _prior_values(prior, fam, fixed) -> tuple[dict, Fabric]:

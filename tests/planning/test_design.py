@@ -88,6 +88,26 @@ def test_predicted_errors_are_the_errors_a_fit_reports_at_the_truth():
         assert r.errors[n] == pytest.approx(d.errors[n], rel=1e-6)
 
 
+@pytest.mark.parametrize("component", ["sigma_xx", "pressure"])
+def test_a_design_for_another_component_predicts_the_errors_its_fit_reports(component):
+    """A design for sensors that measure sigma_xx or the pressure: its predicted errors are those a fit of that
+    component at the truth reports (the model built for the component, not sigma_yy); simulate draws that
+    component; an unknown one is one line."""
+    d = ff.design(PRIOR, OBLIQUE, component=component, **OPTIONS)
+    assert d.component == component and f"measuring {component}" in d.report()
+    clean = np.asarray(ff.response.component_of(ff.stress(d.fabric, d.scene, d.x, d.depths), component))
+    err = np.sqrt((0.03 * clean) ** 2 + 2e-4**2)
+    data = ff.Profiles.from_arrays(d.depths, d.x, clean, err, scene=d.scene, component=component)
+    r = ff.fit(data, n_starts=1, consistency=False)
+    for n in d.names:
+        assert r.errors[n] == pytest.approx(d.errors[n], rel=1e-6), n
+    sim = d.simulate(seed=3)
+    assert sim.component == component and np.std(sim.sigma_yy - clean.ravel()) < 0.1 * np.abs(clean).max()
+    assert d.errors != oblique_design().errors  # the component changes what the experiment determines
+    with pytest.raises(ValueError, match="unknown stress component 'sigma_zz'"):
+        ff.design(PRIOR, OBLIQUE, component="sigma_zz", **OPTIONS)
+
+
 def test_spread_of_simulated_fits_matches_the_predicted_errors():
     """benchmarks/design.py's check (there: 200 layer datasets per experiment) on 150 half-plane datasets of
     the design and of even spacing: the standard deviation of the fits within 20 % of the prediction."""
