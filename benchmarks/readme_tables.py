@@ -7,7 +7,8 @@ Run: python benchmarks/readme_tables.py [--check]
   ``memory`` from benchmarks/memory.json, ``questions`` from benchmarks/questions.json, ``consistency`` from
   benchmarks/consistency.json, ``design`` from
   benchmarks/design.json, ``posterior`` from benchmarks/posterior.json, ``posterior_layer`` from
-  benchmarks/posterior_layer.json and ``sampler_gradient`` from benchmarks/sampler_gradient.json; ``--check``
+  benchmarks/posterior_layer.json, ``sampler_gradient`` from benchmarks/sampler_gradient.json and
+  ``lammps_study`` from benchmarks/lammps_study.json (with the others that exist); ``--check``
   exits 1 if the README is out of date.
 """
 
@@ -363,6 +364,69 @@ def components_table(data: dict) -> str:
     return "\n".join(lines + ["", "(∞: the parameter lies on a direction the data do not determine.)"])
 
 
+def lammps_study_table(data: dict) -> str:
+    """benchmarks/lammps_study.py: continuum fits of LAMMPS packings' point-load profiles against their contacts."""
+    c, fa = data["contacts"], data["fabric"]["normalised"]
+    lines = [
+        f"`{data['command']}`: {len(data['seeds'])} seeds of "
+        f"{data['grains']:,} grains, box {data['box_width']:g} d wide, h = {data['thickness']:.3g} ± "
+        f"{data['thickness_spread']:.2g} d (the loaded grain's centre above the base's top; the surface's median "
+        f"{data['surface_thickness']:.3g} d); σ_yy/P at depths {', '.join(f'{d:g}' for d in data['depths'])} d, "
+        f"errors from the seeds' spread (an exact model gives χ²/dof ≈ {data['expected_reduced_chi2_if_exact']:.2g});"
+        f" contacts' fabric (geometric, r = kt/kn): κ̄2 {fa['kb2'][0]:+.3f} ± {fa['kb2'][1]:.3f}, κ̄4 "
+        f"{fa['kb4'][0]:+.3f} ± {fa['kb4'][1]:.3f}.",
+        "",
+        f"| fit (orthotropic) | χ²/dof | leave-one-depth-out p | κ̄1 (contacts {fa['kb1'][0]:.3f} ± "
+        f"{fa['kb1'][1]:.3f}) | κ̄3 (contacts {fa['kb3'][0]:.4f} ± {fa['kb3'][1]:.4f}) | r (contacts "
+        f"{fa['r'][0]:.3g}) | force scale |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    words = {"layer": "layer, no-slip base", "layer_r_contacts": "layer, r held", "box": "periodic cell (box)",
+             "box_r_contacts": "periodic cell, r held", "box_r_contacts_h_minus_1": "… h − 1",
+             "box_r_contacts_h_plus_1": "… h + 1"}  # fmt: skip
+    for key, f in data["fits"].items():
+        cells = []
+        for n in ("kb1", "kb3", "r"):
+            v = f["compare"][n]
+            if v["pull_fit_error"] is None:
+                cells.append(f"{v['fit']:.3g} {'held' if v['held'] else '(no error)'}")
+            else:
+                cells.append(f"{v['fit']:.3g} ± {v['fit_error']:.2g} ({v['pull_fit_error']:+.1f} σ)")
+        p = f"{f['consistency']['p_bonferroni']:.2g}" if "consistency" in f else "—"
+        status = "" if f["status"] == "converged" else f" ({f['status']})"
+        s, e = f["values"]["force_scale"]
+        scale = f"{s:.3g} ± {e:.2g}" if e == e else f"{s:.3g}"  # NaN: a failed fit
+        lines.append(f"| {words.get(key, key)}{status} | {f['reduced_chi2']:.3g} | {p} | " + " | ".join(cells)
+                     + f" | {scale} |")  # fmt: skip
+    for key, f in data["contacts_fabric_unfitted"].items():
+        known = " | ".join(f"{f_[0]:.3g}" for f_ in (fa["kb1"], fa["kb3"], fa["r"]))
+        lines.append(f"| the contacts' fabric, no fit: {'periodic cell' if key == 'box' else 'layer'} | "
+                     f"{f['chi2_over_points']:.3g} | — | {known} | 1 |")  # fmt: skip
+    lay, cell = data["fits"]["layer_r_contacts"]["by_depth"], data["fits"]["box_r_contacts"]["by_depth"]
+    lines += [
+        "",
+        "| depth (d) | data's half-width | cell fit (r held): half-width | χ² per point | mean residual / error | "
+        "layer fit (r held): χ² per point | force within the period / P |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for k, d in enumerate(data["depths"]):
+        lines.append(f"| {d:g} | {data['profiles']['data_width'][k]:.3g} | {cell['model_width'][k]:.3g} | "
+                     f"{cell['chi2_per_point'][k]:.3g} | {cell['mean_residual_over_error'][k]:+.2f} | "
+                     f"{lay['chi2_per_point'][k]:.3g} | {lay['model_force_over_data'][k]:.3g} |")  # fmt: skip
+    lines += [
+        "",
+        f"(σ: the fit's error. At the Coulomb limit: {100 * c['at_coulomb_limit_unloaded']:.2g} % of the contacts "
+        f"unloaded, {100 * c['at_coulomb_limit_loaded']:.2g} % loaded; the load opened {c['opened_by_load']:.3g} and "
+        f"made {c['made_by_load']:.3g} of {c['contacts']:.4g} contacts a seed (means over the seeds) and changed "
+        f"{100 * c['normal_force_changed_over_10_percent']:.2g} % of the normal forces by more than 10 % (at most "
+        f"{100 * c['max_relative_normal_force_change']:.3g} % in any seed); z = {c['coordination']:.3g}; P is "
+        f"{c['load_over_mean_contact_force']:.2g} of the mean contact force, "
+        f"{c['load_over_mean_contact_force_within_3d']:.2g} of that within 3 d of the load; every depth passes P to "
+        f"{max(data['profiles']['force_passed_error_max']):.0e}.)",
+    ]
+    return "\n".join(lines)
+
+
 QUESTIONS = [  # (key, the question in words); benchmarks/questions.py asks them in this order
     ("halfplane.first_fit", "half-plane (3 × 41 points): first fit, incompressible-orthotropic"),
     ("halfplane.warm_repeat", "… the same fit again (warm)"),
@@ -448,6 +512,8 @@ def main(argv=None) -> int:
         new = render(new, "components", components_table(json.loads((bench / "components.json").read_text())))
     if (bench / "contacts.json").exists():
         new = render(new, "contacts", contacts_table(json.loads((bench / "contacts.json").read_text())))
+    if (bench / "lammps_study.json").exists():
+        new = render(new, "lammps_study", lammps_study_table(json.loads((bench / "lammps_study.json").read_text())))
     if args.check:
         return int(new != old)
     path.write_text(new)

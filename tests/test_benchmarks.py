@@ -1,11 +1,13 @@
 """The benchmark command runs end to end (smoke sizes; no timing is asserted) and its NumPy baseline is
 the same physics as fabricfit."""
 
+import importlib.util
 import json
 import os
 import sys
 
 import numpy as np
+import pytest
 
 import fabricfit as ff
 
@@ -77,3 +79,20 @@ def test_components_benchmark_one_case():
 
     out = components.errors(components.CASES["halfplane"], "sigma_xx")
     assert out["status"] == "converged" and 0 < out["kb1"] < 0.1 and 0 < out["kb3"] < 0.1
+
+
+@pytest.mark.skipif(importlib.util.find_spec("lammps") is None, reason="LAMMPS's Python module is not installed")
+def test_lammps_study_measures_two_small_packings(tmp_path):
+    """benchmarks/lammps_study.py's measurement (no fits) on two small LAMMPS packings (~12 s): with the contacts
+    copied one box width to each side, sensors tiling the period carry the load at every depth."""
+    import lammps_study
+
+    runs = lammps_study.simulate([1, 2], str(tmp_path), small=True, reuse=False)
+    seeds = [lammps_study.read_seed(s, d, info) for s, d, info, _, _ in runs]
+    width = seeds[0]["width"]
+    x = np.arange(width) - (width - 1) / 2  # box sensors of width 1 tiling the period around the load
+    values, errors, balance, integral, fields = lammps_study.measure(seeds, np.array([3.0, 6.0, 12.0]), x)
+    assert fields.shape == (2, 3, x.size) and np.all(errors > 0)
+    assert np.all(balance < 1e-3), balance  # the force each depth passes is the load (the relaxation's residual)
+    np.testing.assert_allclose(integral, 1.0, atol=1e-3)
+    assert all(s["stats"]["contacts"] > 600 and 0 <= s["stats"]["at_coulomb_limit_loaded"] <= 1 for s in seeds)
