@@ -308,7 +308,7 @@ class Scene:
             return None
         w, a, b = box_mixture(self.sensor_kernel, n)
         d = jnp.asarray(self.sensor_width)
-        return jnp.asarray(w, d.dtype), a * d, b * d
+        return tuple(jnp.asarray(v, d.dtype) * f for v, f in ((w, 1.0), (a, d), (b, d)))  # float32 stays float32
 
     def to_dict(self) -> dict:
         """{"type": ..., field: value} with Python floats (None for a point width, a base by its name); JSON-ready.

@@ -159,3 +159,15 @@ def test_the_command_line_takes_the_kernel(tmp_path):
     assert "'sensor_kernel': 'lucy'" in ok.stdout and "kb1            =  0.1 +/-" in ok.stdout  # the exact answer
     bad = run("--scene", "halfplane", "--sensor-kernel", "lucy")
     assert bad.returncode == 2 and "a lucy sensor needs its sensor_width" in bad.stderr
+
+
+@pytest.mark.parametrize("shape", ["gaussian", "disk"])
+def test_float32_stays_float32_and_close(shape):
+    import jax.numpy as jnp
+
+    f32 = ff.Fabric.from_array(jnp.asarray(TILTED.to_array(), jnp.float32))
+    scene = ff.HalfPlane(angle=0.2, sensor_width=0.5, sensor_kernel=shape)
+    x, d = jnp.linspace(-2, 2, 5, dtype=jnp.float32), jnp.asarray([1.0, 2.0], jnp.float32)
+    s = ff.stress(f32, scene, x, d).yy
+    want = np.asarray(ff.stress(TILTED, scene, np.asarray(x, float), np.asarray(d, float)).yy)
+    assert s.dtype == jnp.float32 and np.max(np.abs(np.asarray(s) - want)) < 1e-5 * np.abs(want).max()
