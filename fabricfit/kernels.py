@@ -97,7 +97,9 @@ class Kernel:
             t = np.minimum(2.0 * a / w, 1.0)
             half = 0.5 * t * (2.0 - t)
         elif self.shape == "gaussian":
-            return 0.5 * _erfc(-u / (w * math.sqrt(2.0)))
+            from scipy.special import erfc  # scipy.special on first use, not at ``import fabricfit``
+
+            return 0.5 * erfc(-u / (w * math.sqrt(2.0)))
         elif self.shape == "lucy":
             t = np.minimum(a / w, 1.0)
             half = 1.25 * t * (1.0 - t * t * (2.0 - t * (2.0 - 0.6 * t)))
@@ -113,12 +115,6 @@ class Kernel:
     def to_dict(self) -> dict:
         """{"shape": ..., "width": ...} (the sidecar's form)."""
         return {"shape": self.shape, "width": self.width}
-
-
-def _erfc(z):
-    from scipy.special import erfc  # scipy.special on first use, not at ``import fabricfit``
-
-    return erfc(z)
 
 
 def fourier_factor(shape: str, q, xp=np):
@@ -142,7 +138,7 @@ def fourier_factor(shape: str, q, xp=np):
             term = term * (-(q * q)) / ((n + 1) * (n + 2))
         return xp.where(small, series, closed)
     if shape == "disk" and xp is np:
-        from scipy.special import j1  # on first use, as _erfc
+        from scipy.special import j1  # on first use, as erfc in Kernel.cdf
 
         q = np.abs(np.asarray(q, float))
         qs = np.where(q < 1e-4, 1.0, q)

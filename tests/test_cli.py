@@ -143,3 +143,18 @@ def test_joint_example_determines_what_neither_dataset_does_alone(tmp_path, caps
     for k in ("kb3", "r"):
         assert r["errors"][k] < alone.errors[k] / 3
         assert abs(r["values"][k] - truth[k]) < 2 * r["errors"][k]
+
+
+def test_replaced_scene_note_from_the_sidecar_as_read(tmp_path, capsys):
+    """--scene's note takes the sidecar the dataset was read with (not a second reading of the file); a sidecar
+    without a scene object gives no note."""
+    import fabricfit as ff
+    from fabricfit.cli.commands import note_replaced_scene
+
+    side = {"scene": {"type": "halfplane", "force": 1.0, "angle": 0.2, "sensor_width": 1.0, "load_width": "x"}}
+    note_replaced_scene(tmp_path / "d.csv", side, ff.HalfPlane())  # no d.json on disk: the dict is what counts
+    out = capsys.readouterr().out
+    assert "note: --scene replaces d.json's scene, whose angle 0.2, sensor_width 1 this fit" in out, out
+    for side in (None, {}, {"scene": "layer"}):
+        note_replaced_scene(tmp_path / "d.csv", side, ff.HalfPlane())
+    assert capsys.readouterr().out == ""

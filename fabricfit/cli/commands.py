@@ -126,9 +126,11 @@ def scene_from_flags(kind, values: dict):
 def _datasets_from_args(args):
     """The datasets the command names (or the bundled example), with the flags' scene: (list, data), data being
     the one dataset or the list (a joint fit)."""
-    from ..io import Profiles, load_example
+    from ..io import load_example
+    from ..io.profiles import read_profiles
 
     scene = _scene_from_args(args)
+    sidecars = []  # each data file's sidecar as read (None without one)
     if getattr(args, "joint_example", False) and args.data:
         raise ValueError("--joint-example fits the bundled pair: give no data files with it")
     if getattr(args, "joint_example", False):
@@ -142,39 +144,39 @@ def _datasets_from_args(args):
             if key in seen:
                 raise ValueError(f"{path}: given twice (as {seen[key]!r}): a joint fit counts each dataset once")
             seen[key] = path
-        datasets = [Profiles.from_csv(path, scene=scene) for path in args.data]
+        read = [read_profiles(path, scene=scene) for path in args.data]
+        datasets, sidecars = [d for d, _ in read], [side for _, side in read]
         for path, d in zip(args.data, datasets):
             if d.scene is None:
                 raise ValueError(f"{path}: no scene (no JSON sidecar): give its sidecar, or --scene and its flags")
     if scene is not None:  # the flags describe every dataset's scene
         datasets = [d.replace(scene=scene) for d in datasets]
-        for path in args.data or []:
-            _note_replaced_scene(path, scene)
+        for path, side in zip(args.data or [], sidecars):
+            note_replaced_scene(path, side, scene)
     data = datasets[0] if len(datasets) == 1 else datasets
     return datasets, data
 
 
-def _note_replaced_scene(path, scene) -> None:
-    """A note when --scene drops what the sidecar's scene measured (the load's size and angle, the windows)."""
-    import json
+def note_replaced_scene(path, side, scene) -> None:
+    """A note when --scene drops what the sidecar's scene measured (the load's size and angle, the windows):
+    ``side`` is the sidecar of ``path`` as read with it (None without one)."""
     import pathlib
 
-    side = pathlib.Path(path).with_suffix(".json")
-    try:
-        old = json.loads(side.read_text()).get("scene") or {}
-    except (OSError, ValueError, AttributeError):
+    old = (side or {}).get("scene")
+    if not isinstance(old, dict):
         return
     new = scene.to_dict()
 
     def differs(k):
         a, b = old.get(k), new.get(k)
-        if a is None or b is None or not isinstance(a, (int, float)):
-            return a is not None and b is None
-        return abs(a - b) > 1e-9 * max(abs(a), abs(b), 1.0)
+        if not isinstance(a, (int, float)) or isinstance(a, bool):
+            return False  # null (not measured), or not a number: the replaced scene is not read
+        return b is None or abs(a - b) > 1e-9 * max(abs(a), abs(b), 1.0)
 
     lost = [f"{k} {old[k]:.6g}" for k in ("force", "angle", "load_width", "sensor_width") if differs(k)]
     if lost:
-        print(f"note: --scene replaces {side.name}'s scene, whose {', '.join(lost)} this fit does not use (give the "
+        name = pathlib.Path(path).with_suffix(".json").name
+        print(f"note: --scene replaces {name}'s scene, whose {', '.join(lost)} this fit does not use (give the "
               "flags, e.g. --angle, --sensor-width, to keep them)")  # fmt: skip
 
 

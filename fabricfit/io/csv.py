@@ -4,7 +4,7 @@ A dataset (:class:`fabricfit.io.Profiles`) is a CSV file in long format (one mea
 line) plus a JSON sidecar of
 the same name with the extension ``.json`` that holds the scene and the metadata::
 
-    # lines starting with '#' are comments; blank lines are ignored
+    # '#' starts a comment (to the end of the line); blank lines are ignored
     depth,x,sigma_yy,sigma_err
     5.0,-1.0,0.0912,0.003
     5.0,0.0,0.1270,0.004
@@ -13,7 +13,8 @@ the same name with the extension ``.json`` that holds the scene and the metadata
     10.0,0.0,0.0636,0.002
     10.0,2.0,0.0401,0.002
 
-CSV rules: UTF-8; the first line that is neither a comment nor blank is the header, exactly
+CSV rules (:func:`parse_table`'s, as for every fabricfit table): UTF-8; ``#`` starts a comment to the end of the
+line; the first line that is neither a comment nor blank is the header, exactly
 ``depth,x,sigma_yy`` or ``depth,x,sigma_yy,sigma_err`` (the uncertainty column is optional,
 but when present every line needs it); then one point per line, every field a finite
 number (e.g. ``5``, ``-1.5``, ``2.5e-3``). ``depth`` is y, measured down from the loaded free
@@ -49,7 +50,7 @@ k0 k1 k2 kb0 kb1 kb2 kb3 kb4, or null). A ``scene=`` argument to :meth:`Profiles
 replaces the sidecar's scene (and then no sidecar is needed).
 
 Every problem raises a one-line ``ValueError`` that names the file and, in the CSV, the line
-and column (e.g. ``data.csv:17: column sigma_yy: NaN``); sidecar errors name the key
+and column (e.g. ``data.csv:17: column sigma_yy: NaN (not finite)``); sidecar errors name the key
 (``data.json: scene: thickness must be > 0, got -1.0``; invalid JSON gives its line).
 :meth:`Profiles.to_csv` writes both files with shortest round-trip float repr, atomically:
 both files or neither.
@@ -59,7 +60,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import pathlib
 import re
 
@@ -105,47 +105,116 @@ def parse_json(text: str, label: str) -> dict:
     return d
 
 
+def numeric_rows(texts, lnos, names, label, *, delimiter=","):
+    """The numbers of the data lines ``texts`` (their 1-based numbers ``lnos`` in ``label``), ``len(names)``
+    fields each: a (len(texts), len(names)) float64 array. One-line ValueError naming the first bad line: another
+    field count, a field not a number, a value not finite (``data.csv:17: column sigma_yy: NaN (not finite)``).
+    ``delimiter``: ``","`` (a field may be double-quoted, as spreadsheets write them) or None (whitespace)."""
+    n = len(names)
+    if not texts:
+        return np.zeros((0, n))
+    try:
+        with np.errstate(all="ignore"):
+            a = np.loadtxt(texts, delimiter=delimiter, comments=None, quotechar='"' if delimiter else None, ndmin=2,
+                           dtype=float)  # fmt: skip
+    except ValueError:
+        a = None
+    if a is None or a.shape != (len(texts), n):
+        word, sep = ("fields", delimiter) if delimiter else ("columns", " ")
+        for text, lno in zip(texts, lnos):
+            fields = _fields(text, delimiter)
+            if len(fields) != n:
+                raise ValueError(f"{label}:{lno}: expected {n} {word} ({sep.join(names)}), got {len(fields)}")
+            for name, f in zip(names, fields):
+                if not (NUMBER.match(f) or f.lower().lstrip("+-") in ("nan", "inf", "infinity")):
+                    raise ValueError(f"{label}:{lno}: column {name}: not a number: {f!r}")
+        raise ValueError(f"{label}: could not be read as a numeric table")
+    bad = np.argwhere(~np.isfinite(a))
+    if bad.size:
+        r, c = bad[0]
+        raise ValueError(f"{label}:{lnos[r]}: column {names[c]}: {_fields(texts[r], delimiter)[c]} (not finite)")
+    return a
+
+
+def _fields(text, delimiter):
+    if delimiter is None:
+        return text.split()
+    return [f.strip() for f in next(csv.reader([text], delimiter=delimiter), [])]
+
+
+def parse_table(text: str, label: str, header, expected: str):
+    """A numeric CSV table with a header line -> ({column name: (rows,) float64}, in the header's order; the rows'
+    1-based line numbers).
+
+    The rules of every fabricfit CSV table: UTF-8 (``text`` as :func:`read_text` decodes it, a BOM dropped), LF,
+    CRLF or CR line ends; ``#`` starts a comment to the end of the line, and lines blank but for a comment are
+    skipped; the first other line is the header, checked by ``header(names, line)`` (None, or what is wrong with
+    it in words); then one row per line, every field a finite number (:func:`numeric_rows`); at least one row.
+    Every problem is a one-line ValueError naming ``label``, the line and the column; ``expected`` is the header
+    the empty file's message asks for."""
+    names, texts, lnos = None, [], []
+    for lno, raw in enumerate(text.replace("\r\n", "\n").replace("\r", "\n").split("\n"), start=1):
+        s = raw.split("#", 1)[0]
+        if not s.strip():
+            continue
+        if names is None:
+            names = tuple(_fields(s, ","))
+            problem = header(names, raw.strip())
+            if problem:
+                raise ValueError(f"{label}:{lno}: {problem}")
+            continue
+        texts.append(s)
+        lnos.append(lno)
+    if names is None:
+        raise ValueError(f"{label}: empty file: no header line {expected}")
+    if not texts:
+        raise ValueError(f"{label}: no data rows after the header")
+    a = numeric_rows(texts, lnos, names, label)
+    return {name: np.ascontiguousarray(a[:, k]) for k, name in enumerate(names)}, np.array(lnos)
+
+
+def named_columns(required, optional_pairs=()):
+    """A :func:`parse_table` header check: columns in any order, each of ``required``, each pair of
+    ``optional_pairs`` both or neither, no other and none twice."""
+    known = set(required) | {c for pair in optional_pairs for c in pair}
+
+    def check(names, line):
+        missing = [c for c in required if c not in names]
+        if missing:
+            return (f"header lacks column{'s' * (len(missing) > 1)} {', '.join(missing)} (expected "
+                    f"{','.join(required)}, got {line!r})")  # fmt: skip
+        unknown = [c for c in names if c not in known]
+        if unknown or len(set(names)) != len(names):
+            what = f"unknown column {unknown[0]!r}" if unknown else "a repeated column"
+            return f"{what} (columns: {', '.join(sorted(known))})"
+        for pair in optional_pairs:
+            if sum(c in names for c in pair) == 1:
+                return f"give both columns {' and '.join(pair)}, or neither"
+        return None
+
+    return check
+
+
+def read_table(path, required, optional_pairs=(), label=None) -> dict:
+    """The named numeric columns of the CSV table ``path`` (:func:`parse_table`'s rules; the header's columns as
+    :func:`named_columns` checks them)."""
+    label = label or pathlib.Path(path).name
+    header = named_columns(required, optional_pairs)
+    return parse_table(read_text(path, label), label, header, f"({','.join(required)},...)")[0]
+
+
+def _dataset_header(names, line):
+    ok = len(names) in (3, 4) and names[:2] == ("depth", "x") and names[2] in COMPONENTS
+    if ok and names[3:] in ((), ("sigma_err",)):
+        return None
+    return f"expected header depth,x,{'|'.join(COMPONENTS)}[,sigma_err], got {line!r}"
+
+
 def parse_csv(text: str, label: str):
     """-> (depth, x, values, sigma_err or None, line numbers, component) of a long-format CSV text."""
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
-    header, ncol, rows, lnos = None, 0, [], []
-    for lno, raw in enumerate(lines, start=1):
-        s = raw.strip()
-        if not s or s.startswith("#"):
-            continue
-        fields = [f.strip() for f in next(csv.reader([raw]))]
-        if header is None:
-            ok = len(fields) in (3, 4) and fields[:2] == ["depth", "x"] and fields[2] in COMPONENTS
-            if not ok or (len(fields) == 4 and fields[3] != "sigma_err"):
-                raise ValueError(f"{label}:{lno}: expected header depth,x,{'|'.join(COMPONENTS)}[,sigma_err], got "
-                                 f"{raw.strip()!r}")  # fmt: skip
-            header, ncol = tuple(fields), len(fields)
-            continue
-        if len(fields) != ncol:
-            raise ValueError(f"{label}:{lno}: expected {ncol} fields ({','.join(header)}), got {len(fields)}")
-        vals = []
-        for name, f in zip(header, fields):
-            if NUMBER.match(f):
-                vals.append(float(f))
-                continue
-            try:
-                v = float(f)
-            except ValueError:
-                v = None
-            if v is not None and math.isnan(v):
-                raise ValueError(f"{label}:{lno}: column {name}: NaN")
-            if v is not None and math.isinf(v):
-                raise ValueError(f"{label}:{lno}: column {name}: inf")
-            raise ValueError(f"{label}:{lno}: column {name}: not a number: {f!r}")
-        rows.append(vals)
-        lnos.append(lno)
-    if header is None:
-        raise ValueError(f"{label}: empty file: no header line depth,x,sigma_yy[,sigma_err] (or another component)")
-    if not rows:
-        raise ValueError(f"{label}: no data rows after the header")
-    a = np.array(rows, dtype=np.float64)
-    e = a[:, 3].copy() if ncol == 4 else None
-    return a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy(), e, np.array(lnos), header[2]
+    c, lnos = parse_table(text, label, _dataset_header, "depth,x,sigma_yy[,sigma_err] (or another component)")
+    component = list(c)[2]
+    return c["depth"], c["x"], c[component], c.get("sigma_err"), lnos, component
 
 
 def csv_lines(header: str, columns, arrays) -> list[str]:

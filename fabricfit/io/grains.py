@@ -1,7 +1,7 @@
 """Grain-level data: grains and contact forces, the generic file format and its readers.
 
-Two CSV tables (UTF-8; ``#`` comments and blank lines ignored; the first other line is the header, columns in
-any order, named)::
+Two CSV tables (the rules of every fabricfit table, :func:`fabricfit.io.csv.parse_table`: UTF-8; ``#`` starts a
+comment, blank lines are ignored; the first other line is the header, columns in any order, named)::
 
     # grains.csv: one grain per line
     id,x,y,radius
@@ -24,13 +24,12 @@ averaged by the coarse-graining (:mod:`fabricfit.io.coarse`) and give its uncert
 from __future__ import annotations
 
 import dataclasses
-import io as _stdio
 import math
 import pathlib
 
 import numpy as np
 
-from .csv import NUMBER, read_text
+from .csv import read_table
 
 GRAIN_COLUMNS = ("id", "x", "y", "radius")
 CONTACT_COLUMNS = ("i", "j", "fx", "fy")
@@ -74,6 +73,11 @@ class Grains:
             raise ValueError(f"{self.source}: grain id {u[counts > 1][0]} occurs {counts[counts > 1][0]} times")
         object.__setattr__(self, "id", ids)
 
+    @classmethod
+    def from_columns(cls, id, x, y, radius, *, y_up: bool = False, source: str = "<arrays>") -> "Grains":
+        """Grains from a reader's columns; ``y_up``: y points up in the source (negated here: y is depth)."""
+        return cls(id, x, -np.asarray(y, dtype=float) if y_up else y, radius, source=source)
+
     @property
     def n(self) -> int:
         return int(self.id.size)
@@ -111,8 +115,10 @@ class Contacts:
     source: str = "<arrays>"
 
     @classmethod
-    def from_ids(cls, grains: Grains, i, j, fx, fy, bx=None, by=None, kn=None, kt=None, *, source="<arrays>"):
-        """Contacts named by grain ids; the branch vectors default to the centres' differences."""
+    def from_ids(cls, grains: Grains, i, j, fx, fy, bx=None, by=None, kn=None, kt=None, *, y_up: bool = False,
+                 source="<arrays>"):  # fmt: skip
+        """Contacts named by grain ids; the branch vectors default to the centres' differences. ``y_up``: y points
+        up in the source (fy and by negated here, as :meth:`Grains.from_columns` negates y)."""
         i_ids, j_ids = np.asarray(i).reshape(-1), np.asarray(j).reshape(-1)
         for name, ids in (("i", i_ids), ("j", j_ids)):
             if not np.issubdtype(ids.dtype, np.integer) and (
@@ -136,13 +142,14 @@ class Contacts:
                 )
             return a
 
-        force = np.stack([col("fx", fx), col("fy", fy)], 1)
+        flip = -1.0 if y_up else 1.0
+        force = np.stack([col("fx", fx), flip * col("fy", fy)], 1)
         if (bx is None) != (by is None):
             raise ValueError(f"{source}: give both branch columns bx and by, or neither")
         if bx is None:
             branch = np.stack([grains.x[rj] - grains.x[ri], grains.y[rj] - grains.y[ri]], 1)
         else:
-            branch = np.stack([col("bx", bx), col("by", by)], 1)
+            branch = np.stack([col("bx", bx), flip * col("by", by)], 1)
         if (kn is None) != (kt is None):
             raise ValueError(f"{source}: give both stiffness columns kn and kt, or neither")
         if kn is not None:
@@ -172,9 +179,14 @@ class Contacts:
         far = np.flatnonzero(length > reach)
         if far.size:
             c = far[0]
+            centres = (g.x[self.j[c]] - g.x[self.i[c]], g.y[self.j[c]] - g.y[self.i[c]])
+            given = "its branch vector is the one given with it: not a contact, or bx,by are not the branch"
+            why = ("its branch is the centres' difference: a contact across a periodic side needs the branch vector "
+                   "across that side from the contacts' file, as a table's or a LAMMPS column map's bx,by"
+                   if np.allclose(self.branch[c], centres, rtol=1e-12, atol=0.0) else given)  # fmt: skip
             raise ValueError(f"{self.source}: contact {c + 1} ({g.id[self.i[c]]}, {g.id[self.j[c]]}): branch length "
-                             f"{length[c]:.4g} is more than {LONG_BRANCH} x the radii's sum (not touching; across a "
-                             "periodic side, give the branch vector bx,by)")  # fmt: skip
+                             f"{length[c]:.4g} is more than {LONG_BRANCH} x the radii's sum, too long for grains in "
+                             f"contact ({why})")  # fmt: skip
         zero = np.flatnonzero(length <= 1e-12 * self.grains.diameter)
         if zero.size:
             c = zero[0]
@@ -234,71 +246,6 @@ def incremental(loaded: Contacts, unloaded: Contacts) -> Contacts:
     return Contacts(g, lo, hi, f, branch, kn, kt, f"{loaded.source} - {unloaded.source}")
 
 
-def read_table(path, required, optional_pairs=(), label=None) -> dict:
-    """The named numeric columns of a CSV table: ``required`` all present, each pair of ``optional_pairs``
-    both or neither (one-line ValueError naming the file and the line otherwise)."""
-    path = pathlib.Path(path)
-    label = label or path.name
-    text = read_text(path, label)
-    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
-    hline = next((k for k, s in enumerate(lines) if s.strip() and not s.strip().startswith("#")), None)
-    if hline is None:
-        raise ValueError(f"{label}: empty file: no header line ({','.join(required)},...)")
-    header = [h.strip() for h in lines[hline].split(",")]
-    missing = [c for c in required if c not in header]
-    if missing:
-        raise ValueError(f"{label}:{hline + 1}: header lacks column{'s' * (len(missing) > 1)} {', '.join(missing)} "
-                         f"(expected {','.join(required)}, got {lines[hline].strip()!r})")  # fmt: skip
-    known = set(required) | {c for pair in optional_pairs for c in pair}
-    unknown = [c for c in header if c not in known]
-    if unknown or len(set(header)) != len(header):
-        what = f"unknown column {unknown[0]!r}" if unknown else "a repeated column"
-        raise ValueError(f"{label}:{hline + 1}: {what} (columns: {', '.join(sorted(known))})")
-    for pair in optional_pairs:
-        if sum(c in header for c in pair) == 1:
-            raise ValueError(f"{label}:{hline + 1}: give both columns {' and '.join(pair)}, or neither")
-    body = "\n".join(lines[hline + 1 :])
-    try:
-        with np.errstate(all="ignore"):
-            a = np.loadtxt(_stdio.StringIO(body), delimiter=",", comments="#", ndmin=2, dtype=float)
-    except ValueError:
-        a = None
-    if a is None or (a.size and a.shape[1] != len(header)):
-        _find_bad_line(lines, hline, header, label)
-    if a.size == 0:
-        raise ValueError(f"{label}: no data rows after the header")
-    bad = np.argwhere(~np.isfinite(a))
-    if bad.size:
-        r, c = bad[0]
-        raise ValueError(f"{label}:{_data_line(lines, hline, r)}: column {header[c]}: {a[r, c]} (not finite)")
-    return {h: a[:, k] for k, h in enumerate(header)}
-
-
-def _data_line(lines, hline, row):
-    """The 1-based line number of data row ``row`` (0-based) after the header."""
-    k = -1
-    for n, s in enumerate(lines[hline + 1 :], start=hline + 2):
-        if s.strip() and not s.strip().startswith("#"):
-            k += 1
-            if k == row:
-                return n
-    return hline + 1
-
-
-def _find_bad_line(lines, hline, header, label):
-    for n, s in enumerate(lines[hline + 1 :], start=hline + 2):
-        s = s.split("#")[0].strip()
-        if not s:
-            continue
-        fields = [f.strip() for f in s.split(",")]
-        if len(fields) != len(header):
-            raise ValueError(f"{label}:{n}: expected {len(header)} fields ({','.join(header)}), got {len(fields)}")
-        for name, f in zip(header, fields):
-            if not NUMBER.match(f) and f.lower().lstrip("+-") not in ("nan", "inf", "infinity"):
-                raise ValueError(f"{label}:{n}: column {name}: not a number: {f!r}")
-    raise ValueError(f"{label}: could not be read as a numeric table")
-
-
 def _exact_ids(t, names, label):
     for n in names:
         if t[n].size and np.max(np.abs(t[n])) >= 2.0**53:
@@ -309,19 +256,15 @@ def read_grains(path, *, y_up: bool = False) -> Grains:
     """The grains table ``id,x,y,radius`` of ``path`` (``y_up``: y points up in the file)."""
     t = read_table(path, GRAIN_COLUMNS)
     _exact_ids(t, ("id",), pathlib.Path(path).name)
-    y = -t["y"] if y_up else t["y"]
-    return Grains(t["id"], t["x"], y, t["radius"], source=pathlib.Path(path).name)
+    return Grains.from_columns(t["id"], t["x"], t["y"], t["radius"], y_up=y_up, source=pathlib.Path(path).name)
 
 
 def read_contacts(path, grains: Grains, *, y_up: bool = False) -> Contacts:
     """The contacts table ``i,j,fx,fy[,bx,by][,kn,kt]`` of ``path`` on ``grains`` (``y_up``: y points up)."""
     t = read_table(path, CONTACT_COLUMNS, CONTACT_OPTIONAL)
     _exact_ids(t, ("i", "j"), pathlib.Path(path).name)
-    flip = -1.0 if y_up else 1.0
-    by = t.get("by")
-    return Contacts.from_ids(grains, t["i"], t["j"], t["fx"], flip * t["fy"], t.get("bx"),
-                             None if by is None else flip * by, t.get("kn"), t.get("kt"),
-                             source=pathlib.Path(path).name)  # fmt: skip
+    return Contacts.from_ids(grains, t["i"], t["j"], t["fx"], t["fy"], t.get("bx"), t.get("by"), t.get("kn"),
+                             t.get("kt"), y_up=y_up, source=pathlib.Path(path).name)  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)

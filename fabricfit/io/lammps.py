@@ -133,7 +133,7 @@ def read_atoms(path, *, timestep=None, y_up: bool = False) -> Grains:
     if missing:
         raise ValueError(f"{label}: the atoms dump lacks {', '.join(missing)} (dump custom ... id x y radius)")
     col = {c: rows[:, labels.index(c)] for c in ("id", "x", "y", "radius")}
-    return Grains(col["id"], col["x"], -col["y"] if y_up else col["y"], col["radius"], source=f"{label}@{step}")
+    return Grains.from_columns(col["id"], col["x"], col["y"], col["radius"], y_up=y_up, source=f"{label}@{step}")
 
 
 def read_pairs(path, grains: Grains, *, columns=None, timestep=None, y_up: bool = False) -> Contacts:
@@ -146,10 +146,8 @@ def read_pairs(path, grains: Grains, *, columns=None, timestep=None, y_up: bool 
         raise ValueError(f"column map needs i, j, fx, fy (and may give bx, by, kn, kt), got {', '.join(columns)}")
     step, labels, rows = _pick(snapshots(path, "ENTRIES"), timestep, label)
     v = {k: _column(rows, labels, e, k, label) for k, e in columns.items()}
-    flip = -1.0 if y_up else 1.0
-    return Contacts.from_ids(grains, v["i"], v["j"], v["fx"], flip * v["fy"], v.get("bx"),
-                             None if "by" not in v else flip * v["by"], v.get("kn"), v.get("kt"),
-                             source=f"{label}@{step}")  # fmt: skip
+    return Contacts.from_ids(grains, v["i"], v["j"], v["fx"], v["fy"], v.get("bx"), v.get("by"), v.get("kn"),
+                             v.get("kt"), y_up=y_up, source=f"{label}@{step}")  # fmt: skip
 
 
 def parse_columns(text: str) -> dict:

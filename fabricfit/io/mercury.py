@@ -40,13 +40,12 @@ MercuryDPM's y usually points up (gravity along -y): read with ``y_up=True`` so 
 
 from __future__ import annotations
 
-import io as _stdio
 import math
 import pathlib
 
 import numpy as np
 
-from .csv import read_text
+from .csv import numeric_rows, read_text
 from .grains import LONG_BRANCH, Grains
 from .sides import TOLERANCE, SidedContacts, merge_sides
 
@@ -54,7 +53,7 @@ FSTAT_COLUMNS = ("time", "i", "j", "cx", "cy", "cz", "delta", "deltat", "fn", "f
                  "tz")  # fmt: skip
 #: the largest gap, relative to the radii's sum, between the centres' difference and -(r_i + r_j - delta) n
 GEOMETRY = 1e-4
-_DATA = {6: ("2D", 8, 4), 8: ("3D", 14, 6)}  # header fields: (kind, particle fields, radius column)
+_DATA = {6: ("2D", 4), 8: ("3D", 6)}  # header fields: (kind, radius column)
 
 
 def _lines(path):
@@ -82,26 +81,9 @@ def _pick(times, time, label, what):
     raise ValueError(f"{label}: no {what} at time {time:g} (the file has {shown})")
 
 
-def _table(lines, rows, width, names, label):
-    """The numbers of ``lines[rows]`` (each ``width`` fields; a one-line ValueError names the first bad line)."""
-    try:
-        with np.errstate(all="ignore"):
-            a = np.loadtxt(_stdio.StringIO("\n".join(lines[k] for k in rows)), ndmin=2, dtype=float)
-    except ValueError:
-        a = None
-    if a is None or a.shape != (len(rows), width):
-        for k in rows:
-            fields = lines[k].split()
-            if len(fields) != width:
-                raise ValueError(f"{label}:{k + 1}: expected {width} columns ({' '.join(names)}), got {len(fields)}")
-            for name, f in zip(names, fields):
-                _number(f, f"column {name}", label, k)
-        raise ValueError(f"{label}: could not be read as numbers")
-    bad = np.argwhere(~np.isfinite(a))
-    if bad.size:
-        r, c = bad[0]
-        raise ValueError(f"{label}:{rows[r] + 1}: column {names[c]}: {a[r, c]} (not finite)")
-    return a
+def _table(lines, rows, names, label):
+    """The numbers of ``lines[rows]``, whitespace-separated (:func:`~fabricfit.io.csv.numeric_rows`)."""
+    return numeric_rows([lines[k] for k in rows], [k + 1 for k in rows], names, label, delimiter=None)
 
 
 def data_snapshots(path) -> list[tuple[float, int, int, int]]:
@@ -137,15 +119,14 @@ def read_data(path, *, time=None, y_up: bool = False) -> Grains:
     label, lines = _lines(path)
     snaps = data_snapshots(path)
     t, head, n, width = snaps[_pick([s[0] for s in snaps], time, label, "snapshot")]
-    kind, fields, rcol = _DATA[width]
+    kind, rcol = _DATA[width]
     names = (("x", "y", "vx", "vy", "r", "angleZ", "-omegaZ", "info") if kind == "2D" else
              ("x", "y", "z", "vx", "vy", "vz", "r", "alpha", "beta", "gamma", "omx", "omy", "omz", "info"))  # fmt: skip
-    a = _table(lines, list(range(head + 1, head + 1 + n)), fields, names, label)
+    a = _table(lines, range(head + 1, head + 1 + n), names, label)
     if kind == "3D" and n and np.ptp(a[:, 2]) > 1e-6 * np.mean(a[:, rcol]):
         raise ValueError(f"{label}: time {t:g}: a 3D packing (z spans {np.ptp(a[:, 2]):.4g}): fabricfit reads a "
                          "monolayer, particles in one plane z = const")  # fmt: skip
-    y = -a[:, 1] if y_up else a[:, 1]
-    return Grains(np.arange(n), a[:, 0], y, a[:, rcol], source=f"{label}@t={t:g}")
+    return Grains.from_columns(np.arange(n), a[:, 0], a[:, 1], a[:, rcol], y_up=y_up, source=f"{label}@t={t:g}")
 
 
 def fstat_snapshots(path) -> list[tuple[float, list[int]]]:
@@ -179,7 +160,7 @@ def read_fstat(path, grains: Grains, *, time=None, y_up: bool = False, tolerance
     t, rows = snaps[_pick([s[0] for s in snaps], time, label, "snapshot")]
     if not rows:
         raise ValueError(f"{label}: time {t:g}: no contacts in the snapshot")
-    a = _table(lines, rows, 16, FSTAT_COLUMNS, label)
+    a = _table(lines, rows, FSTAT_COLUMNS, label)
     num = np.asarray(rows) + 1
     for c in (1, 2):
         bad = np.flatnonzero(a[:, c] != np.rint(a[:, c]))

@@ -38,13 +38,12 @@ Out of scope: PeGS1's ``.mat`` files (and PeGS2's), and PeGS1's symmetrised forc
 from __future__ import annotations
 
 import dataclasses
-import io as _stdio
 import math
 import pathlib
 
 import numpy as np
 
-from .csv import read_text
+from .csv import numeric_rows, read_text
 from .grains import Grains
 from .sides import SidedContacts, merge_sides
 
@@ -80,27 +79,7 @@ def _table(path, names):
     keep = [k for k, s in enumerate(lines) if s.strip()]
     if not keep:
         raise ValueError(f"{label}: empty file: no lines {','.join(names)}")
-    try:
-        with np.errstate(all="ignore"):
-            a = np.loadtxt(_stdio.StringIO("\n".join(lines[k] for k in keep)), delimiter=",", ndmin=2, dtype=float)
-    except ValueError:
-        a = None
-    if a is None or a.shape != (len(keep), len(names)):
-        for k in keep:
-            fields = [f.strip() for f in lines[k].split(",")]
-            if len(fields) != len(names):
-                raise ValueError(f"{label}:{k + 1}: expected {len(names)} fields ({','.join(names)}), got "
-                                 f"{len(fields)}")  # fmt: skip
-            for name, f in zip(names, fields):
-                try:
-                    float(f)
-                except ValueError:
-                    raise ValueError(f"{label}:{k + 1}: column {name}: not a number: {f!r}") from None
-        raise ValueError(f"{label}: could not be read as a numeric table")
-    bad = np.argwhere(~np.isfinite(a))
-    if bad.size:
-        r, c = bad[0]
-        raise ValueError(f"{label}:{keep[r] + 1}: column {names[c]}: {a[r, c]} (not finite)")
+    a = numeric_rows([lines[k] for k in keep], [k + 1 for k in keep], names, label)
     for c, name in enumerate(names):
         if name in ("frame", "id", "id1", "id2"):
             off = np.flatnonzero(a[:, c] != np.rint(a[:, c]))

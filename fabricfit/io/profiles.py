@@ -3,7 +3,7 @@
 Points are stored flat (long format). The file format (CSV + JSON sidecar) and its rules are in
 :mod:`fabricfit.io.csv`; the array layouts :meth:`Profiles.from_arrays` accepts in
 :mod:`fabricfit.io.layouts`. Every problem raises a one-line ``ValueError`` that names the file and,
-in the CSV, the line and column (e.g. ``data.csv:17: column sigma_yy: NaN``).
+in the CSV, the line and column (e.g. ``data.csv:17: column sigma_yy: NaN (not finite)``).
 """
 
 from __future__ import annotations
@@ -217,28 +217,7 @@ class Profiles(Measurements):
         ``sidecar`` is a path (default: ``path`` with the extension ``.json``, if that file
         exists) or an already loaded dict. A ``scene`` argument replaces the sidecar's scene.
         """
-        path = pathlib.Path(path)
-        text = read_text(path, path.name)
-        side, side_name = None, None
-        if isinstance(sidecar, Mapping):
-            side, side_name = dict(sidecar), "sidecar"
-        else:
-            sp = path.with_suffix(".json") if sidecar is None else pathlib.Path(sidecar)
-            if sidecar is not None and not sp.is_file():
-                raise ValueError(f"{path.name}: sidecar {sp} does not exist")
-            if sp.is_file():
-                side_name = sp.name
-                side = parse_json(read_text(sp, sp.name), side_name)
-        return profiles_from_text(
-            text,
-            path.name,
-            side,
-            side_name,
-            scene,
-            source=str(path),
-            default_name=path.stem,
-            expected_sidecar=path.with_suffix(".json").name,
-        )
+        return read_profiles(path, scene=scene, sidecar=sidecar)[0]
 
     # -------------------------------------------------------------------- output
     def sidecar(self) -> dict:
@@ -275,6 +254,34 @@ class Profiles(Measurements):
             ]
         header = "\n".join("# " + one_line(c) for c in comments)
         return write_pair(path, csv_lines(header, cols, arrays), side)
+
+
+def read_profiles(path, *, scene=None, sidecar=None) -> tuple[Profiles, dict | None]:
+    """:meth:`Profiles.from_csv`, and the sidecar as read (a dict, or None without one): its scene is there even
+    where ``scene`` replaced it (the command line notes what a replaced scene measured)."""
+    path = pathlib.Path(path)
+    text = read_text(path, path.name)
+    side, side_name = None, None
+    if isinstance(sidecar, Mapping):
+        side, side_name = dict(sidecar), "sidecar"
+    else:
+        sp = path.with_suffix(".json") if sidecar is None else pathlib.Path(sidecar)
+        if sidecar is not None and not sp.is_file():
+            raise ValueError(f"{path.name}: sidecar {sp} does not exist")
+        if sp.is_file():
+            side_name = sp.name
+            side = parse_json(read_text(sp, sp.name), side_name)
+    data = profiles_from_text(
+        text,
+        path.name,
+        side,
+        side_name,
+        scene,
+        source=str(path),
+        default_name=path.stem,
+        expected_sidecar=path.with_suffix(".json").name,
+    )
+    return data, side
 
 
 def profiles_from_text(text, label, side, side_name, scene, *, source, default_name, expected_sidecar):

@@ -225,6 +225,44 @@ def test_cli_bad_input_is_one_line_exit_2_nothing_written(tables, tmp_path, edit
     assert not out.exists() and not out.with_suffix(".json").exists()
 
 
+def test_tables_by_the_shared_parser_and_y_up_in_one_place(tmp_path):
+    """The grains and contacts tables follow the profiles CSV's rules (a BOM, CRLF, comments, columns in any
+    order, quoted fields; file:line: column for a bad value); y_up negates y, fy and by in Grains.from_columns
+    and Contacts.from_ids, which every reader uses; a branch too long for a contact says where it came from."""
+    g = tmp_path / "g.csv"
+    g.write_bytes(
+        "\ufeff# grains\r\nradius,id,y,x # any order\r\n0.5,1,0.0,0.0\r\n\r\n0.5,2,-1.0,0.0 # below\r\n".encode()
+    )
+    grains = read_grains(g, y_up=True)
+    assert grains.id.tolist() == [1, 2] and grains.y.tolist() == [0.0, 1.0]
+    c = tmp_path / "c.csv"
+    c.write_text('i,j,fx,fy,bx,by\n1,2,"0.1",-0.5,0.0,-1.0\n')
+    read = read_contacts(c, grains, y_up=True)
+    direct = Contacts.from_ids(grains, [1], [2], [0.1], [-0.5], [0.0], [-1.0], y_up=True)
+    for con in (read, direct):
+        assert con.force.tolist() == [[0.1, 0.5]] and con.branch.tolist() == [[0.0, 1.0]]
+    assert Grains.from_columns([1, 2], [0.0, 0.0], [0.0, -1.0], [0.5, 0.5], y_up=True).y.tolist() == [0.0, 1.0]
+    for text, message in (
+        ("i,j,fx,fy\n1,2,0.1,inf\n", "c.csv:2: column fy: inf (not finite)"),
+        ("i,j,fx,fy\n# none\n", "c.csv: no data rows after the header"),
+        ("i,j,fx\n1,2,0.1\n", "c.csv:1: header lacks column fy"),
+        ("i,j,fx,fy\n1,2,0.1,x\n", "c.csv:2: column fy: not a number: 'x'"),
+    ):
+        c.write_text(text)
+        with pytest.raises(ValueError) as exc:
+            read_contacts(c, grains)
+        assert message in str(exc.value) and "\n" not in str(exc.value), str(exc.value)
+    far = Grains.from_columns([1, 2], [0.0, 5.0], [0.0, 0.0], [0.5, 0.5], source="far.csv")
+    with pytest.raises(
+        ValueError,
+        match=r"far: contact 1 \(1, 2\): branch length 5 is more than 1.5 x the radii's "
+        r"sum, too long for grains in contact \(its branch is the centres' difference: .*bx,by\)",
+    ):
+        Contacts.from_ids(far, [1], [2], [0.0], [1.0], source="far")
+    with pytest.raises(ValueError, match=r"too long for grains in contact \(its branch vector is the one given"):
+        Contacts.from_ids(grains, [1], [2], [0.0], [1.0], [5.0], [0.0])
+
+
 def test_kernels_at_their_extremes():
     """Normalised, even, their CDF's derivative is the density, their Fourier factor is 1 at k = 0 and matches
     quadrature; a bad shape or width is one line."""

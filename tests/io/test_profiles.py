@@ -241,7 +241,8 @@ BAD_CSV = [
     ),
     ("not a number", _rows((2, "5.0,0.0,abc,0.01")), r"square\.csv:5: column sigma_yy: not a number: 'abc'"),
     ("NaN", _rows((5, "10.0,0.0,NaN,0.01")), r"square\.csv:8: column sigma_yy: NaN"),
-    ("inf", _rows((1, "5.0,-inf,0.1,0.01")), r"square\.csv:4: column x: inf"),
+    ("inf", _rows((1, "5.0,-inf,0.1,0.01")), r"square\.csv:4: column x: -inf \(not finite\)"),
+    ("overflow", _rows((5, "10.0,0.0,1e400,0.01")), r"square\.csv:8: column sigma_yy: 1e400 \(not finite\)"),
     ("negative depth", _rows((4, "-10.0,-1.0,0.1,0.01")), r"square\.csv:7: column depth: negative depth -10"),
     (
         "beyond thickness",
@@ -362,6 +363,17 @@ def test_csv_tolerances(tmp_path):
     (tmp_path / "square.json").write_text(json.dumps(SIDECAR))
     q = Profiles.from_csv(p)
     assert np.array_equal(q.sigma_yy, [1e-3, 2e-3, 0.5]) and q.sigma_err is None
+
+
+def test_csv_trailing_comments_and_quoted_fields(tmp_path):
+    """The rules of every fabricfit table (io.csv.parse_table): '#' starts a comment anywhere on a line, a field
+    may be double-quoted (as a spreadsheet writes it)."""
+    text = 'depth,x,sigma_yy # the header\n5,-1,1e-3  # left\n"5","0",2e-3\n5,1,.5#\n'
+    p = tmp_path / "square.csv"
+    p.write_text(text)
+    (tmp_path / "square.json").write_text(json.dumps(SIDECAR))
+    q = Profiles.from_csv(p)
+    assert np.array_equal(q.x, [-1.0, 0.0, 1.0]) and np.array_equal(q.sigma_yy, [1e-3, 2e-3, 0.5])
 
 
 def test_docstring_example(tmp_path):

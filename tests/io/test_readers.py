@@ -312,7 +312,7 @@ def test_pegs_bad_input_is_one_line(packing, tmp_path):
         (lambda: read_adjacency(edit(apath, tmp_path / "a.txt", k, lambda s: s.rsplit(",", 1)[0]), grains),
          f"a.txt:{k + 1}: expected 5 fields"),
         (lambda: read_adjacency(edit(apath, tmp_path / "b.txt", k, field(4, "NaN")), grains),
-         f"b.txt:{k + 1}: column normal_force: nan (not finite)"),
+         f"b.txt:{k + 1}: column normal_force: NaN (not finite)"),
         (lambda: read_adjacency(edit(apath, tmp_path / "c.txt", k, field(4, lambda v: repr(1.2 * float(v) + 0.01))),
                                 grains, tolerance=1e-6), "disagree"),
         (lambda: read_adjacency(edit(apath, tmp_path / "e.txt", k, field(4, lambda v: repr(9.0 * float(v) + 1.0))),
