@@ -48,8 +48,7 @@ from .response import (  # noqa: E402
     spectral_resolution,
     stress,
 )
-
-__version__ = "0.1.0"
+from .version import __version__ as __version__  # noqa: E402  (fabricfit/version.py)
 
 __all__ = [
     "Box",

@@ -19,6 +19,7 @@ STAGES = {
     "dispatch": 0,
     "guards": 0,
     "kernels": 0,
+    "version": 0,
     "fabric": 1,
     "scenes": 2,
     "response": 3,

@@ -13,6 +13,7 @@ from ..inverse.chains import CHAIN_METHODS
 from ..inverse.joint import SHAREABLE
 from ..inverse.sampling import COORDINATES
 from ..scenes import SCENES
+from ..version import __version__
 from . import grains as grain_commands
 from .commands import DEFAULT_EXAMPLE, JOINT_EXAMPLE, family_help, figure1, fit, sample, scene_flags
 from .process import SIGNALS, signals_handled
@@ -33,8 +34,6 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stress response of 2D granular packings from their contact fabric (da Silveira, Vidalenc & Gay).",
     )
     p.add_argument("--debug", action="store_true", help="show the traceback of an unexpected error")
-    from .. import __version__
-
     p.add_argument("--version", action="version", version=f"fabricfit {__version__}")
     common = OneLineParser(add_help=False)
     common.add_argument(
