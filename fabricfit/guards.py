@@ -40,13 +40,23 @@ def check_positive(name, v):
         raise ValueError(f"{name} must be positive and finite, got {a.ravel()[:3].tolist()}")
 
 
+def shown(v) -> str:
+    """``v`` as an error message shows it, in the sidecar's own words: JSON's null, true and false for Python's
+    None, True and False; ``repr`` for anything else."""
+    if v is None:
+        return "null"
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    return repr(v)
+
+
 def finite_number(where, key, v, *, optional=False):
     """``v`` as a Python float: one-line ValueError "<where>: <key> must be a number (or null) / finite"
     for anything else (a bool is not a number); None passes when ``optional``."""
     if v is None and optional:
         return None
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{where}: {key} must be a number{' or null' if optional else ''}, got {v!r}")
+        raise ValueError(f"{where}: {key} must be a number{' or null' if optional else ''}, got {shown(v)}")
     try:
         v = float(v)
     except OverflowError:  # an integer beyond float64 (a sidecar's 1 followed by 400 zeros)

@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .cache import KEY_PARTS, is_own
-from .guards import finite_number, is_concrete
+from .guards import finite_number, is_concrete, shown
 from .kernels import MIXED, SHAPES, box_mixture
 
 WIDTHS = ("load_width", "sensor_width")
@@ -127,7 +127,7 @@ def base_of(value, where: str = "base") -> Base:
         return value.named
     if isinstance(value, str) and value in BASES:
         return BASES[value]
-    raise ValueError(f"{where}: unknown base {value!r}: choose one of {', '.join(BASES)}")
+    raise ValueError(f"{where}: unknown base {shown(value)}: choose one of {', '.join(BASES)}")
 
 
 @jax.tree_util.register_pytree_node_class
@@ -340,8 +340,13 @@ class Scene:
                 continue  # a null field of another kind (a sidecar that lists every key) is no field
             if others:
                 alt = " or ".join(f"'{o}'" for o in others)
+                foreign = [
+                    j for j in d if j not in allowed and d[j] is not None and any(j in c.keys for c in SCENES.values())
+                ]
+                drop = " and ".join(foreign)
                 raise ValueError(
-                    f"{where}: a {cls.kind} has no {k} (got {d[k]!r}); use type {alt}, or drop {k} for a {cls.kind}"
+                    f"{where}: a {cls.kind} has no {k} (got {shown(d[k])}); use type {alt}, or drop {drop} for a "
+                    f"{cls.kind}"
                 )
             raise ValueError(f"{where}: unknown key {k!r} (allowed: {', '.join(allowed)})")
         for k in cls.required:

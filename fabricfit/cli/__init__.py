@@ -144,7 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(default) takes ridge where the fit correlates kb3 and r beyond 0.9",
     )
     sp.add_argument("--chain-method", choices=CHAIN_METHODS, default="auto",
-                    help="chains vmapped or one after another; auto (default): one after another on a CPU")  # fmt: skip
+                    help="how the chains run: vectorized (vmapped together), sequential (one after another) or "
+                         "parallel (groups of sequential chains, one per CPU core, at once); auto (default): parallel "
+                         "on a CPU "
+                         "with several cores, sequential on one, vectorized on an accelerator")  # fmt: skip
     sp.add_argument("--free", default=None, metavar="NAMES",
                     help="comma-separated free family parameters; every other one needs --fix")  # fmt: skip
     sp.add_argument("--fix", action="append", metavar="NAME=VALUE",
@@ -190,7 +193,7 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         if debug:
             raise
-        print(f"fabricfit {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"fabricfit {args.command}: error: {in_flags(_one_line(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # Ctrl-C outside the main thread's handler (the atomic writes cleaned up)
         print(f"fabricfit {args.command}: interrupted (Ctrl-C): nothing written", file=sys.stderr)
@@ -204,6 +207,26 @@ def main(argv=None) -> int:
             file=sys.stderr,
         )
         return 2
+
+
+def in_flags(message: str) -> str:
+    """A library error in the command line's words: its flags (``--scene halfplane``) where the message names a
+    Python argument (``scene=``)."""
+    scene = f"--scene {'|'.join(SCENES)} (and its flags)"
+    words = (
+        ("nuisances=('force_scale',); on the command line --nuisance force_scale", "--nuisance force_scale"),
+        ("add it to nuisances=", "add it with --nuisance"),
+        ("give scene= (", f"give {scene} ("),
+        ("give scene= to fit them with one", f"give {scene} to fit them with one"),
+        ("give scene= or", f"give {scene} or"),
+        ("or give scene=", f"or give {scene}"),
+        ("shared=", "--share "),
+        ("coordinates='ridge'", "--coordinates ridge"),
+        ("use solver='lm', 'lbfgs' or 'adam'", "use --solver lm, lbfgs or adam"),
+    )
+    for python, flags in words:
+        message = message.replace(python, flags)
+    return message
 
 
 def _one_line(exc) -> str:

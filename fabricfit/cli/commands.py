@@ -144,7 +144,7 @@ def _datasets_from_args(args):
             if key in seen:
                 raise ValueError(f"{path}: given twice (as {seen[key]!r}): a joint fit counts each dataset once")
             seen[key] = path
-        read = [read_profiles(path, scene=scene) for path in args.data]
+        read = [read_profiles(path, scene=scene, as_given=True) for path in args.data]
         datasets, sidecars = [d for d, _ in read], [side for _, side in read]
         for path, d in zip(args.data, datasets):
             if d.scene is None:
@@ -155,6 +155,15 @@ def _datasets_from_args(args):
             note_replaced_scene(path, side, scene)
     data = datasets[0] if len(datasets) == 1 else datasets
     return datasets, data
+
+
+def print_data(args, datasets) -> None:
+    """One line per dataset: the file as given (a bundled example by its name, not its place on this machine)."""
+    files = list(args.data or [])
+    for i, d in enumerate(datasets):
+        what = "" if d.component == "sigma_yy" else f" of {d.component}"
+        where = files[i] if i < len(files) else f"bundled example {d.name}"
+        print(f"data: {where} ({d.n_points} points{what} at {len(d.depths)} depths)")
 
 
 def note_replaced_scene(path, side, scene) -> None:
@@ -207,9 +216,7 @@ def sample(args) -> int:
         return post, fig
 
     post, fig = interruptible(work)
-    for d in datasets:
-        what = "" if d.component == "sigma_yy" else f" of {d.component}"
-        print(f"data: {d.source} ({d.n_points} points{what} at {len(d.depths)} depths)")
+    print_data(args, datasets)
     print(post.report())
     return write_outputs(args, outputs, post.to_json(), fig)
 
@@ -241,9 +248,7 @@ def fit(args) -> int:
         return result, fig
 
     result, fig = interruptible(work)
-    for d in datasets:
-        what = "" if d.component == "sigma_yy" else f" of {d.component}"
-        print(f"data: {d.source} ({d.n_points} points{what} at {len(d.depths)} depths)")
+    print_data(args, datasets)
     print(result.report())
     if result.status in FAILED:  # no answer: nothing is written that a pipeline could take for one
         raise ValueError(f"{result.warnings[0]} (status {result.status}): nothing written")

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..guards import check_positive, check_range, is_concrete
+from ..guards import check_positive, check_range, is_concrete, shown
 
 FIELDS = ("k0", "k1", "k2", "kb0", "kb1", "kb2", "kb3", "kb4")
 
@@ -105,7 +105,7 @@ class Fabric:
             v = d[k]
             number = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
             if not number or not math.isfinite(float(v)):
-                raise ValueError(f"{where}: {k} must be a finite number, got {v!r}")
+                raise ValueError(f"{where}: {k} must be a finite number, got {shown(v)}")
             vals[k] = float(v)
         return cls(**vals)
 

@@ -225,6 +225,11 @@ class OrthotropicFamily(Family):
     """kb1, kb3 (kb2 = kb4 = 0, kb0 = 1), optionally the stiffness ratio r and a rotation phi."""
 
     @property
+    def imposed(self) -> str:
+        """What the family holds that a fit does not determine, in words ("" when nothing)."""
+        return "" if "r" in self.params else "kappa = 2 kappa-bar (r = 2/3)"
+
+    @property
     def axis_symmetric(self) -> bool:
         return "phi" not in self.params
 

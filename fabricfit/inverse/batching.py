@@ -273,6 +273,12 @@ def fit_batch(
     return model, fits
 
 
+def shared_units(group) -> dict:
+    """The units every dataset of ``group`` (a list of datasets) declares, or {} when they differ or none does."""
+    units = [dict(getattr(d, "units", None) or {}) for d in group]
+    return units[0] if all(u == units[0] for u in units) else {}
+
+
 def copy_shared(shared):
     """A fresh copy of the batch-wide fields for one FitResult (two levels of plain dicts and lists)."""
     return {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in shared.items()}
@@ -358,6 +364,7 @@ def fit_datasets(
                 notes=notes,
                 data_scale=cs,
             )
-            out += res[: stop - start]
+            for group, r in zip(groups[start:stop], res[: stop - start]):
+                out.append(dataclasses.replace(r, units=shared_units(group), errors_given=bool(has_err)))
             bar.update(stop - start)
     return out

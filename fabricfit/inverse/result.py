@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..fabric import FIELDS, Fabric
+from ..fabric import FAMILIES, FIELDS, Fabric, family
 from ..response import component_of, stress
 from ..scenes import scene_from_dict
 
@@ -40,6 +40,9 @@ class FitResult:
       datasets: per dataset (a joint fit's several): label, scene, depths, resolution, its own chi^2 and dof, and
         ``parameters`` (its own nuisance names -> this result's names).
       consistency: the leave-one-out check (:mod:`fabricfit.inverse.consistency`), or {}.
+      units: the datasets' units (their sidecars' ``units``; {} when unknown or when they differ).
+      errors_given: whether the data carried uncertainties (sigma_err); without them the errors come from the
+        residuals' scatter and chi^2 tests nothing.
     """
 
     family: str
@@ -75,6 +78,8 @@ class FitResult:
     resolution: dict = dataclasses.field(default_factory=dict)
     datasets: list = dataclasses.field(default_factory=list)  # per dataset: label, scene, depths, chi2, ...
     consistency: dict = dataclasses.field(default_factory=dict)  # leave-one-out check (inverse.consistency)
+    units: dict = dataclasses.field(default_factory=dict)  # the sidecars' units, when known and shared
+    errors_given: bool = True  # False: no sigma_err, the errors come from the residuals' scatter
 
     @property
     def fabric(self) -> Fabric:
@@ -159,21 +164,36 @@ class FitResult:
 
     def report(self) -> str:
         """A text report in the spirit of lmfit's fit_report."""
+        imposed = getattr(family(self.family), "imposed", "") if self.family in FAMILIES else ""  # k = 2 kb
+        if self.errors_given:
+            chi = [f"    chi-square         = {self.chi2:.6g}", f"    degrees of freedom = {self.dof}",
+                   f"    reduced chi-square = {self.reduced_chi2:.6g}"]  # fmt: skip
+        else:
+            chi = [
+                f"    degrees of freedom = {self.dof}",
+                f"    errors             = from the residuals' scatter (no sigma_err; scaled by chi^2/dof = "
+                f"{self.reduced_chi2:.3g}): chi^2 tests nothing here",
+            ]
         lines = [
             "[[Fit]]",
-            f"    family             = {self.family}",
+            f"    family             = {self.family}"
+            + (f"  ({imposed}: imposed by the family, not fitted)" if imposed else ""),
             f"    scene              = {self.scene}",
+            *(
+                [f"    units              = {'; '.join(f'{k}: {v}' for k, v in self.units.items())}"]
+                if self.units
+                else []
+            ),
             f"    solver             = {self.solver}  (status: {self.status}, {self.steps} steps, {self.starts} "
             f"starts, agree: {self.starts_agree})",
-            f"    chi-square         = {self.chi2:.6g}",
-            f"    degrees of freedom = {self.dof}",
-            f"    reduced chi-square = {self.reduced_chi2:.6g}",
+            *chi,
             *(
                 f"      dataset {d['label']:10s} chi-square {d['chi2']:.6g} over {d['n_points']} points, "
                 f"reduced {d['reduced_chi2']:.4g}  ({d['scene'].get('type')})"
                 for d in (self.datasets if len(self.datasets) > 1 else [])
             ),
-            f"    admissibility margin = {self.admissibility_margin:.3g}"
+            f"    admissibility margin = {self.admissibility_margin:.3g}  (the fabric's scale-free distance to the "
+            "admissible boundary, where a contact density >= 0 with these moments ceases to exist; < 0 outside)"
             + ("  (AT THE BOUNDARY: errors are one-sided)" if self.at_boundary else ""),
             "[[Variables]]",
         ]

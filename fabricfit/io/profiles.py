@@ -9,13 +9,14 @@ in the CSV, the line and column (e.g. ``data.csv:17: column sigma_yy: NaN (not f
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 from collections.abc import Mapping
 
 import numpy as np
 
 from ..fabric import Fabric, check_fabric
-from ..guards import finite_number, real_array
+from ..guards import finite_number, real_array, shown
 from ..inverse.measurements import Measurements
 from ..response import COMPONENTS
 from ..scenes import normalise_scene, scene_from_dict
@@ -256,30 +257,34 @@ class Profiles(Measurements):
         return write_pair(path, csv_lines(header, cols, arrays), side)
 
 
-def read_profiles(path, *, scene=None, sidecar=None) -> tuple[Profiles, dict | None]:
+def read_profiles(path, *, scene=None, sidecar=None, as_given=False) -> tuple[Profiles, dict | None]:
     """:meth:`Profiles.from_csv`, and the sidecar as read (a dict, or None without one): its scene is there even
-    where ``scene`` replaced it (the command line notes what a replaced scene measured)."""
-    path = pathlib.Path(path)
-    text = read_text(path, path.name)
+    where ``scene`` replaced it (the command line notes what a replaced scene measured). Messages name the files
+    (``path.name``), or with ``as_given`` (the command line) the paths as given, a folder or ``./`` in them."""
+    path = pathlib.Path(given := os.fspath(path))
+    given = given if as_given else path.name
+    text = read_text(path, given)
     side, side_name = None, None
+    default_sidecar = given[: len(given) - len(path.suffix)] + ".json"
     if isinstance(sidecar, Mapping):
         side, side_name = dict(sidecar), "sidecar"
     else:
         sp = path.with_suffix(".json") if sidecar is None else pathlib.Path(sidecar)
+        sp_given = (default_sidecar if sidecar is None else os.fspath(sidecar)) if as_given else sp.name
         if sidecar is not None and not sp.is_file():
-            raise ValueError(f"{path.name}: sidecar {sp} does not exist")
+            raise ValueError(f"{given}: sidecar {sp} does not exist")
         if sp.is_file():
-            side_name = sp.name
-            side = parse_json(read_text(sp, sp.name), side_name)
+            side_name = sp_given
+            side = parse_json(read_text(sp, sp_given), side_name)
     data = profiles_from_text(
         text,
-        path.name,
+        given,
         side,
         side_name,
         scene,
         source=str(path),
         default_name=path.stem,
-        expected_sidecar=path.with_suffix(".json").name,
+        expected_sidecar=default_sidecar,
     )
     return data, side
 
@@ -300,11 +305,11 @@ def profiles_from_text(text, label, side, side_name, scene, *, source, default_n
         raise ValueError(f'{sl}: no scene: add a "scene" object or give scene=')
     name = side.get("name", default_name)
     if not isinstance(name, str):
-        raise ValueError(f"{sl}: name must be a string, got {name!r}")
+        raise ValueError(f"{sl}: name must be a string, got {shown(name)}")
     units = side.get("units", {})
     units = {} if units is None else units
     if not isinstance(units, dict):
-        raise ValueError(f"{sl}: units must be an object, got {units!r}")
+        raise ValueError(f"{sl}: units must be an object, got {shown(units)}")
     gd = _grain_diameter(sl, side.get("grain_diameter"))
     fab = side.get("fabric")
     fab = None if fab is None else Fabric.from_dict(fab, f"{sl}: fabric")
