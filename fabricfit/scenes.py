@@ -51,6 +51,16 @@ SENSOR_KERNEL = "sensor_kernel"  # the static field naming the sensor's kernel (
 SENSOR_FLAG = {SENSOR_KERNEL: "the sensor's kernel (default box; --sensor-width is its width: a tent's base, a "
                "gaussian's standard deviation, a lucy kernel's support radius, a disk's radius)"}  # fmt: skip
 SCENES: dict[str, type] = {}  # kind -> class, filled by subclassing Scene
+#: a gaussian sensor wider than this fraction of the depth is averaged by the closed route to worse than ~1e-9
+#: (its mixture of boxes: 1.8e-5 at a deviation of one depth, 3e-3 at 2.5; the spectral route is exact)
+GAUSSIAN_DEPTH_RATIO = 0.5
+
+
+class ResolutionWarning(UserWarning):
+    """A solve was asked for a resolution its error model says is too coarse (a spectral part's nodes, a wide
+    sensor's mixture)."""
+
+
 BASES: dict[str, "Base"] = {}  # name -> base, filled by subclassing Base
 
 
@@ -433,21 +443,32 @@ class Scene:
         "" (nothing: the default)."""
         return ""
 
-    def check_sensor(self, depth, loc) -> None:
-        """One-line ValueError for a disk sensor that reaches above the surface or below the depth limit (its
-        average is over the grain's area; ``loc(i)`` names point i)."""
-        if self.sensor_kernel != "disk" or self.sensor_width is None or not is_concrete(self.sensor_width):
+    def check_sensor(self, depth, loc, route: str = "closed") -> None:
+        """A disk sensor must lie a radius inside the packing (one-line ValueError, ``loc(i)`` naming point i: its
+        average is over the grain's area); a gaussian wider than :data:`GAUSSIAN_DEPTH_RATIO` of a depth warns
+        (``ResolutionWarning``) on the closed ``route`` (a fit's), whose mixture of boxes is then inexact."""
+        d = self.sensor_width
+        if d is None or not is_concrete(d) or self.sensor_kernel not in ("disk", "gaussian"):
             return
-        r, h = float(np.max(self.sensor_width)), float(np.min(np.asarray(self.depth_limit)))
-        bad = (depth < r) | (depth > h - r)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(f"{loc(i)}: column depth: a disk sensor of radius {r:.10g} at depth {depth[i]:.10g} "
-                             "leaves the packing (its centre must lie a radius inside it)")  # fmt: skip
+        r, h = float(np.max(d)), float(np.min(np.asarray(self.depth_limit)))
+        depth = np.asarray(depth, dtype=float).reshape(-1)
+        if self.sensor_kernel == "disk":
+            bad = (depth < r) | (depth > h - r)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ValueError(f"{loc(i)}: a disk sensor of radius {r:.10g} at depth {depth[i]:.10g} leaves the "
+                                 "packing (its centre must lie a radius inside it)")  # fmt: skip
+        elif route != "spectral" and r > GAUSSIAN_DEPTH_RATIO * float(depth[depth > 0].min(initial=np.inf)):
+            import warnings
+
+            warnings.warn(f"a gaussian sensor of deviation {r:.4g} wider than half the shallowest depth is averaged by "
+                          "the closed route's mixture of boxes to ~1e-5 (deviation = depth) .. 1e-2 (2.5 depths): use "
+                          "method='spectral' (its exact Fourier factor) or narrower sensors", ResolutionWarning,
+                          stacklevel=3)  # fmt: skip
 
     def check_points(self, depth, x, loc, scene_src: str = "") -> None:
         """One-line ValueError for a measured point outside the scene (``loc(i)`` names point i)."""
-        self.check_sensor(depth, loc)
+        self.check_sensor(depth, lambda i: f"{loc(i)}: column depth")
         h = float(np.min(np.asarray(self.depth_limit)))
         bad = depth > h
         if bad.any():

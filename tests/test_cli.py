@@ -37,6 +37,23 @@ def test_version_and_the_package_files(capsys):
     assert "## [Unreleased]" in (root / "CHANGELOG.md").read_text()
 
 
+def test_an_output_that_is_not_a_regular_file_is_refused_and_left_alone(tmp_path):
+    """An atomic write replaces the name it writes: a pipe, a device or a link in its place is refused (one line,
+    exit 2) and left as it was (as root, --out /dev/null once replaced /dev/null)."""
+    import os
+
+    fifo, target, link = tmp_path / "fifo", tmp_path / "t.json", tmp_path / "link.json"
+    os.mkfifo(fifo)
+    target.write_text("keep")
+    link.symlink_to(target)
+    for out in (fifo, link):
+        res = subprocess.run([sys.executable, "-m", "fabricfit", "fit", "--out", str(out)], capture_output=True,
+                             text=True)  # fmt: skip
+        assert res.returncode == 2 and "exists and is not a regular file" in res.stderr, res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1
+    assert fifo.is_fifo() and link.is_symlink() and target.read_text() == "keep"
+
+
 def test_console_script_is_installed():
     out = subprocess.run([sys.executable, "-m", "fabricfit.cli", "--help"], capture_output=True, text=True, check=True)
     assert "figure1" in out.stdout
@@ -179,4 +196,9 @@ def test_replaced_scene_note_from_the_sidecar_as_read(tmp_path, capsys):
     assert "note: --scene replaces d.json's scene, whose angle 0.2, sensor_width 1 this fit" in out, out
     for side in (None, {}, {"scene": "layer"}):
         note_replaced_scene(tmp_path / "d.csv", side, ff.HalfPlane())
+    assert capsys.readouterr().out == ""
+    disk = {"scene": {"type": "layer", "sensor_width": 0.5, "sensor_kernel": "disk"}}  # --sensor-kernel left out
+    note_replaced_scene(tmp_path / "d.csv", disk, ff.Layer(thickness=8.0, sensor_width=0.5))
+    assert "whose sensor_kernel disk this fit does not use" in capsys.readouterr().out
+    note_replaced_scene(tmp_path / "d.csv", disk, ff.Layer(thickness=8.0, sensor_width=0.5, sensor_kernel="disk"))
     assert capsys.readouterr().out == ""

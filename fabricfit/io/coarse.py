@@ -321,6 +321,11 @@ def profiles_from_contacts(realisations, load_grain, depths, *, kernel: Kernel, 
     x = np.asarray(x, float).reshape(-1)
     if x.size < 3 or not np.all(np.isfinite(x)) or np.unique(x).size != x.size:
         raise ValueError("x must hold at least 3 distinct finite positions")
+    left, right = g.x.min() - origin[0], g.x.max() - origin[0]
+    out = (x < left - kernel.reach) | (x > right + kernel.reach)
+    if out.any():  # a kernel that sees no grain would report a zero stress
+        raise ValueError(f"x = {x[np.argmax(out)]:g} lies outside the packing (its grain centres span x from "
+                         f"{left:.6g} to {right:.6g} about the origin)")  # fmt: skip
     fields, passed, loads = [], [], []
     for c in realisations:
         s = contact_stress(c, depths, x, kernel, band, origin)

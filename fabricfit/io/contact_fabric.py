@@ -95,7 +95,8 @@ def contact_fabric(realisations, region: Region | None = None, ratio=None) -> Co
     for c in realisations:
         t, r = _moment_terms(c, region, ratio)
         if t.shape[0] == 0:
-            raise ValueError(f"{c.source}: no contact's midpoint lies in the region {dataclasses.astuple(region)}")
+            box = ", ".join(f"{float(v):.6g}" for v in dataclasses.astuple(region))
+            raise ValueError(f"{c.source}: no contact's midpoint lies in the region x0,x1,y0,y1 = {box}")
         per.append(t.sum(0))
         all_terms.append(t)
         all_ratios.append(r)

@@ -22,7 +22,8 @@ _PLACED: list[str] = []  # the targets this process has written
 
 def check_destinations(*paths) -> None:
     """One-line ValueError, naming the user's path, unless every path can be written: distinct files,
-    not folders, in folders that exist and are writable. Call it before the work that fills them."""
+    not folders, links, devices or pipes, in folders that exist and are
+    writable. Call it before the work that fills them."""
     seen = {}
     for path in paths:
         if path is None:
@@ -34,6 +35,9 @@ def check_destinations(*paths) -> None:
         seen[real] = path
         if os.path.isdir(path):
             raise ValueError(f"{path}: is a folder, not a file")
+        if os.path.islink(path) or (os.path.exists(path) and not os.path.isfile(path)):
+            # an atomic write replaces the name: a link, a device (/dev/null) or a pipe would be destroyed
+            raise ValueError(f"{path}: exists and is not a regular file (a link, a device or a pipe): give a file")
         folder = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(folder):
             raise ValueError(f"{path}: output folder does not exist: {folder}")

@@ -171,15 +171,20 @@ def design(
     for i, scene in enumerate(scenes):
         scene.validate(f"candidates[{i}]")
         top = hi
-        if np.isfinite(float(scene.depth_limit)):  # depths stay at least one spacing above the base
-            limit = float(scene.depth_limit) - min_spacing
+        disk = float(scene.sensor_width) if scene.sensor_kernel == "disk" else 0.0  # a grain lies inside the packing
+        bottom = max(min_spacing, disk)
+        if np.isfinite(float(scene.depth_limit)):  # depths stay at least one spacing (a disk's radius) above the base
+            limit = float(scene.depth_limit) - bottom
             top = limit if top is None else min(top, limit)
         if top is None:
             raise ValueError(f"candidates[{i}] is a half-plane: give depth_range=(lo, hi) with a finite hi")
-        if lo + (n - 1) * min_spacing > top:
-            raise ValueError(f"candidates[{i}]: {n} depths {min_spacing:g} apart do not fit between {lo:g} and {top:g}")
+        low = max(lo, disk)
+        if low + (n - 1) * min_spacing > top:
+            raise ValueError(
+                f"candidates[{i}]: {n} depths {min_spacing:g} apart do not fit between {low:g} and {top:g}"
+            )
         for xg in grids:
-            rows.append(dict(scene=scene, x=xg, lo=lo, hi=top, naive=np.linspace(lo, top, n)))
+            rows.append(dict(scene=scene, x=xg, lo=low, hi=top, naive=np.linspace(low, top, n)))
     groups: dict = {}
     for row in rows:
         template = _template(row["scene"], row["naive"], row["x"], component)

@@ -77,6 +77,7 @@ def _check_fabric_eager(fabric):
 METHODS = ("closed", "radial", "spectral", "orthotropic")
 ORTHOTROPIC_TOL = 1e-12  # |k2|, |kb2|, |kb4| (relative to k0 + kb0) an eager orthotropic call accepts
 DEFAULT_N_WINDOW = 8
+MAX_N_WINDOW = 64  # Gauss-Legendre nodes of a narrow window; a mixed sensor takes twice as many (finite to 128)
 
 
 class Stress(NamedTuple):
@@ -209,6 +210,10 @@ def stress(
         h = float(np.min(np.asarray(scene.depth_limit)))
         if np.any(np.asarray(depth) > h * (1 + 1e-12)):
             raise ValueError(f"depth must lie in [0, thickness={h:g}], got {float(np.max(depth)):g}")
+    if is_concrete(depth):
+        scene.check_sensor(np.asarray(depth, dtype=float), lambda i: "depth", method)
+    if isinstance(n_window, bool) or not isinstance(n_window, (int, np.integer)) or not 1 <= n_window <= MAX_N_WINDOW:
+        raise ValueError(f"n_window must be an integer in [1, {MAX_N_WINDOW}], got {n_window!r}")
     if method == "radial":
         check_radial(fabric, int(n_theta))
     else:  # n_theta is the radial route's only: one compile key for every other value

@@ -220,6 +220,13 @@ class Box(Scene):
         if bad.any():
             i = int(np.argmax(bad))
             raise ValueError(f"{loc(i)}: column x: {x[i]:.10g} lies outside the box's walls at x = -+{half:.10g}")
+        if self.sensor_kernel == "disk" and self.sensor_width is not None:  # a grain cannot reach through a wall
+            r = float(self.sensor_width)
+            bad = np.abs(x) > (half - r) * (1 + WALL_TOL)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise ValueError(f"{loc(i)}: column x: a disk sensor of radius {r:.10g} at x = {x[i]:.10g} reaches "
+                                 f"through the box's walls at x = -+{half:.10g}")  # fmt: skip
 
     def check_fabric(self, fabric, where: str = "fabric") -> None:
         if not is_concrete(fabric):

@@ -228,7 +228,7 @@ class HalfPlane(Scene):
     def check_points(self, depth, x, loc, scene_src: str = "") -> None:
         """A half-plane takes every depth >= 0 (checked by every scene's rules), a disk sensor a radius below the
         surface."""
-        self.check_sensor(depth, loc)
+        self.check_sensor(depth, lambda i: f"{loc(i)}: column depth")
 
     def route_for(self, family) -> str:
         """The real orthotropic closed form (:func:`stress_orthotropic`) for a family symmetric about the axes

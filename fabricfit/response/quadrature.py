@@ -19,6 +19,7 @@ import numpy as np
 from ..fabric import Fabric, compliance
 from ..guards import is_concrete
 from ..kernels import fourier_factor
+from ..scenes import ResolutionWarning  # noqa: F401  (defined with the scenes, raised here and there)
 from .roots import slowest_decay
 
 DEFAULT_N_THETA = 256
@@ -26,10 +27,6 @@ DEFAULT_N_K = 512
 DEFAULT_TAIL = 36.0
 MAX_TAIL = 40.0  # e^-40 = 4e-18: beyond float64's reach
 MAX_RTOL_N_K = 2**17  # the most nodes rtol= picks by itself (memory and time grow linearly in n_k)
-
-
-class ResolutionWarning(UserWarning):
-    """A spectral solve was asked for a resolution its error model says is too coarse."""
 
 
 GL_PANEL = 1024  # nodes per panel above which the rule is composite

@@ -171,3 +171,30 @@ def test_float32_stays_float32_and_close(shape):
     s = ff.stress(f32, scene, x, d).yy
     want = np.asarray(ff.stress(TILTED, scene, np.asarray(x, float), np.asarray(d, float)).yy)
     assert s.dtype == jnp.float32 and np.max(np.abs(np.asarray(s) - want)) < 1e-5 * np.abs(want).max()
+
+
+def test_the_sensor_rules_hold_in_every_entry_point():
+    """A disk that leaves the packing is refused by stress() as by Profiles, also through a box's walls; a design's
+    depths keep a disk inside; a gaussian wider than half a depth warns on the closed route (whose mixture is then
+    inexact) and not on the spectral one; n_window is checked."""
+    import warnings
+
+    disk = ff.HalfPlane(sensor_width=3.0, sensor_kernel="disk")
+    with pytest.raises(ValueError, match="a disk sensor of radius 3 at depth 2 leaves the packing"):
+        ff.stress(TILTED, disk, [0.0], [2.0])
+    box = ff.Box(width=6.0, thickness=8.0, sensor_width=1.0, sensor_kernel="disk")
+    with pytest.raises(ValueError, match="reaches through the box's walls"):
+        ff.Profiles.from_arrays([3.0] * 3, [-2.5, 0.0, 2.5], [1.0] * 3, [0.1] * 3, scene=box)
+    d = ff.design({"kb1": 0.1, "kb3": 0.0}, ff.HalfPlane(sensor_width=2.0, sensor_kernel="disk"), n=3,
+                  x=np.arange(-6.0, 7.0), depth_range=(0.3, 6.0), steps=5, starts=2)  # fmt: skip
+    assert d.depths.min() >= 2.0 - 1e-9
+    wide = ff.HalfPlane(sensor_width=1.5, sensor_kernel="gaussian")
+    with pytest.warns(ff.ResolutionWarning, match="wider than half the shallowest depth"):
+        ff.stress(TILTED, wide, [0.0], [2.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ff.ResolutionWarning)
+        ff.stress(TILTED, wide, [0.0], [2.0], method="spectral")
+        ff.stress(TILTED, wide, [0.0], [3.0])
+    for bad in (0, -1, 2.5, 65, True):
+        with pytest.raises(ValueError, match=r"n_window must be an integer in \[1, 64\]"):
+            ff.stress(TILTED, wide, [0.0], [3.0], n_window=bad)
