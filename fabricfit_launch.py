@@ -18,10 +18,15 @@ def _early(signum, frame):
     os._exit(128 + signum)
 
 
-def main() -> None:
+def install() -> None:
+    """SIGINT, SIGTERM and SIGHUP end the process at once (also ``python -m fabricfit``'s, from the package)."""
     for name in _WORDS:
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), _early)
+
+
+def main() -> None:
+    install()
     from fabricfit.cli import main as run
 
     sys.exit(run())

@@ -18,7 +18,17 @@ The pipeline, one subpackage a stage (imports flow one way, docs/design.md)::
 This namespace holds what a user needs first; the subpackages hold the rest.
 """
 
-import jax as _jax
+import sys as _sys
+
+_cmd = getattr(_sys, "orig_argv", [])
+if _sys.argv[:1] == ["-m"] and any(a == "-m" and b in ("fabricfit", "fabricfit.cli") for a, b in zip(_cmd, _cmd[1:])):
+    # ``python -m fabricfit``: runpy imports the package (JAX, ~1 s) before __main__ runs; the console script's
+    # early signal handlers (one line, nothing written), for this command only
+    import fabricfit_launch as _launch
+
+    _launch.install()
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

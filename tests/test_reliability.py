@@ -415,6 +415,27 @@ def test_a_signal_during_the_imports_ends_the_command(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.parametrize("delay", [0.3, 0.8])
+def test_a_signal_during_the_imports_of_python_m_fabricfit_ends_the_command(tmp_path, delay):
+    """``python -m fabricfit`` imports the package before its __main__: the package installs the console
+    script's handlers itself for that command (a new user's Ctrl-C at 0.35-0.9 s was swallowed, exit 0, outputs
+    written)."""
+    p = subprocess.Popen([sys.executable, "-m", "fabricfit", "fit", "--out", "r.json"], cwd=tmp_path,
+                         stderr=subprocess.PIPE, text=True)  # fmt: skip
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    err = p.communicate(timeout=60)[1]
+    assert p.returncode == 130 and err.strip().splitlines()[-1] == "fabricfit: interrupted (Ctrl-C): nothing written"
+    assert os.listdir(tmp_path) == []
+
+
+def test_importing_fabricfit_leaves_the_signal_handlers_alone():
+    """Only the command line installs them: a program that imports fabricfit keeps Python's own."""
+    code = "import signal, fabricfit; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "True"
+
+
 def test_weights_spanning_1e200_fit_without_overflow():
     """Every error 1e100 times the data's peak but one 1e-100 times it (all inside the allowed range): a median
     weight scale put the small one's weight at 1e201 and chi^2 overflowed (status nonfinite)."""
