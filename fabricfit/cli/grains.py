@@ -100,8 +100,11 @@ def _inputs(p) -> None:
 
 
 def _numbers(text, flag, n=None):
+    fields = text.split(",")
+    if len(fields) > 1 and not all(v.strip() for v in fields):
+        raise ValueError(f"{flag}: an empty field in {text!r} (expected comma-separated numbers)")
     try:
-        vals = [float(v) for v in text.split(",") if v.strip()]
+        vals = [float(v) for v in fields if v.strip()]
     except ValueError:
         raise ValueError(f"{flag}: expected comma-separated numbers, got {text!r}") from None
     if not vals or (n is not None and len(vals) != n) or not all(math.isfinite(v) for v in vals):

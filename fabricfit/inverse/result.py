@@ -189,7 +189,7 @@ class FitResult:
             *chi,
             *(
                 f"      dataset {d['label']:10s} chi-square {d['chi2']:.6g} over {d['n_points']} points, "
-                f"reduced {d['reduced_chi2']:.4g}  ({d['scene'].get('type')})"
+                f"reduced {d['reduced_chi2']:.4g}  ({_scene_words(d['scene'])})"
                 for d in (self.datasets if len(self.datasets) > 1 else [])
             ),
             f"    admissibility margin = {self.admissibility_margin:.3g}  (the fabric's scale-free distance to the "
@@ -292,6 +292,14 @@ def versions():
         except PackageNotFoundError:  # pragma: no cover - not installed
             pass
     return out
+
+
+def _scene_words(d) -> str:
+    """A dataset's scene in a few words (its kind, size, angle and sensor), or its type if it cannot be read."""
+    try:
+        return scene_from_dict(d).describe()
+    except (ValueError, TypeError):
+        return str((d or {}).get("type"))
 
 
 #: the correlation eigenvalue, relative to the largest, below which :meth:`FitResult.agreement` leaves a direction

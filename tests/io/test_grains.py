@@ -193,6 +193,7 @@ def test_cli_profiles_then_fit_and_fabric(tables, tmp_path):
         (None, ("--kernel", "cone"), "invalid choice"),
         (None, ("--width", "-1"), "width must be finite and > 0"),
         (None, ("--x", "1e4,1.1e4,1.2e4"), "x = 10000 lies outside the packing"),
+        (None, ("--depths", "2,,4"), "--depths: an empty field in '2,,4'"),
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2_nothing_written(tables, tmp_path, edit, flags, message):

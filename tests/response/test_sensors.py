@@ -198,3 +198,16 @@ def test_the_sensor_rules_hold_in_every_entry_point():
     for bad in (0, -1, 2.5, 65, True):
         with pytest.raises(ValueError, match=r"n_window must be an integer in \[1, 64\]"):
             ff.stress(TILTED, wide, [0.0], [3.0], n_window=bad)
+
+
+def test_a_joint_report_names_each_datasets_scene_and_sensor():
+    t = ff.Fabric.incompressible(kb1=0.1)
+    x, d = np.linspace(-4, 4, 17), np.array([1.5, 3.0])
+    sets = []
+    for k in ("gaussian", "disk"):
+        scene = ff.HalfPlane(sensor_width=0.4, sensor_kernel=k)
+        v = np.asarray(ff.stress(t, scene, x, d).yy)
+        sets.append(ff.Profiles.from_arrays(np.repeat(d, x.size), np.tile(x, d.size), v.ravel(), 0.01 + 0 * v.ravel(),
+                                            scene=scene, name=k))  # fmt: skip
+    report = ff.fit(sets, consistency=False).report()
+    assert "(half-plane, angle 0, sensor gaussian 0.4)" in report and "(half-plane, angle 0, sensor disk 0.4)" in report
