@@ -284,7 +284,10 @@ class Box(Scene):
 
     def modes_needed(self, fabric, rtol: float) -> tuple[int, float]:
         """(N, tail): the modes the reflected series needs for ``rtol``, as a power of two, and the tail (in decay
-        lengths of the slowest mode at the base) that N modes reach."""
+        lengths of the slowest mode at the base) that ``rtol`` asks the series to reach, which
+        :meth:`check_resolution` holds any later fabric to (the series' values depend on the modes only; the tail
+        the modes reached for this fabric was stored once, and a fitted fabric with a slower mode was then warned
+        about although its modes reached ``rtol``'s tail)."""
         if not (0 < rtol < 1):
             raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
         tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
@@ -297,7 +300,7 @@ class Box(Scene):
                 f"a box {L / 2 / h:.3g} times wider than thick needs {n} modes for rtol={rtol:g} (more than "
                 f"{MAX_RTOL_N_K}): use a Layer for walls that far apart"
             )
-        return n, float(2.0 * np.pi * h * beta * n / L)
+        return n, tail
 
     def resolution(self, fabric, x, depth, rtol: float, method: str | None = None) -> Resolution:
         n, tail = self.modes_needed(fabric, rtol)

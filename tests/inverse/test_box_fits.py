@@ -41,6 +41,11 @@ def test_a_box_result_predicts_and_round_trips(box_fit):
     assert back.scene == BOX.to_dict()
     np.testing.assert_allclose(back.predict(X[:5], DEPTHS[:1]), box_fit.predict(X[:5], DEPTHS[:1]), rtol=1e-12)
     np.testing.assert_allclose(box_fit.predict(X, DEPTHS), _data().sigma_yy.reshape(3, -1), rtol=1e-6, atol=1e-9)
+    import warnings
+
+    with warnings.catch_warnings():  # the modes reach rtol's tail at the fitted fabric too: no false warning
+        warnings.simplefilter("error", ff.ResolutionWarning)
+        box_fit.predict(X, DEPTHS)
 
 
 def test_the_offset_nuisance_moves_the_load_between_fixed_walls():

@@ -209,7 +209,8 @@ def test_the_sidecar_form_round_trips():
     box = ff.Box(width=30.0, thickness=14.0, base="frictionless", load_x=2.5, sensor_width=1.0)
     d = box.to_dict()
     assert d == {"type": "box", "width": 30.0, "thickness": 14.0, "base": "frictionless", "load_x": 2.5,
-                 "force": 1.0, "angle": 0.0, "load_width": None, "sensor_width": 1.0}  # fmt: skip
+                 "force": 1.0, "angle": 0.0, "load_width": None, "sensor_width": 1.0,
+                 "sensor_kernel": "box"}  # fmt: skip
     assert ff.scenes.scene_from_dict(d) == box
     assert box.describe() == "box W = 30, h = 14 (frictionless), load at x = 2.5, angle 0, sensor 1"
 
