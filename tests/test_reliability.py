@@ -431,7 +431,8 @@ def test_a_signal_during_the_imports_of_python_m_fabricfit_ends_the_command(tmp_
 
 def test_importing_fabricfit_leaves_the_signal_handlers_alone():
     """Only the command line installs them: a program that imports fabricfit keeps Python's own."""
-    code = "import signal, fabricfit; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    code = ("import signal; h = signal.getsignal(signal.SIGINT); import fabricfit; "
+            "print(signal.getsignal(signal.SIGINT) is h)")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "True"
 
