@@ -26,23 +26,26 @@ def point_field(fabric, scene, x, y, method="closed"):
 
 
 def brute(fabric, scene, shape, w, x0, y0, method="closed"):
-    """The kernel's average of the point field by 400-node composite Gauss-Legendre (a disk: polar, 48 x 96)."""
+    """The kernel's average of the point field at every (x0, y0) (arrays, broadcast) by 400-node composite
+    Gauss-Legendre (a disk: polar, 48 x 96), all nodes in one evaluation of the point field."""
     k = Kernel(shape, w)
     if shape == "disk":
         t, wt = leggauss(48)
         r, wr = 0.5 * w * (t + 1), 0.5 * w * wt
         phi = np.arange(96) * 2 * np.pi / 96
         R, P = np.meshgrid(r, phi, indexing="ij")
-        W = (wr * r)[:, None] * (2 * np.pi / 96) / (np.pi * w * w) * np.ones_like(P)
-        x, y = (x0 + R * np.cos(P)).ravel(), (y0 + R * np.sin(P)).ravel()
+        W = ((wr * r)[:, None] * (2 * np.pi / 96) / (np.pi * w * w) * np.ones_like(P)).ravel()
+        dx, dy = (R * np.cos(P)).ravel(), (R * np.sin(P)).ravel()
     else:
         t, wt = leggauss(40)
         edges = np.linspace(-k.reach, k.reach, 11)
         mid, half = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
-        u = (mid[:, None] + half[:, None] * t[None, :]).ravel()
-        W = (half[:, None] * wt[None, :]).ravel() * k.density(u)
-        x, y = x0 + u, np.full_like(u, y0)
-    return float(np.sum(W.ravel() * point_field(fabric, scene, x, y, method)))
+        dx = (mid[:, None] + half[:, None] * t[None, :]).ravel()
+        W = (half[:, None] * wt[None, :]).ravel() * k.density(dx)
+        dy = np.zeros_like(dx)
+    x0, y0 = (np.ravel(a) for a in np.broadcast_arrays(np.asarray(x0, float), np.asarray(y0, float)))
+    x, y = (x0[:, None] + dx[None, :]).ravel(), (y0[:, None] + dy[None, :]).ravel()
+    return point_field(fabric, scene, x, y, method).reshape(x0.size, W.size) @ W
 
 
 def kernel_values(fabric, scene, method="closed"):
@@ -66,7 +69,7 @@ def test_every_kernel_is_the_quadrature_of_the_point_field(kind, shape):
     point, sensed = make(), make(sensor_width=WIDTH[shape], sensor_kernel=shape)
     for method in methods:
         got = kernel_values(fabric, sensed, method)
-        want = np.array([brute(fabric, point, shape, WIDTH[shape], x, y) for x, y in AT])  # closed point field
+        want = brute(fabric, point, shape, WIDTH[shape], AT[:, 0], AT[:, 1])  # closed point field
         scale = float(ff.stress(fabric, point, [0.0], [1.0], method=method).yy[0, 0])
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * scale, err_msg=f"{kind} {method} {shape}")
         assert np.all(np.abs(got - kernel_values(fabric, point, method)) > 1e-5 * scale)  # the kernel does act
@@ -81,7 +84,7 @@ def test_at_the_extremes_a_narrow_kernel_is_the_point_value_and_a_wide_one_stays
     if shape == "disk":
         wide = 0.9  # a grain of radius 0.9 at depth 1
     got = kernel_values(TILTED, ff.HalfPlane(angle=0.2, sensor_width=wide, sensor_kernel=shape))
-    want = np.array([brute(TILTED, point, shape, wide, x, y) for x, y in AT])
+    want = brute(TILTED, point, shape, wide, AT[:, 0], AT[:, 1])
     tol = {"disk": 2e-3, "gaussian": 1e-5}.get(shape, 1e-9)  # the mixtures' error at their widest (module doc)
     np.testing.assert_allclose(got, want, rtol=tol)
 
@@ -125,7 +128,7 @@ def test_a_fit_with_the_experiments_kernel_recovers_the_fabric_and_a_box_does_no
     truth = ff.Fabric(2.0, 0.0, 0.0, 1.0, 0.25, 0.0, 0.05, 0.0)
     depths, x = np.array([1.5, 2.5, 4.0]), np.linspace(-5, 5, 21)
     point = ff.HalfPlane()
-    clean = np.array([[brute(truth, point, "gaussian", 0.6, xi, d) for xi in x] for d in depths])  # independent
+    clean = brute(truth, point, "gaussian", 0.6, x[None, :], depths[:, None]).reshape(depths.size, x.size)
     err = 0.002 * clean.max() * np.ones_like(clean)
     noisy = clean + err * np.random.default_rng(4).standard_normal(clean.shape)
 
