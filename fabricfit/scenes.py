@@ -47,6 +47,8 @@ from .guards import finite_number, is_concrete, shown
 from .kernels import MIXED, SHAPES, box_mixture
 
 WIDTHS = ("load_width", "sensor_width")
+#: how a point width is written: in Python, and in a dictionary (a sidecar: JSON's words)
+POINT = {"python": "(use None for a point)", "json": "(use null, or omit the key, for a point)"}
 SENSOR_KERNEL = "sensor_kernel"  # the static field naming the sensor's kernel (SHAPES), beside sensor_width
 SENSOR_FLAG = {SENSOR_KERNEL: "the sensor's kernel (default box; --sensor-width is its width: a tent's base, a "
                "gaussian's standard deviation, a lucy kernel's support radius, a disk's radius)"}  # fmt: skip
@@ -235,7 +237,7 @@ def leaf_problem(name: str, a) -> str:
     if not np.all(np.isfinite(a)):
         return "must be finite"
     if name in WIDTHS and np.any(a <= 0):
-        return "must be > 0 (use None for a point)"
+        return f"must be > 0 {POINT['python']}"
     if name == "force" and np.any(a <= 0):
         return "must be > 0 (the force pushes into the packing; its direction is the angle)"
     if name == "angle" and np.any(np.abs(a) >= np.pi / 2):
@@ -377,7 +379,7 @@ class Scene:
             kw[k] = finite_number(where, k, v, optional=defaults[k] is None)
             problem = "" if kw[k] is None else cls.leaf_rule(k, np.asarray(kw[k]))
             if problem:
-                raise ValueError(f"{where}: {k} {problem}, got {v!r}")
+                raise ValueError(f"{where}: {k} {problem.replace(POINT['python'], POINT['json'])}, got {v!r}")
         if kw.get(SENSOR_KERNEL, "box") != "box" and kw.get("sensor_width") is None:
             raise ValueError(f"{where}: a {kw[SENSOR_KERNEL]} sensor needs its sensor_width")
         out = cls(**kw)
@@ -657,4 +659,4 @@ def normalise_scene(scene, where: str = "scene"):
     """The scene rebuilt from its dictionary: scalar Python-float leaves, validated (datasets store this)."""
     if not isinstance(scene, Scene):
         raise ValueError(f"{where} must be a fabricfit scene ({kinds_in_words()}), got {type(scene).__name__}")
-    return scene_from_dict(scene.to_dict(), where)
+    return scene_from_dict(scene.validate(where).to_dict(), where)  # validated first: a Python scene's words

@@ -202,3 +202,20 @@ def test_replaced_scene_note_from_the_sidecar_as_read(tmp_path, capsys):
     assert "whose sensor_kernel disk this fit does not use" in capsys.readouterr().out
     note_replaced_scene(tmp_path / "d.csv", disk, ff.Layer(thickness=8.0, sensor_width=0.5, sensor_kernel="disk"))
     assert capsys.readouterr().out == ""
+
+
+def test_a_point_width_in_the_words_of_where_it_was_given(tmp_path, capsys):
+    """A sensor width of 0 from the flags: leave the flag out; from a sidecar: JSON's null or no key."""
+    import json
+
+    (path,) = _halfplane_files(tmp_path, angles=(0.0,))
+    assert main(["fit", path, "--scene", "halfplane", "--sensor-width", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "sensor_width must be > 0 (leave the flag out for a point)" in err and "null" not in err
+    side = tmp_path / "run0.json"
+    d = json.loads(side.read_text())
+    d["scene"]["sensor_width"] = 0.0
+    side.write_text(json.dumps(d))
+    assert main(["fit", path]) == 2
+    err = capsys.readouterr().err
+    assert "scene: sensor_width must be > 0 (use null, or omit the key, for a point)" in err and "flag" not in err

@@ -223,7 +223,6 @@ def in_flags(message: str) -> str:
         ("shared=", "--share "),
         ("coordinates='ridge'", "--coordinates ridge"),
         ("use solver='lm', 'lbfgs' or 'adam'", "use --solver lm, lbfgs or adam"),
-        ("(use None for a point)", "(leave the flag out for a point)"),
     )
     for python, flags in words:
         message = message.replace(python, flags)

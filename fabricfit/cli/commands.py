@@ -7,7 +7,7 @@ import os
 
 from ..inverse.analysis import FAILED
 from ..inverse.params import DEFAULT_NUISANCES
-from ..scenes import SCENES, Base
+from ..scenes import POINT, SCENES, Base
 from .process import checked_outputs, interruptible, write_outputs
 
 
@@ -120,7 +120,10 @@ def scene_from_flags(kind, values: dict):
             raise ValueError(f"--scene {kind} needs {flag(k)}")
     d = {"type": kind, **{k: defaults[k] for k in cls.keys}, **given}
     d = {k: (v.name if isinstance(v, Base) else v) for k, v in d.items()}
-    return cls.from_dict(d, f"--scene {kind}")
+    try:
+        return cls.from_dict(d, f"--scene {kind}")
+    except ValueError as exc:  # a dictionary's words for a point width (null, no key) in the flags' words
+        raise ValueError(str(exc).replace(POINT["json"], "(leave the flag out for a point)")) from None
 
 
 def _datasets_from_args(args):
