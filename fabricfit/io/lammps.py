@@ -31,6 +31,7 @@ import numpy as np
 
 from .csv import read_text
 from .grains import Contacts, Grains
+from .snapshots import missing_snapshot, real_argument
 
 DEFAULT_COLUMNS = {
     "i": "c_pp[1]",
@@ -99,13 +100,13 @@ def _integer(lines, k, label):
 
 
 def _pick(snaps, timestep, label):
+    timestep = real_argument(timestep, "timestep", integer=True)
     if timestep is None:
         return snaps[-1]
     for s in snaps:
         if s[0] == timestep:
             return s
-    raise ValueError(f"{label}: no timestep {timestep} (the file has {', '.join(str(s[0]) for s in snaps[:8])}"
-                     f"{', ...' if len(snaps) > 8 else ''})")  # fmt: skip
+    raise missing_snapshot(label, f"timestep {timestep}", [s[0] for s in snaps])
 
 
 def _column(rows, labels, expr, name, label):

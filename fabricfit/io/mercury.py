@@ -47,12 +47,16 @@ import numpy as np
 
 from .csv import numeric_rows, read_text
 from .grains import LONG_BRANCH, Grains
-from .sides import TOLERANCE, SidedContacts, merge_sides
+from .sides import TOLERANCE, SidedContacts, check_listed, merge_sides
+from .snapshots import missing_snapshot, real_argument
 
 FSTAT_COLUMNS = ("time", "i", "j", "cx", "cy", "cz", "delta", "deltat", "fn", "ft", "nx", "ny", "nz", "tx", "ty",
                  "tz")  # fmt: skip
 #: the largest gap, relative to the radii's sum, between the centres' difference and -(r_i + r_j - delta) n
 GEOMETRY = 1e-4
+#: a line whose centres and own geometry are both too far apart, refused
+FAR = ("its overlap delta and normal put the particles that far apart, and so do their centres: not a touching "
+       "pair, or the delta column is not the overlap")  # fmt: skip
 _DATA = {6: ("2D", 4), 8: ("3D", 6)}  # header fields: (kind, radius column)
 
 
@@ -72,13 +76,13 @@ def _number(text, what, label, k):
 
 
 def _pick(times, time, label, what):
+    time = real_argument(time, "time")
     if time is None:
         return len(times) - 1
     for k, t in enumerate(times):
-        if t == time or math.isclose(t, float(time), rel_tol=1e-9, abs_tol=0.0):
+        if t == time or math.isclose(t, time, rel_tol=1e-9, abs_tol=0.0):
             return k
-    shown = ", ".join(f"{t:g}" for t in times[:8]) + (", ..." if len(times) > 8 else "")
-    raise ValueError(f"{label}: no {what} at time {time:g} (the file has {shown})")
+    raise missing_snapshot(label, f"{what} at time {time:g}", times, lambda t: f"{t:g}")
 
 
 def _table(lines, rows, names, label):
@@ -176,10 +180,7 @@ def read_fstat(path, grains: Grains, *, time=None, y_up: bool = False, tolerance
     force = g[:, 8:9] * n + g[:, 9:10] * g[:, 13:15] * [1.0, flip]  # fn n + ft t: the force on i by j
     i_ids, j_ids = g[:, 1].astype(np.int64), g[:, 2].astype(np.int64)
     for ids in (i_ids, j_ids):  # named here, by line, before the geometry needs the rows
-        found = np.isin(ids, grains.id)
-        if not found.all():
-            k = int(np.flatnonzero(~found)[0])
-            raise ValueError(f"{label}:{num[k]}: particle {ids[k]} is not in the positions file ({grains.source})")
+        check_listed(grains, ids, num, label, "particle")
     ri, rj = grains.rows_of(i_ids), grains.rows_of(j_ids)
     reach = grains.radius[ri] + grains.radius[rj]
     centres = np.stack([grains.x[rj] - grains.x[ri], grains.y[rj] - grains.y[ri]], 1)
@@ -195,4 +196,4 @@ def read_fstat(path, grains: Grains, *, time=None, y_up: bool = False, tolerance
                          f"snapshot (time {t:g} here) or not the same y_up as the grains'")  # fmt: skip
     branch = np.where(far[:, None], own, centres)
     return merge_sides(grains, i_ids, j_ids, force, num, label=label, source=f"{label}@t={t:g}", branch=branch,
-                       tolerance=tolerance, walls=int(wall.sum()), snapshot=t)  # fmt: skip
+                       tolerance=tolerance, far=FAR, walls=int(wall.sum()), snapshot=t)  # fmt: skip

@@ -45,7 +45,8 @@ import numpy as np
 
 from .csv import numeric_rows, read_text
 from .grains import Grains
-from .sides import SidedContacts, merge_sides
+from .sides import SidedContacts, check_listed, merge_sides
+from .snapshots import missing_snapshot, real_argument
 
 #: how far a contact's two fitted sides may differ, relative to the largest force: each grain's fit is its own, so
 #: real output differs by the fits' error (a mismatched frame or a misread file by the forces themselves)
@@ -89,13 +90,13 @@ def _table(path, names):
 
 
 def _frame(a, frame, label):
+    frame = real_argument(frame, "frame", integer=True)
     frames = np.unique(a[:, 0]).astype(np.int64)
     if frame is None:
         return int(frames[-1])
-    if int(frame) != frame or int(frame) not in frames:
-        shown = ", ".join(str(f) for f in frames[:8]) + (", ..." if frames.size > 8 else "")
-        raise ValueError(f"{label}: no frame {frame} (the file has {shown})")
-    return int(frame)
+    if frame not in frames:
+        raise missing_snapshot(label, f"frame {frame}", frames)
+    return frame
 
 
 def frames(path) -> list[int]:
@@ -151,16 +152,13 @@ def read_adjacency(path, grains: Grains, *, frame=None, tangential=None,
     a, num = a[sel], num[sel]
     wall = a[:, 2] < 0
     wall_ids = a[wall, 1].astype(np.int64)
+    check_listed(grains, wall_ids, num[wall], label)  # a wall line by its own line's number
     g, num = a[~wall], num[~wall]
     if g.shape[0] == 0:
         raise ValueError(f"{label}: frame {f}: no grain-grain contacts (only {int(wall.sum())} wall lines)")
     i_ids, j_ids = g[:, 1].astype(np.int64), g[:, 2].astype(np.int64)
-    for ids in (i_ids, j_ids, wall_ids):
-        found = np.isin(ids, grains.id)
-        if not found.all():
-            k = int(np.flatnonzero(~found)[0])
-            where = num[k] if ids is not wall_ids else "a wall line"
-            raise ValueError(f"{label}:{where}: grain {ids[k]} is not in the positions file ({grains.source})")
+    for ids in (i_ids, j_ids):
+        check_listed(grains, ids, num, label)
     ri, rj = grains.rows_of(i_ids), grains.rows_of(j_ids)
     d = np.stack([grains.x[rj] - grains.x[ri], grains.y[rj] - grains.y[ri]], 1)
     length = np.hypot(d[:, 0], d[:, 1])
@@ -173,8 +171,13 @@ def read_adjacency(path, grains: Grains, *, frame=None, tangential=None,
     forces = {s: -fn * n + (1.0 if s == "ccw" else -1.0) * ft * t_ccw for s in SENSES}
     sense, how = _decide(tangential, ft, fn, ri, rj, grains, wall_ids, forces, label, f)
     return merge_sides(grains, i_ids, j_ids, forces[sense or "ccw"], num, label=label, source=f"{label}@frame={f}",
-                       tolerance=tolerance, cls=AdjacencyContacts, walls=int(wall.sum()), snapshot=f,
+                       tolerance=tolerance, far=_far(grains), cls=AdjacencyContacts, walls=int(wall.sum()), snapshot=f,
                        tangential=sense, tangential_how=how)  # fmt: skip
+
+
+def _far(grains):
+    return (f"the centres in {grains.source} are that far apart: not a touching pair (a misdetected contact), or "
+            "the positions are of another frame or another run than the adjacency list's")  # fmt: skip
 
 
 def _decide(tangential, ft, fn, ri, rj, grains, wall_ids, forces, label, frame):

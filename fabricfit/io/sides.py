@@ -15,11 +15,14 @@ import dataclasses
 
 import numpy as np
 
-from .grains import Contacts, Grains
+from .grains import LONG_BRANCH, Contacts, Grains
+from .snapshots import real_argument
 
 #: the default tolerance of a pair's two sides, relative to the force scale (a DEM engine writes both sides from
 #: one interaction: they agree to the printed digits)
 TOLERANCE = 1e-6
+#: what a long branch means, by default: the two grains are too far apart to touch
+FAR = "not a contact: the grains are too far apart to touch"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -42,35 +45,51 @@ class SidedContacts(Contacts):
                 f"sides agree to {self.mismatch:.1e} of the force scale")  # fmt: skip
 
 
+def check_listed(grains: Grains, ids, lines, label: str, what: str = "grain") -> None:
+    """One-line ValueError "<label>:<line>: <what> <id> is not in the positions file" for the first of ``ids``
+    (a file's grain ids, ``lines`` their lines' numbers) that ``grains`` lacks."""
+    found = np.isin(ids, grains.id)
+    if not found.all():
+        k = int(np.flatnonzero(~found)[0])
+        raise ValueError(f"{label}:{lines[k]}: {what} {ids[k]} is not in the positions file ({grains.source})")
+
+
 def merge_sides(grains: Grains, i_ids, j_ids, force, lines, *, label: str, source: str, branch=None,
-                tolerance: float = TOLERANCE, cls=SidedContacts, **fields) -> SidedContacts:  # fmt: skip
+                tolerance: float = TOLERANCE, far: str = FAR, cls=SidedContacts,
+                **fields) -> SidedContacts:  # fmt: skip
     """Each pair of a both-sides listing once, Newton's third law checked, the two sides averaged.
 
     ``i_ids``, ``j_ids``: the grain ids of each line (walls removed), ``force`` (L, 2) the force on i by j,
     ``branch`` (L, 2) the vector from i to j (default: the centres' difference), ``lines`` the lines' numbers in
-    ``label`` for the messages; ``fields`` go to ``cls`` (e.g. ``walls``)."""
-    if not (np.isfinite(tolerance) and tolerance >= 0):
+    ``label`` for the messages; ``far``: what a branch longer than :data:`~fabricfit.io.grains.LONG_BRANCH` radii
+    sums means in the format, for its refusal; ``fields`` go to ``cls`` (e.g. ``walls``)."""
+    tolerance = real_argument(tolerance, "tolerance")
+    if tolerance is None or tolerance < 0:
         raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
     i_ids, j_ids = np.asarray(i_ids, np.int64), np.asarray(j_ids, np.int64)
     lines = np.asarray(lines)
     force = np.asarray(force, float).reshape(-1, 2)
     if i_ids.size == 0:
         raise ValueError(f"{label}: no grain-grain contacts in the snapshot")
-    rows = []
     for ids in (i_ids, j_ids):
-        found = np.isin(ids, grains.id)
-        if not found.all():
-            k = int(np.flatnonzero(~found)[0])
-            raise ValueError(f"{label}:{lines[k]}: grain {ids[k]} is not in the positions file ({grains.source})")
-        rows.append(grains.rows_of(ids))
-    ri, rj = rows
+        check_listed(grains, ids, lines, label)
+    ri, rj = grains.rows_of(i_ids), grains.rows_of(j_ids)
     same = np.flatnonzero(ri == rj)
     if same.size:
         raise ValueError(f"{label}:{lines[same[0]]}: a contact of grain {i_ids[same[0]]} with itself")
+    line_branch = np.stack([grains.x[rj] - grains.x[ri], grains.y[rj] - grains.y[ri]], 1)
+    if branch is not None:
+        line_branch = np.asarray(branch, float).reshape(-1, 2)
+    length = np.hypot(line_branch[:, 0], line_branch[:, 1])
+    long = np.flatnonzero(length > LONG_BRANCH * (grains.radius[ri] + grains.radius[rj]))
+    if long.size:  # refused here, by line, rather than by the merged pair's index in Contacts
+        c = long[0]
+        raise ValueError(f"{label}:{lines[c]}: the contact ({i_ids[c]}, {j_ids[c]}): its branch is {length[c]:.4g} "
+                         f"long, more than {LONG_BRANCH} x the radii's sum ({far})")  # fmt: skip
     flip = np.where(ri < rj, 1.0, -1.0)[:, None]  # orient every line as (lower row, higher row)
     lo, hi = np.minimum(ri, rj), np.maximum(ri, rj)
     f_lo = flip * force  # the force on the lower row's grain by the higher one
-    b_lo = None if branch is None else flip * np.asarray(branch, float).reshape(-1, 2)
+    b_lo = None if branch is None else flip * line_branch
     key = lo * np.int64(grains.n) + hi
     side = (ri > rj).astype(np.int64)  # 0: the lower grain's line, 1: the higher grain's
     order = np.lexsort((side, key))

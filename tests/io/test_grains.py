@@ -314,6 +314,10 @@ def test_lammps_dumps_of_a_real_run():
     assert abs(pairs.branch[k, 0]) == pytest.approx(0.8, abs=0.01)  # across the periodic side (not 9.2)
     with pytest.raises(ValueError, match="no timestep 7"):
         read_atoms(here / "atoms.dump", timestep=7)
+    with pytest.raises(TypeError, match="timestep must be an integer, got '1'"):
+        read_atoms(here / "atoms.dump", timestep="1")
+    with pytest.raises(ValueError, match="timestep must be an integer, got 1.5"):
+        read_pairs(here / "pairs.dump", grains, columns=cmap, timestep=1.5)
     with pytest.raises(ValueError, match="'c_9' .* is not in the dump"):
         read_pairs(here / "pairs.dump", grains, columns={**cmap, "fx": "c_9"})
     with pytest.raises(ValueError, match="not a dump local of pairs"):

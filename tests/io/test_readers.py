@@ -15,6 +15,7 @@ from fabricfit.io.coarse import profiles_from_contacts
 from fabricfit.io.grains import read_contacts, read_grains
 from fabricfit.io.mercury import read_data, read_fstat
 from fabricfit.io.pegs import read_adjacency, read_positions
+from fabricfit.io.sides import merge_sides
 from fabricfit.kernels import Kernel
 from fabricfit.validation import network as nw
 
@@ -363,3 +364,46 @@ def test_cli_profiles_from_mercury_and_pegs(packing, reference, mercury, tmp_pat
                     str(res.loaded), "--depths", "2", extra, "--out", str(bad))  # fmt: skip
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert not bad.exists()
+
+
+def test_far_pairs_and_wall_lines_are_named_by_their_line(tmp_path):
+    """A pair too far apart to touch is refused at its line in the format's words (not by a merged contact's index
+    with a table's advice); a PeGS wall line of an unknown grain names its line."""
+    (tmp_path / "pos.txt").write_text("1,1,0,0,0.5,0\n1,2,1,0,0.5,0\n1,3,5,0,0.5,0\n")
+    adj = ["1,1,2,0,1", "1,2,1,0,1", "1,2,3,0,1", "1,3,2,0,1", "1,7,-1,0,1"]
+    (tmp_path / "adj.txt").write_text("\n".join(adj) + "\n")
+    grains = read_positions(tmp_path / "pos.txt")
+    with pytest.raises(ValueError, match=r"^adj\.txt:5: grain 7 is not in the positions file"):
+        read_adjacency(tmp_path / "adj.txt", grains)
+    (tmp_path / "adj.txt").write_text("\n".join(adj[:4]) + "\n")
+    with pytest.raises(ValueError, match=r"^adj\.txt:3: the contact \(2, 3\): its branch is 4 long") as exc:
+        read_adjacency(tmp_path / "adj.txt", grains)
+    assert "centres in pos.txt@frame=1" in str(exc.value) and "LAMMPS" not in str(exc.value)
+    (tmp_path / "f.data").write_text("2 1 0 0 9 9\n0 0 0 0 0.5 0 0 0\n5 0 0 0 0.5 0 0 0\n")
+    (tmp_path / "f.fstat").write_text("# 1 0\n1 0 1 0 0 0 -3 0 1 0 -1 0 0 0 0 0\n1 1 0 0 0 0 -3 0 1 0 1 0 0 0 0 0\n")
+    with pytest.raises(ValueError, match=r"^f\.fstat:2: the contact \(0, 1\): its branch is 4 long.* overlap delta"):
+        read_fstat(tmp_path / "f.fstat", read_data(tmp_path / "f.data"))
+
+
+def test_snapshot_and_tolerance_arguments_are_checked_alike(packing, mercury, tmp_path):
+    pk, res = packing
+    ppath, apath = write_pegs(tmp_path, pk, res, frames=tuple(range(1, 11)))
+    grains = read_positions(ppath, frame=np.int64(3))
+    assert grains.source == "particle_positions.txt@frame=3"
+    bad = [
+        (lambda: read_positions(ppath, frame=math.inf), ValueError, "frame must be finite, got inf"),
+        (lambda: read_positions(ppath, frame=math.nan), ValueError, "frame must be finite, got nan"),
+        (lambda: read_positions(ppath, frame="1"), TypeError, "frame must be an integer, got '1'"),
+        (lambda: read_adjacency(apath, grains, frame=1.5), ValueError, "frame must be an integer, got 1.5"),
+        (lambda: read_positions(ppath, frame=11), ValueError, "no frame 11 (the file has 1, 2, 3, 4, 5, 6, 7, 8, ..., "
+         "10 (10 in all))"),
+        (lambda: read_adjacency(apath, grains, frame=3, tolerance=math.nan), ValueError, "tolerance must be finite"),
+        (lambda: merge_sides(grains, [1], [2], [[0.0, 1.0]], [1], label="x", source="x", tolerance="x"), TypeError,
+         "tolerance must be a real number, got 'x'"),
+        (lambda: read_data(mercury[0], time="0.5"), TypeError, "time must be a real number, got '0.5'"),
+        (lambda: read_fstat(mercury[1], read_data(mercury[0]), time=math.nan), ValueError, "time must be finite"),
+    ]  # fmt: skip
+    for call, kind, msg in bad:
+        with pytest.raises(kind) as exc:
+            call()
+        assert msg in str(exc.value) and "\n" not in str(exc.value), (msg, str(exc.value))
