@@ -219,3 +219,27 @@ def test_a_point_width_in_the_words_of_where_it_was_given(tmp_path, capsys):
     assert main(["fit", path]) == 2
     err = capsys.readouterr().err
     assert "scene: sensor_width must be > 0 (use null, or omit the key, for a point)" in err and "flag" not in err
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (
+            ["--format", "mercury", "--pair-tolerance", "nan"],
+            "--pair-tolerance: expected a finite number >= 0, got nan",
+        ),
+        (["--format", "pegs", "--pair-tolerance", "-1"], "--pair-tolerance: expected a finite number >= 0, got -1"),
+        (["--format", "pegs", "--frame", "x"], "--frame: expected an integer frame with --format pegs, got 'x'"),
+        (["--format", "mercury", "--time", "nan"], "--time: expected a finite time with --format mercury, got 'nan'"),
+        (["--format", "pegs", "--reference", "REF", "--reference-frame=1.5"], "--reference-frame: expected an integer"),
+        (["--frame", "2"], "--frame goes with --format lammps, mercury or pegs"),
+    ],
+)
+def test_grain_flags_are_named_as_typed(tmp_path, capsys, flags, message):
+    files = [tmp_path / name for name in ("grains.txt", "contacts.txt", "ref.txt")]
+    for f in files:
+        f.write_text("")
+    flags = [str(files[2]) if f == "REF" else f for f in flags]
+    code = main(["profiles", str(files[0]), str(files[1]), "--load-grain", "1", "--depths", "1", *flags])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0] and "--timestep" not in err[0], err

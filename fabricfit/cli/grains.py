@@ -4,6 +4,7 @@ moments), from a grains table and one or more contact tables (:mod:`fabricfit.io
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -75,15 +76,16 @@ def _inputs(p) -> None:
                    ".fstat; pegs: PeGS2's text output (README; fabricfit.io.lammps, .mercury, .pegs)")  # fmt: skip
     p.add_argument("--lammps-columns", default=None, metavar="NAME=LABEL[+LABEL],...",
                    help="how the pairs dump's labels make i, j, fx, fy, bx, by, kn, kt (default: README)")  # fmt: skip
-    p.add_argument("--timestep", "--time", "--frame", dest="timestep", default=None, metavar="SNAPSHOT",
+    p.add_argument("--timestep", "--time", "--frame", dest="timestep", default=None, metavar="SNAPSHOT", action=_Typed,
                    help="the snapshot to read: the LAMMPS timestep, the MercuryDPM time, the PeGS frame "
                    "(default: the last; with mercury and pegs the grains file's last, which each contacts file "
                    "must have)")  # fmt: skip
     p.add_argument("--reference", nargs="+", default=None, metavar="UNLOADED",
                    help="the unloaded state's contacts (one file, or one per CONTACTS file): the incremental response "
-                   "(loaded minus unloaded) is coarse-grained, so gravity and the preparation drop out")  # fmt: skip
+                   "(loaded minus unloaded) is coarse-grained, so gravity and the preparation drop out; with "
+                   "mercury the grains file must hold the reference's snapshot too (its positions)")  # fmt: skip
     p.add_argument("--reference-timestep", "--reference-time", "--reference-frame", dest="reference_timestep",
-                   default=None, metavar="SNAPSHOT",
+                   default=None, metavar="SNAPSHOT", action=_Typed,
                    help="the reference's snapshot, as --timestep (default: the last of its file)")  # fmt: skip
     p.add_argument("--tangential", choices=SENSES, default=None,
                    help="with --format pegs: the tangential forces' rotational sense (default: found from the grains' "
@@ -97,6 +99,19 @@ def _inputs(p) -> None:
                    help="k_perp/k_par for the geometric fabric (contacts without kn, kt)")  # fmt: skip
     p.add_argument("--region", default=None, metavar="X0,X1,Y0,Y1",
                    help="the fabric's region, the files' frame (default: centres' box less 2 diameters)")  # fmt: skip
+
+
+class _Typed(argparse.Action):
+    """Stores the value and, as ``<dest>_flag``, the flag the user typed (--time, --frame or --timestep): the
+    messages name it."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_flag", option_string)
+
+
+def _flag(args, dest):
+    return getattr(args, f"{dest}_flag", None) or "--" + dest.replace("_", "-")
 
 
 def _numbers(text, flag, n=None):
@@ -131,10 +146,13 @@ def _snapshot(text, fmt, flag):
     if text is None:
         return None
     try:
-        return float(text) if fmt == "mercury" else int(text)
+        v = float(text) if fmt == "mercury" else int(text)
+        if math.isfinite(v):
+            return v
     except ValueError:
-        what = {"lammps": "an integer timestep", "pegs": "an integer frame", "mercury": "a time"}[fmt]
-        raise ValueError(f"{flag}: expected {what} with --format {fmt}, got {text!r}") from None
+        pass
+    what = {"lammps": "an integer timestep", "pegs": "an integer frame", "mercury": "a finite time"}[fmt]
+    raise ValueError(f"{flag}: expected {what} with --format {fmt}, got {text!r}")
 
 
 def _read_sided(args, refs):
@@ -143,13 +161,14 @@ def _read_sided(args, refs):
     from ..io import mercury, pegs
 
     tol = {} if args.pair_tolerance is None else {"tolerance": args.pair_tolerance}
-    step = _snapshot(args.timestep, args.format, "--timestep")
-    ref_step = _snapshot(args.reference_timestep, args.format, "--reference-timestep")
+    step = _snapshot(args.timestep, args.format, _flag(args, "timestep"))
+    ref_step = _snapshot(args.reference_timestep, args.format, _flag(args, "reference_timestep"))
     if args.format == "mercury":
         if step is None:
             step = mercury.data_snapshots(args.grains)[-1][0]
         grains = mercury.read_data(args.grains, time=step, y_up=args.y_up)
-        read = lambda path, s: mercury.read_fstat(path, grains, time=s, y_up=args.y_up, **tol)  # noqa: E731
+        loaded = [mercury.read_fstat(c, grains, time=step, y_up=args.y_up, **tol) for c in args.contacts]
+        unloaded = [_mercury_reference(args, c, ref_step, tol) for c in refs]
     else:
         if args.y_up:
             raise ValueError("--y-up: PeGS's files are in the image frame, y down already (fabricfit's depth)")
@@ -157,8 +176,8 @@ def _read_sided(args, refs):
             step = pegs.frames(args.grains)[-1]
         grains = pegs.read_positions(args.grains, frame=step)
         read = lambda path, s: pegs.read_adjacency(path, grains, frame=s, tangential=args.tangential, **tol)  # noqa: E731
-    loaded = [read(c, step) for c in args.contacts]
-    unloaded = [read(c, ref_step) for c in refs]
+        loaded = [read(c, step) for c in args.contacts]
+        unloaded = [read(c, ref_step) for c in refs]
     for c in loaded + unloaded:
         print(f"note: {c.source}: {c.note()}")
     senses = {c.source: c.tangential for c in loaded + unloaded if getattr(c, "tangential", None) is not None}
@@ -166,6 +185,21 @@ def _read_sided(args, refs):
         raise ValueError(f"the files' tangential senses differ ({', '.join(f'{k}: {v}' for k, v in senses.items())}): "
                          "pass --tangential")  # fmt: skip
     return grains, loaded, unloaded
+
+
+def _mercury_reference(args, path, time, tol):
+    """A reference .fstat on the grains file's snapshot at its own time (default: the .fstat's last): the loaded
+    snapshot's centres are not the reference's (its overlaps differ by the load's increment)."""
+    from ..io import mercury
+
+    if time is None:
+        time = mercury.fstat_snapshots(path)[-1][0]
+    try:
+        grains = mercury.read_data(args.grains, time=time, y_up=args.y_up)
+    except ValueError as exc:
+        raise ValueError(f"{exc} (the grains file's snapshot at the reference {path}'s time {time:g}: the "
+                         "grains file must hold it too)") from None  # fmt: skip
+    return mercury.read_fstat(path, grains, time=time, y_up=args.y_up, **tol)
 
 
 def _read(args):
@@ -178,12 +212,14 @@ def _read(args):
         raise ValueError("--tangential goes with --format pegs")
     if args.pair_tolerance is not None and args.format not in ("mercury", "pegs"):
         raise ValueError("--pair-tolerance goes with --format mercury or pegs")
+    if args.pair_tolerance is not None and not (math.isfinite(args.pair_tolerance) and args.pair_tolerance >= 0):
+        raise ValueError(f"--pair-tolerance: expected a finite number >= 0, got {args.pair_tolerance:g}")
     if args.format == "lammps":
         from ..io import lammps
 
         columns = None if args.lammps_columns is None else lammps.parse_columns(args.lammps_columns)
-        step = _snapshot(args.timestep, "lammps", "--timestep")
-        ref_step = _snapshot(args.reference_timestep, "lammps", "--reference-timestep")
+        step = _snapshot(args.timestep, "lammps", _flag(args, "timestep"))
+        ref_step = _snapshot(args.reference_timestep, "lammps", _flag(args, "reference_timestep"))
         grains = lammps.read_atoms(args.grains, timestep=step, y_up=args.y_up)
         read = lambda path, step: lammps.read_pairs(path, grains, columns=columns, timestep=step, y_up=args.y_up)  # noqa: E731
         loaded = [read(c, step) for c in args.contacts]
@@ -191,8 +227,9 @@ def _read(args):
     elif args.format in ("mercury", "pegs"):
         grains, loaded, unloaded = _read_sided(args, refs)
     else:
-        if args.timestep is not None or args.reference_timestep is not None:
-            raise ValueError("--timestep and --reference-timestep go with --format lammps, mercury or pegs")
+        for dest in ("timestep", "reference_timestep"):
+            if getattr(args, dest) is not None:
+                raise ValueError(f"{_flag(args, dest)} goes with --format lammps, mercury or pegs")
         grains = read_grains(args.grains, y_up=args.y_up)
         loaded = [read_contacts(c, grains, y_up=args.y_up) for c in args.contacts]
         unloaded = [read_contacts(c, grains, y_up=args.y_up) for c in refs]

@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 
+from fabricfit.cli import main
 from fabricfit.io.coarse import profiles_from_contacts
 from fabricfit.io.grains import read_contacts, read_grains
 from fabricfit.io.mercury import read_data, read_fstat
@@ -77,11 +78,13 @@ def fixed_grains(pk):
 
 
 # ----------------------------------------------------------------------------- MercuryDPM
-def mercury_lines(pk, res, t, scale, fixed):
-    """The .fstat lines of one snapshot, MercuryDPM's frame (y up): n from j towards i, force on i = fn n + ft t."""
+def mercury_lines(pk, res, t, scale, fixed, zoom=1.0):
+    """The .fstat lines of one snapshot, MercuryDPM's frame (y up): n from j towards i, force on i = fn n + ft t;
+    the packing's positions scaled by ``zoom`` (the overlaps change, the normals not)."""
     out = [f"# {t} 1", "# -9 -9 0 9 1 0", f"# {R} {R} 0 0 0 0"]
     up = np.array([1.0, -1.0])
     d, length, _, _ = pk.branch()
+    d, length = zoom * d, zoom * length
     for c in range(pk.n_contacts):
         f, dm = scale * res.force[c] * up, d[c] * up  # on i by j; the branch i -> j
         n = -dm / length[c]
@@ -89,7 +92,7 @@ def mercury_lines(pk, res, t, scale, fixed):
         tang = f - fn * n
         ft = math.hypot(*tang)
         tt = tang / ft if ft > 0 else np.zeros(2)
-        cp = pk.positions[pk.i[c]] * up + dm / 2
+        cp = zoom * pk.positions[pk.i[c]] * up + dm / 2
         delta = 2 * R - length[c]
         for p, q, sign in ((pk.i[c], pk.j[c], 1.0), (pk.j[c], pk.i[c], -1.0)):
             if p not in fixed:  # MercuryDPM skips a fixed particle's line
@@ -102,14 +105,15 @@ def mercury_lines(pk, res, t, scale, fixed):
     return out
 
 
-def write_mercury(folder, pk, res, times=(0.5, 1.0)):
-    """A .data (2D) and a .fstat with one snapshot per time, the forces at time t scaled by t."""
+def write_mercury(folder, pk, res, times=(0.5, 1.0), zooms=(1.0, 1.0)):
+    """A .data (2D) and a .fstat with one snapshot per time, the forces at time t scaled by t, the positions by
+    its zoom."""
     fixed = fixed_grains(pk)
     data, fstat = [], []
-    for t in times:
+    for t, z in zip(times, zooms):
         data.append(f"{pk.n_grains} {t} -9 -1 9 9 ")
-        data += [f"{float(x)!r} {float(-y)!r} 0 0 {R} 0 0 0" for x, y in pk.positions]  # y up
-        fstat += mercury_lines(pk, res, t, t, fixed)
+        data += [f"{float(z * x)!r} {float(-z * y)!r} 0 0 {R} 0 0 0" for x, y in pk.positions]  # y up
+        fstat += mercury_lines(pk, res, t, t, fixed, z)
     (folder / "run.data").write_text("\n".join(data) + "\n")
     (folder / "run.fstat").write_text("\n".join(fstat) + "\n")
     return folder / "run.data", folder / "run.fstat"
@@ -364,6 +368,21 @@ def test_cli_profiles_from_mercury_and_pegs(packing, reference, mercury, tmp_pat
                     str(res.loaded), "--depths", "2", extra, "--out", str(bad))  # fmt: skip
         assert r.returncode == 2 and msg in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
         assert not bad.exists()
+
+
+def test_mercury_reference_on_the_grains_of_its_own_snapshot(packing, tmp_path):
+    """``--reference`` at another time is checked against the grains file's snapshot at that time, whose overlaps
+    differ from the loaded one's by ~1e-3 (a load's increment), not against the loaded snapshot's centres."""
+    pk, res = packing
+    data, fstat = write_mercury(tmp_path, pk, res, zooms=(1.001, 1.0))
+    ref = tmp_path / "ref.fstat"
+    ref.write_text(fstat.read_text())
+    out = tmp_path / "inc.csv"
+    args = ["profiles", str(data), str(fstat), "--format", "mercury", "--y-up", "--load-grain", str(res.loaded),
+            "--depths", "2,4", "--reference", str(ref), "--reference-time", "0.5", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    passed = json.loads(out.with_suffix(".json").read_text())["measurement"]["force_passed"]
+    assert passed == pytest.approx([0.5 * math.cos(ANGLE)] * 2, rel=1e-6)  # loaded minus reference: half the load
 
 
 def test_far_pairs_and_wall_lines_are_named_by_their_line(tmp_path):
