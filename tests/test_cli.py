@@ -202,3 +202,44 @@ def test_replaced_scene_note_from_the_sidecar_as_read(tmp_path, capsys):
     assert "whose sensor_kernel disk this fit does not use" in capsys.readouterr().out
     note_replaced_scene(tmp_path / "d.csv", disk, ff.Layer(thickness=8.0, sensor_width=0.5, sensor_kernel="disk"))
     assert capsys.readouterr().out == ""
+
+
+def test_a_point_width_in_the_words_of_where_it_was_given(tmp_path, capsys):
+    """A sensor width of 0 from the flags: leave the flag out; from a sidecar: JSON's null or no key."""
+    import json
+
+    (path,) = _halfplane_files(tmp_path, angles=(0.0,))
+    assert main(["fit", path, "--scene", "halfplane", "--sensor-width", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "sensor_width must be > 0 (leave the flag out for a point)" in err and "null" not in err
+    side = tmp_path / "run0.json"
+    d = json.loads(side.read_text())
+    d["scene"]["sensor_width"] = 0.0
+    side.write_text(json.dumps(d))
+    assert main(["fit", path]) == 2
+    err = capsys.readouterr().err
+    assert "scene: sensor_width must be > 0 (use null, or omit the key, for a point)" in err and "flag" not in err
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (
+            ["--format", "mercury", "--pair-tolerance", "nan"],
+            "--pair-tolerance: expected a finite number >= 0, got nan",
+        ),
+        (["--format", "pegs", "--pair-tolerance", "-1"], "--pair-tolerance: expected a finite number >= 0, got -1"),
+        (["--format", "pegs", "--frame", "x"], "--frame: expected an integer frame with --format pegs, got 'x'"),
+        (["--format", "mercury", "--time", "nan"], "--time: expected a finite time with --format mercury, got 'nan'"),
+        (["--format", "pegs", "--reference", "REF", "--reference-frame=1.5"], "--reference-frame: expected an integer"),
+        (["--frame", "2"], "--frame goes with --format lammps, mercury or pegs"),
+    ],
+)
+def test_grain_flags_are_named_as_typed(tmp_path, capsys, flags, message):
+    files = [tmp_path / name for name in ("grains.txt", "contacts.txt", "ref.txt")]
+    for f in files:
+        f.write_text("")
+    flags = [str(files[2]) if f == "REF" else f for f in flags]
+    code = main(["profiles", str(files[0]), str(files[1]), "--load-grain", "1", "--depths", "1", *flags])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0] and "--timestep" not in err[0], err
