@@ -1,4 +1,4 @@
-"""The README's extremes table: value and gradient finiteness and achieved accuracy at the extremes.
+"""The extremes table (docs/accuracy.md): value and gradient finiteness and achieved accuracy at the extremes.
 
     python benchmarks/extremes.py [--rtol 1e-6] [--json FILE]
 

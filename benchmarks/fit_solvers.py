@@ -5,7 +5,7 @@ noisy synthetic half-plane dataset (incompressible-orthotropic + force scale). F
 the solve time of the first call (compilation included) and the median of 3 further calls
 (compiled; FitResult.seconds, without the analysis every solver shares), the steps, and
 the accuracy reached: max |p - p*| over the free parameters, p* from Levenberg-Marquardt at
-rtol = atol = 1e-14. "Reached 1e-6" is the criterion the README's choice of default rests on.
+rtol = atol = 1e-14. "Reached 1e-6" is the criterion the documented choice of default (docs/fitting.md) rests on.
 
 Run: python benchmarks/fit_solvers.py [--quick]   (--quick: half-plane problem only)
 """

@@ -1,7 +1,8 @@
-"""Regenerate the README's measured tables from the benchmark JSON (no hand-copied numbers).
+"""Regenerate the documentation's measured tables from the benchmark JSON (no hand-copied numbers).
 
 Run: python benchmarks/readme_tables.py [--check]
-  Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in README.md:
+  Rewrites the blocks between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` in whichever page holds them
+  (README.md or docs/*.md, each block in one page):
   ``performance`` from benchmarks/full.json (``python benchmarks/run.py --json benchmarks/full.json``),
   ``first_answer`` from benchmarks/first_answer.json, ``joint`` from benchmarks/joint_calibration.json,
   ``memory`` from benchmarks/memory.json, ``questions`` from benchmarks/questions.json, ``consistency`` from
@@ -9,7 +10,7 @@ Run: python benchmarks/readme_tables.py [--check]
   benchmarks/design.json, ``posterior`` from benchmarks/posterior.json, ``posterior_layer`` from
   benchmarks/posterior_layer.json, ``sampler_gradient`` from benchmarks/sampler_gradient.json and
   ``lammps_study`` from benchmarks/lammps_study.json (with the others that exist); ``--check``
-  exits 1 if the README is out of date.
+  exits 1 if a page is out of date.
 """
 
 from __future__ import annotations
@@ -481,42 +482,50 @@ def questions_table(data: dict) -> str:
     return "\n".join(lines)
 
 
-def render(readme: str, name: str, table: str) -> str:
+def render(pages: dict, name: str, table: str) -> None:
+    """Replace block ``name`` in the one page of ``pages`` (path -> text) that holds it."""
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
-    i, j = readme.index(begin) + len(begin), readme.index(end)
-    return readme[:i] + "\n" + table + "\n" + readme[j:]
+    holders = [path for path, text in pages.items() if begin in text]
+    if len(holders) != 1:
+        raise SystemExit(f"block {name}: expected in one page, found in {len(holders)}")
+    text = pages[holders[0]]
+    i, j = text.index(begin) + len(begin), text.index(end)
+    pages[holders[0]] = text[:i] + "\n" + table + "\n" + text[j:]
+
+
+TABLES = {  # block name -> (benchmark JSON, renderer); a JSON not yet written leaves its block as it is
+    "first_answer": ("first_answer.json", first_answer_table),
+    "performance": ("full.json", performance_table),
+    "joint": ("joint_calibration.json", joint_table),
+    "consistency": ("consistency.json", consistency_table),
+    "design": ("design.json", design_table),
+    "posterior": ("posterior.json", posterior_table),
+    "posterior_layer": ("posterior_layer.json", posterior_layer_table),
+    "sampler_gradient": ("sampler_gradient.json", sampler_gradient_table),
+    "questions": ("questions.json", questions_table),
+    "memory": ("memory.json", memory_table),
+    "components": ("components.json", components_table),
+    "contacts": ("contacts.json", contacts_table),
+    "lammps_study": ("lammps_study.json", lammps_study_table),
+}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="exit 1 if README.md is out of date")
+    ap.add_argument("--check", action="store_true", help="exit 1 if a page is out of date")
     args = ap.parse_args(argv)
     bench = ROOT / "benchmarks"
-    path = ROOT / "README.md"
-    old = path.read_text()
-    new = render(old, "first_answer", first_answer_table(json.loads((bench / "first_answer.json").read_text())))
-    new = render(new, "performance", performance_table(json.loads((bench / "full.json").read_text())))
-    new = render(new, "joint", joint_table(json.loads((bench / "joint_calibration.json").read_text())))
-    new = render(new, "consistency", consistency_table(json.loads((bench / "consistency.json").read_text())))
-    new = render(new, "design", design_table(json.loads((bench / "design.json").read_text())))
-    new = render(new, "posterior", posterior_table(json.loads((bench / "posterior.json").read_text())))
-    layer = json.loads((bench / "posterior_layer.json").read_text())
-    new = render(new, "posterior_layer", posterior_layer_table(layer))
-    grad = json.loads((bench / "sampler_gradient.json").read_text())
-    new = render(new, "sampler_gradient", sampler_gradient_table(grad))
-    if (bench / "questions.json").exists():
-        new = render(new, "questions", questions_table(json.loads((bench / "questions.json").read_text())))
-    if (bench / "memory.json").exists():
-        new = render(new, "memory", memory_table(json.loads((bench / "memory.json").read_text())))
-    if (bench / "components.json").exists():
-        new = render(new, "components", components_table(json.loads((bench / "components.json").read_text())))
-    if (bench / "contacts.json").exists():
-        new = render(new, "contacts", contacts_table(json.loads((bench / "contacts.json").read_text())))
-    if (bench / "lammps_study.json").exists():
-        new = render(new, "lammps_study", lammps_study_table(json.loads((bench / "lammps_study.json").read_text())))
+    paths = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    old = {path: path.read_text() for path in paths}
+    pages = dict(old)
+    for name, (source, table) in TABLES.items():
+        if (bench / source).exists():
+            render(pages, name, table(json.loads((bench / source).read_text())))
+    changed = [path for path in paths if pages[path] != old[path]]
     if args.check:
-        return int(new != old)
-    path.write_text(new)
+        return int(bool(changed))
+    for path in changed:
+        path.write_text(pages[path])
     return 0
 
 

@@ -56,7 +56,7 @@ def test_benchmark_smoke_run_writes_every_key(tmp_path):
 
 
 def test_readme_tables_are_those_of_the_benchmark_json():
-    """The README's time-to-first-answer table is rendered from benchmarks/first_answer.json
+    """The measured tables of the README and docs/*.md are rendered from the benchmark JSON
     (python benchmarks/readme_tables.py): no number copied by hand."""
     import readme_tables
 

@@ -1,5 +1,5 @@
 """The newcomer's traps (issue 29, section 5): one default family, errors in the command line's words, the
-report's units, margin, imposed constraint and its words on data without uncertainties, help and README text."""
+report's units, margin, imposed constraint and its words on data without uncertainties, help and the docs' text."""
 
 import json
 import pathlib
@@ -14,6 +14,10 @@ from fabricfit import cli
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
+DOCS = "\n".join(
+    p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+)  # README + the site
+STARTED = (ROOT / "docs" / "getting-started.md").read_text()
 X = np.linspace(-3, 3, 13)
 DEPTHS = np.array([1.0, 2.0, 3.0])
 TRUTH = ff.Fabric.incompressible(kb1=0.15, kb3=-0.1)
@@ -43,7 +47,7 @@ def test_the_command_line_and_fit_choose_the_same_default_family(tmp_path, capsy
     help_text = " ".join(cli.commands.family_help().split())
     for kind, cls in ff.scenes.SCENES.items():
         assert f"{cls.default_family} for a {kind}" in help_text
-    assert "One rule chooses the default family in `ff.fit`" in README
+    assert "One rule chooses the default family in `ff.fit`" in DOCS
 
 
 def test_command_line_errors_name_flags_the_path_as_given_and_null(tmp_path, capsys):
@@ -68,8 +72,8 @@ def test_command_line_errors_name_flags_the_path_as_given_and_null(tmp_path, cap
 
 
 def test_the_readmes_free_example_runs_as_written(tmp_path, capsys):
-    found = re.search(r"`(fabricfit fit --free [^`]*)`", README)
-    assert found, "the README's --free example"
+    found = re.search(r"`(fabricfit fit --free [^`]*)`", DOCS)
+    assert found, "the documentation's --free example"
     argv = shlex.split(found.group(1))[1:]
     code, err, out = _cli([*argv, "--starts", "1", "--out", str(tmp_path / "r.json")], capsys)
     assert code == 0, err
@@ -106,13 +110,13 @@ def test_sample_help_says_what_auto_does(capsys):
 
 
 def test_readme_names_no_machine_path_and_counts_the_bundled_examples():
-    block = README[README.index("## The main job") :]
+    block = STARTED[STARTED.index("## The main job") :]
     block = block[: block.index("```", block.index("```text") + 3)]
     assert "data: bundled example square45_r0.1" in block and "/work/" not in block and "/home/" not in block
     words = {3: "three", 4: "four", 5: "five", 6: "six", 7: "seven"}
     names = ff.io.example_names()
-    assert f"{words[len(names)]} virtual experiments" in README
-    assert all(f"`{n}`" in README for n in names)
+    assert f"{words[len(names)]} virtual experiments" in DOCS
+    assert all(f"`{n}`" in DOCS for n in names)
 
 
 def test_printed_data_line_for_the_bundled_example_has_no_path(tmp_path, capsys):

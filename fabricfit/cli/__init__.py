@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--solver",
         default="lm",
         choices=list(SOLVERS),
-        help="optimiser (default lm: Levenberg-Marquardt, measured fastest: see README)",
+        help="optimiser (default lm: Levenberg-Marquardt, measured fastest: docs/fitting.md)",
     )
     ft.add_argument("--starts", type=int, default=4, help="deterministic multi-starts (default 4)")
     add_scene_arguments(ft)

@@ -73,9 +73,9 @@ def _inputs(p) -> None:
                    "several are averaged (realisations)")  # fmt: skip
     p.add_argument("--format", choices=FORMATS, default="table",
                    help="table (default): the generic CSV tables; lammps: text dumps; mercury: MercuryDPM .data and "
-                   ".fstat; pegs: PeGS2's text output (README; fabricfit.io.lammps, .mercury, .pegs)")  # fmt: skip
+                   ".fstat; pegs: PeGS2's text output (docs/measurements.md)")  # fmt: skip
     p.add_argument("--lammps-columns", default=None, metavar="NAME=LABEL[+LABEL],...",
-                   help="how the pairs dump's labels make i, j, fx, fy, bx, by, kn, kt (default: README)")  # fmt: skip
+                   help="the pairs dump's labels for i, j, fx, fy, bx, by, kn, kt (docs/measurements.md)")  # fmt: skip
     p.add_argument("--timestep", "--time", "--frame", dest="timestep", default=None, metavar="SNAPSHOT", action=_Typed,
                    help="the snapshot to read: the LAMMPS timestep, the MercuryDPM time, the PeGS frame "
                    "(default: the last; with mercury and pegs the grains file's last, which each contacts file "

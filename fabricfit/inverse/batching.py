@@ -323,7 +323,7 @@ def fit_datasets(
     n = len(groups)
     n_dev = jax.device_count()
     bs = min(batch_size, n)
-    if jax.default_backend() == "cpu":  # XLA:CPU stalls on larger vmapped LM batches (README: Performance)
+    if jax.default_backend() == "cpu":  # XLA:CPU stalls on larger vmapped LM batches (docs/performance.md)
         bs = min(bs, CPU_MAX_BATCH * n_dev)
     if n > 1 and n_dev > 1:  # whole batches per device: round the batch up to a multiple of the device count
         bs = -(-bs // n_dev) * n_dev

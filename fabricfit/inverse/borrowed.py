@@ -17,7 +17,7 @@ from .solvers import RESULTS, Solver, finish
 @dataclasses.dataclass(frozen=True)
 class OptimistixLM(Solver):
     """optimistix's Levenberg-Marquardt (the previous default; kept for the side-by-side benchmark:
-    it evaluates the model several times per step, see the README's Performance section), driven by
+    it evaluates the model several times per step, see docs/performance.md), driven by
     :func:`iterative_solve` through optimistix's own ``init``, ``step`` and ``terminate`` per pair (vmapped with
     equinox, which keeps the state's jaxprs static)."""
 

@@ -11,7 +11,7 @@ covariance C_(-g) - C (nested least squares), so
     T_g = Delta_g^T (C_(-g) - C)^+ Delta_g  ~  chi^2 with k_g = rank(C_(-g) - C) degrees of freedom,
 
 with upper-tail probability P_g. The data are flagged inconsistent when G min_g P_g < alpha
-(Bonferroni; DEFAULT_ALPHA = 0.01, whose measured false-alarm rate is in the README), and the group
+(Bonferroni; DEFAULT_ALPHA = 0.01, whose measured false-alarm rate is in docs/joint-fits.md), and the group
 whose removal lowers chi^2 most beyond its share, (chi^2 - chi^2_(-g) - n_g)/sqrt(2 n_g), is named:
 e.g. shallow depths where a packing of grains is not yet a continuum. Only the family parameters are
 compared (a left-out group takes its own nuisances along).

@@ -161,7 +161,7 @@ def start_vectors(model, n_starts):
 def forward_jacobian(f):
     """``f(v, *args)`` with a JVP that materialises J = df/dv by forward mode (one column per entry of
     v; no derivative in ``args``), so the solvers' linearisation and transpose reduce to products
-    with J (the README's Performance section gives the measured compile and run times)."""
+    with J (docs/performance.md gives the measured compile and run times)."""
     g = jax.custom_jvp(f)
 
     @g.defjvp

@@ -125,7 +125,7 @@ class Posterior:
         return cls(**kw, summary=summary, warnings=warnings)
 
     def draws(self, name: str) -> np.ndarray:
-        """Every draw of a parameter, a moment or an entry M[i][j], flat (chains x draws)."""
+        """Every draw of a parameter, a moment or an entry ``M[i][j]``, flat (chains x draws)."""
         if name not in self.summary:
             raise ValueError(f"no quantity {name!r}: choose from {', '.join(self.summary)}")
         if name in self.names:

@@ -14,7 +14,7 @@ solve; the solver itself is a static, hashable value):
 * :class:`LevenbergMarquardt` (the default): one model evaluation (r and J together) per iteration, the
   Jacobian at the optimum handed to the analysis;
 * in :mod:`.borrowed`, other libraries' solvers behind the same four methods: ``OptimistixLM`` (optimistix's own,
-  driven through its ``init/step/terminate``, for comparison: the README's Performance section measures both),
+  driven through its ``init/step/terminate``, for comparison: docs/performance.md measures both),
   ``LBFGS`` (optax, with its zoom line search) and ``Adam`` (cosine schedule), both in the admissibility
   bijection's unconstrained coordinates, and ``ProjectedAdam`` (Adam in the physical parameters, projected onto the
   admissible set after every step; orthotropic families only).
@@ -211,7 +211,7 @@ class LevenbergMarquardt(Solver):
     (x max(1/3, 1 - (2 rho - 1)^3) on a gain ratio rho > 0, else x 2, 4, 8 ...). The damping is the
     identity in z, whose family coordinates are dimensionless: it leaves a direction the data cannot see
     where it is (Marquardt's diag(J^T J) scaling lets such a direction drift into a saturated bijection;
-    measured, with the cap, in the README's Performance section).
+    measured, with the cap, in docs/performance.md).
     Converged when an accepted step changes every z_i (or every physical p_i: on the admissible
     boundary z runs off along a saturated bijection while p has stopped) and chi^2 by less than
     ``atol + rtol`` times their size (the Cauchy test optimistix uses), when the gradient vanishes, or

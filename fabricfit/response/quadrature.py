@@ -99,7 +99,7 @@ def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEF
     The integrand oscillates as e^{i u (x/scale + Re p)} over [0, U], U = tail / min Im p (scale = y
     for the half-plane route, h for the field reflected by a layer's base). The model,
     n_k >= 0.35 U (x_over_scale + max |Re p|) + 32 for ~1e-12 of the profile maximum, is calibrated
-    by ``benchmarks/halfplane_accuracy.py`` (its numbers are in the README).
+    by ``benchmarks/halfplane_accuracy.py`` (its numbers are in docs/accuracy.md).
     """
     beta, re_max, _ = (float(v) for v in _root_summary(fabric.to_array()))
     umax = tail / beta
@@ -124,7 +124,7 @@ def nodes_for(fabric: Fabric, ratio: float, rtol: float, scale_words: str) -> tu
     e^-tail); n_k from :func:`spectral_nodes_needed`, rounded up to a power
     of two (similar calls share one compilation); then the tail is lengthened to the longest the
     error model lets those n_k nodes integrate (the cost is set by n_k, not by the tail; the
-    README's Performance section gives the measured gain), 3 % short of the model's edge and capped
+    docs/performance.md gives the measured gain), 3 % short of the model's edge and capped
     at 40. A batch of fabrics takes the finest any needs. Concrete inputs only.
     """
     if not is_concrete(fabric):

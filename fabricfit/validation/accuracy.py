@@ -3,7 +3,7 @@
 :func:`audit` evaluates sigma_yy with the resolution a requested ``rtol`` selects (in float64 or
 float32), compares it with a float64 reference computed at a far tighter tolerance, and checks that
 the value and its gradient with respect to all eight moments and every scene leaf (force, angle,
-thickness, widths) are finite. :data:`EXTREME_FABRICS` are the fabrics of the README's extremes
+thickness, widths) are finite. :data:`EXTREME_FABRICS` are the fabrics of the extremes
 table (``python benchmarks/extremes.py``).
 """
 

@@ -377,7 +377,7 @@ def test_csv_trailing_comments_and_quoted_fields(tmp_path):
 
 
 def test_docstring_example(tmp_path):
-    """The format example in the module docstring (copied into the README) is a valid dataset."""
+    """The format example in the module docstring (copied into docs/data-format.md) is a valid dataset."""
     blocks = csv_format.__doc__.split("::\n")[1:3]
     csv_text, json_text = (textwrap.dedent(b.split("\n\n")[0]).strip("\n") for b in blocks)
     (tmp_path / "data.csv").write_text(csv_text + "\n")

@@ -1,0 +1,77 @@
+"""The documentation: the site builds with warnings as errors, its API pages hold every public name, every page
+is in the navigation, and the README is a landing page whose own example runs as written."""
+
+import importlib
+import json
+import os
+import pathlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+import fabricfit as ff
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+NAMESPACES = ("fabricfit", "fabricfit.fabric", "fabricfit.response", "fabricfit.inverse", "fabricfit.planning",
+              "fabricfit.io")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    pytest.importorskip("mkdocs", reason="the docs extra is not installed (pip install -e '.[docs]')")
+    out = tmp_path_factory.mktemp("site")
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "FABRICFIT_DOCS_EXECUTE": "false"}
+    run = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(out)], cwd=ROOT, env=env,
+                         capture_output=True, text=True)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    return out
+
+
+def test_the_site_builds_strictly_with_every_public_name_in_the_api_pages(site):
+    for name in NAMESPACES:
+        mod = importlib.import_module(name)
+        page = site / "api" / (name.split(".")[1] if "." in name else "fabricfit") / "index.html"
+        ids = set(re.findall(r'id="([^"]+)"', page.read_text()))
+        for n in mod.__all__:
+            obj = getattr(mod, n)
+            own = f"{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', '')}"
+            assert f"{name}.{n}" in ids or own in ids, f"{name}.{n} has no entry in {page.relative_to(site)}"
+    for nb in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        assert (site / "notebooks" / nb.stem / "index.html").exists(), nb.name
+
+
+def test_every_page_is_in_the_navigation_and_every_link_resolves():
+    nav = set(re.findall(r":\s+(\S+\.(?:md|ipynb))\s*$|^\s+-\s+(\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), re.M))
+    listed = {a or b for a, b in nav}
+    pages = {str(p.relative_to(ROOT / "docs")) for p in (ROOT / "docs").rglob("*.md")}
+    assert pages <= listed, f"pages not in mkdocs.yml's nav: {sorted(pages - listed)}"
+    for target in re.findall(r"\]\((docs/[^)#]+)", README):
+        assert (ROOT / target).exists(), target
+
+
+def test_the_readme_is_a_landing_page_with_the_ci_command():
+    assert len(README.encode()) <= 15_000
+    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
+    assert ci.split(" && ", 1)[1] in README  # the README's test command is exactly what CI runs
+    for heading in ("## Set-up: two commands", "## Fitting your own CSV", "## Tutorials", "## Documentation",
+                    "## Citing"):  # fmt: skip
+        assert heading in README
+
+
+def test_the_readmes_csv_sidecar_and_python_run_as_written(tmp_path, monkeypatch):
+    blocks = dict(
+        re.findall(r"```(text|json|python|bash)\n(.*?)```", README[README.index("## Fitting your own") :], re.S)
+    )
+    (tmp_path / "data.csv").write_text(blocks["text"])
+    side = json.loads(blocks["json"])
+    (tmp_path / "data.json").write_text(json.dumps(side))
+    monkeypatch.chdir(tmp_path)
+    namespace = {}
+    exec(blocks["python"], namespace)
+    result = namespace["result"]
+    assert result.status == "converged" and result.family == "incompressible-orthotropic"
+    assert ff.Profiles.from_csv(tmp_path / "data.csv").scene == ff.scenes.scene_from_dict(side["scene"])
+    assert blocks["bash"].split()[:4] == ["fabricfit", "fit", "data.csv", "--scene"]
