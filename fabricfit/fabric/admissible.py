@@ -21,7 +21,18 @@ from .stiffness import stiffness
 
 
 def toeplitz(fabric: Fabric):
-    """The Hermitian Toeplitz matrix [[c0, c1*, c2*], [c1, c0, c1*], [c2, c1, c0]] of mu_P."""
+    """The Hermitian Toeplitz matrix [[c0, c1*, c2*], [c1, c0, c1*], [c2, c1, c0]] of mu_P.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments: c0 = 2 kb0, c1 = 2 (kb1 + i kb2), c2 = 8 (kb3 + i kb4).
+
+    Returns
+    -------
+    jax.Array
+        Complex, shape ``batch + (3, 3)``.
+    """
     f = fabric
     c0 = (2 * f.kb0) + 0j
     c1 = 2 * (f.kb1 + 1j * f.kb2)
@@ -33,9 +44,21 @@ def toeplitz(fabric: Fabric):
 
 
 def orthotropic_rho2_range(rho1):
-    """(lo, hi) of rho2 = 4 kb3/kb0 for an orthotropic mu_P (kb2 = kb4 = 0) with rho1 = kb1/kb0:
+    """(lo, hi) of rho2 = 4 kb3/kb0 for an orthotropic mu_P (kb2 = kb4 = 0) with rho1 = kb1/kb0.
+
     2 rho1^2 - 1 <= rho2 <= 1 (the Toeplitz matrix is then positive semidefinite; the lower face
-    holds the two-direction lattices). Elementwise on arrays; numpy or jax inputs."""
+    holds the two-direction lattices).
+
+    Parameters
+    ----------
+    rho1 : float or array
+        kb1/kb0; elementwise on arrays, numpy or jax.
+
+    Returns
+    -------
+    lo, hi : array
+        The bounds of rho2, of the shape of ``rho1``.
+    """
     return 2.0 * rho1 * rho1 - 1.0, 1.0 + 0.0 * rho1
 
 
@@ -45,6 +68,16 @@ def admissibility_margin(fabric: Fabric):
     margin = min(lambda_min(T)/2, k0 - |k1 + i k2|) / (|k0| + |kb0|), with T the Toeplitz
     matrix of mu_P. lambda_min(T)/2 is the spectral-norm distance of T/2 to the PSD cone, in
     units of the moments. Not differentiable where the minimum switches or eigenvalues coincide.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (any: no check).
+
+    Returns
+    -------
+    jax.Array
+        The margin, of the fabric's batch shape.
     """
     f = fabric
     lam = jnp.linalg.eigvalsh(toeplitz(f))[..., 0]
@@ -74,7 +107,20 @@ def is_admissible(fabric: Fabric, tol: float = 1e-9):
 
     Equivalent to :func:`admissibility_margin` >= -tol without its eigensolver: T + 2 tol scale I
     is positive semidefinite (LDL pivots of the Hermitian Toeplitz matrix, :func:`_psd_3x3`) and
-    k0 + tol scale >= |k1 + i k2|."""
+    k0 + tol scale >= |k1 + i k2|.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (any: no check; NaN moments are not admissible).
+    tol : float, optional
+        The tolerance, relative to the scale |k0| + |kb0|.
+
+    Returns
+    -------
+    jax.Array
+        bool, of the fabric's batch shape.
+    """
     f = fabric
     scale = jnp.abs(f.k0) + jnp.abs(f.kb0)
     scale = jnp.where(scale > 0, scale, 1.0)
@@ -86,7 +132,18 @@ def is_admissible(fabric: Fabric, tol: float = 1e-9):
 
 
 def stability_margin(fabric: Fabric):
-    """lambda_min(M) / tr(M): positive exactly when M is positive definite (stable)."""
+    """lambda_min(M) / tr(M): positive exactly when M is positive definite (stable).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (any: M is built with ``check=False``).
+
+    Returns
+    -------
+    jax.Array
+        The margin, of the fabric's batch shape.
+    """
     m = stiffness(fabric, check=False)  # a predicate: any moments
     lam = jnp.linalg.eigvalsh(m)[..., 0]
     tr = jnp.trace(m, axis1=-2, axis2=-1)
@@ -97,8 +154,22 @@ STABILITY_TOL = 1e-12
 
 
 def is_stable(fabric: Fabric, tol: float = STABILITY_TOL):
-    """True where M is positive definite beyond rounding: lambda_min(M)/tr(M) > tol, i.e.
-    M - tol tr(M) I positive definite (its LDL pivots > 0, :func:`_psd_3x3`; no eigensolver)."""
+    """True where M is positive definite beyond rounding: lambda_min(M)/tr(M) > tol.
+
+    That is, M - tol tr(M) I positive definite (its LDL pivots > 0, :func:`_psd_3x3`; no eigensolver).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (any: M is built with ``check=False``).
+    tol : float, optional
+        The threshold on lambda_min(M)/tr(M).
+
+    Returns
+    -------
+    jax.Array
+        bool, of the fabric's batch shape (False where tr M is not finite and positive).
+    """
     m = stiffness(fabric, check=False)  # a predicate: any moments
     tr = jnp.trace(m, axis1=-2, axis2=-1)
     d = tol * tr
@@ -142,6 +213,21 @@ def from_unconstrained(z) -> Fabric:
     rho2 = rho1^2 + (1 - |rho1|^2) D(z6, z7), kb1 + i kb2 = kb0 rho1, kb3 + i kb4 = kb0 rho2 / 4,
     with D(x, y) = (x + i y)/sqrt(1 + x^2 + y^2). Smooth with a finite Jacobian everywhere;
     z = 0 is the isotropic fabric with k0 = kb0 = softplus(0).
+
+    Parameters
+    ----------
+    z : array_like
+        Shape ``batch + (8,)``.
+
+    Returns
+    -------
+    Fabric
+        An admissible fabric of shape ``batch``.
+
+    Raises
+    ------
+    ValueError
+        When the trailing axis of ``z`` is not of length 8.
     """
     z = jnp.asarray(z)
     if z.shape[-1:] != (8,):
@@ -157,7 +243,18 @@ def from_unconstrained(z) -> Fabric:
 
 
 def to_unconstrained(fabric: Fabric):
-    """Inverse of :func:`from_unconstrained` for a fabric strictly inside the admissible set."""
+    """Inverse of :func:`from_unconstrained` for a fabric strictly inside the admissible set.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (kb0 > 0, k0 > 0).
+
+    Returns
+    -------
+    jax.Array
+        z, shape ``batch + (8,)``.
+    """
     f = fabric
     z0 = softplus_inverse(f.kb0)
     z1 = softplus_inverse(f.k0 / f.kb0)
@@ -177,7 +274,22 @@ def _margins(fabric):
 
 
 def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> None:
-    """Raise a one-line ValueError if a concrete fabric is non-finite, inadmissible or unstable."""
+    """Raise a one-line ValueError if a concrete fabric is non-finite, inadmissible or unstable.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        Concrete moments.
+    tol : float, optional
+        The admissibility tolerance (on :func:`admissibility_margin`).
+    where : str, optional
+        What the message starts with.
+
+    Raises
+    ------
+    ValueError
+        Non-finite moments, an admissibility margin below -tol, or a stiffness M not positive definite.
+    """
     vals = np.asarray(fabric.to_array(), dtype=float)
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")

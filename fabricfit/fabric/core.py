@@ -54,6 +54,15 @@ class Fabric:
     The plain constructor does not validate (grids over the inadmissible region are built with it);
     the named constructors refuse NaN or inadmissible moments when called eagerly (``check=False``
     skips that; traced calls keep the NaN policy), through :func:`validate`.
+
+    Attributes
+    ----------
+    k0, k1, k2 : jax.Array
+        kappa_0, kappa_1, kappa_2: the isotropic, cos 2a and sin 2a moments of mu_Q.
+    kb0, kb1, kb2 : jax.Array
+        kappa-bar_0, kappa-bar_1, kappa-bar_2: the isotropic, cos 2a and sin 2a moments of mu_P.
+    kb3, kb4 : jax.Array
+        kappa-bar_3, kappa-bar_4: the cos 4a and sin 4a moments of mu_P.
     """
 
     k0: jax.Array
@@ -241,12 +250,37 @@ class Fabric:
 
 
 def axis_asymmetry(fabric: Fabric, xp=np):
-    """max(|k2|, |kb2|, |kb4|) / (|k0| + |kb0|): 0 exactly when the fabric is symmetric about the x and y axes
-    (x -> -x is a mirror); ``xp`` = numpy for an eager check of concrete moments, jax.numpy under a trace."""
+    """max(|k2|, |kb2|, |kb4|) / (|k0| + |kb0|): 0 exactly when the fabric is symmetric about the x and y axes.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (x -> -x is a mirror of the fabric exactly when the result is 0).
+    xp : module, optional
+        numpy (default) for an eager check of concrete moments, jax.numpy under a trace.
+
+    Returns
+    -------
+    array
+        The asymmetry, of the fabric's batch shape.
+    """
     a = lambda v: xp.abs(xp.asarray(v))  # noqa: E731
     return xp.maximum(xp.maximum(a(fabric.k2), a(fabric.kb2)), a(fabric.kb4)) / (a(fabric.k0) + a(fabric.kb0))
 
 
 def rotate(fabric: Fabric, phi) -> Fabric:
-    """Rotate a fabric by ``phi`` radians (see :meth:`Fabric.rotate`)."""
+    """Rotate a fabric by ``phi`` radians (see :meth:`Fabric.rotate`).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments to turn.
+    phi : float or array
+        The angle, radians, counter-clockwise: mu'(alpha) = mu(alpha - phi).
+
+    Returns
+    -------
+    Fabric
+        The turned fabric.
+    """
     return fabric.rotate(phi)

@@ -1,20 +1,13 @@
 """Fabric families for fitting: objects that own their parameters, the fabric they make, their
-admissible ranges, the projection onto them, and a smooth bijection from unconstrained reals.
-
-Every family has kb0 = 1 (responses do not depend on the overall stiffness scale).
-
-* ``incompressible-orthotropic``: kb1, kb3; kb2 = kb4 = 0 and k = 2 kb (Fig. 1's family, r = 2/3).
-* ``orthotropic``: kb1, kb3, r = k_perp/k_par (k_i = r/(1-r) kb_i, :meth:`Fabric.with_ratio`).
-* ``rotated``: kb1, kb3, r, phi (the orthotropic fabric turned by phi, :meth:`Fabric.rotate`).
-* ``general``: k0, k1, k2, kb1, kb2, kb3, kb4 (every moment but the scale).
+admissible ranges, the projection onto them, and a smooth bijection from unconstrained reals. Every
+family has kb0 = 1; ``help(FAMILIES)`` lists them and what each imposes (:mod:`.registry`).
 
 Orthotropic ranges (kb0 = 1): rho1 = kb1 in (-1, 1) and rho2 = 4 kb3 in [2 rho1^2 - 1, 1]
-(:func:`fabricfit.fabric.admissible.orthotropic_rho2_range`), reached as rho1 = D(z1),
-D(z) = z/sqrt(1+z^2), and rho2 = rho1^2 + (1 - rho1^2) sin(z2): both faces of the rho2 range
-(two-direction lattices, e.g. a square lattice) are reached at finite z2 = -+pi/2, so a fit whose
-truth lies on the boundary converges there instead of sending z2 to infinity (rho1 = +-1, a
-columnar packing, is unstable and stays excluded). r = sigmoid(z); phi = z. The general family
-uses :func:`fabricfit.fabric.from_unconstrained` (a bijection onto the open interior).
+(:func:`fabricfit.fabric.admissible.orthotropic_rho2_range`), reached as rho1 = D(z1), D(z) = z/sqrt(1+z^2),
+and rho2 = rho1^2 + (1 - rho1^2) sin(z2): both faces of the rho2 range (two-direction lattices, e.g. a square
+lattice) are reached at finite z2 = -+pi/2, so a fit whose truth lies on the boundary converges there instead of
+sending z2 to infinity (rho1 = +-1, a columnar packing, is unstable and stays excluded). r = sigmoid(z); phi = z.
+The general family uses :func:`fabricfit.fabric.from_unconstrained` (a bijection onto the open interior).
 """
 
 from __future__ import annotations
@@ -27,6 +20,7 @@ import numpy as np
 
 from .admissible import from_unconstrained, orthotropic_rho2_range, to_unconstrained
 from .core import Fabric
+from .registry import Families
 
 _HALTON_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19)
 _PROJECTION_EPS = 1e-9
@@ -41,22 +35,21 @@ def _disc_inv(d):
 
 
 def phi_period(values: dict, fixed: dict | None = None) -> float:
-    """The period of the rotated family's phi modulo its symmetry: pi/2 with kb1 free (phi + pi/2 with -kb1 is
-    the same fabric) or held at 0 (in ``fixed``), else pi."""
+    """The rotated family's phi period: pi/2 with kb1 free (phi + pi/2, -kb1: same fabric) or held at 0, else pi."""
     held = (fixed or {}).get("kb1")
     return 0.5 * np.pi if "kb1" in values or (held is not None and float(held) == 0.0) else np.pi
 
 
 @dataclasses.dataclass(frozen=True)
 class Family:
-    """A fabric family: ``params`` (names) with ``neutral_values`` (the neutral start), ``fabric(p)``
-    (dict of physical values -> Fabric), and ``to_physical`` / ``from_physical`` between
+    """A fabric family: named parameters, the fabric they make, and a bijection from unconstrained reals.
+
+    ``fabric(p)`` (dict of physical values -> Fabric), and ``to_physical`` / ``from_physical`` between
     unconstrained reals (one per name) and the values. Hashable: a static part of a jitted model.
 
     To add a family: subclass as a frozen dataclass, implement :meth:`fabric`, :meth:`to_physical`,
-    :meth:`from_physical` (and :meth:`project` if ``can_project``), override :attr:`axis_symmetric`,
-    :meth:`admissible_range`, :meth:`log_prior`, :meth:`canonical` where they differ, and add an instance to
-    :data:`FAMILIES` (the fitter, the sampler, the designer and the command line take it from there).
+    :meth:`from_physical` (:meth:`project` if ``can_project``), override :attr:`axis_symmetric`,
+    :meth:`admissible_range`, :meth:`log_prior`, :meth:`canonical` where they differ; add it to :data:`FAMILIES`.
 
     Attributes
     ----------
@@ -67,8 +60,7 @@ class Family:
     neutral_values : tuple of float
         The neutral (isotropic) values: the first start of every fit.
     can_fix, can_project : bool
-        Whether single parameters may be held fixed, and whether a cheap Euclidean projection onto the
-        admissible set exists (the projected solver needs it).
+        Whether single parameters may be held fixed; whether a cheap projection onto the admissible set exists.
     """
 
     name: str
@@ -107,8 +99,7 @@ class Family:
         raise ValueError(f"the {self.name} family cannot read its parameters off a Fabric: give them as a dict")
 
     def values_of(self, fabric: Fabric) -> dict:
-        """The family's parameter values of ``fabric`` (scaled to kb0 = 1), the inverse of :meth:`fabric`;
-        one-line ValueError when the fabric is not a member of the family (to 1e-9)."""
+        """The values of ``fabric`` scaled to kb0 = 1 (inverse of :meth:`fabric`; ValueError off the family)."""
         f = fabric.scale(1.0 / float(fabric.kb0))
         values = {k: float(v) for k, v in self._values(f).items()}
         back = np.asarray(self.fabric({k: jnp.asarray(v) for k, v in values.items()}).to_array())
@@ -117,8 +108,7 @@ class Family:
         return values
 
     def to_physical(self, z: dict, fixed: dict | None = None) -> dict:  # pragma: no cover - abstract
-        """The admissibility bijection: unconstrained reals -> admissible values (every z gives an admissible
-        fabric, so a solver in z never leaves the admissible set).
+        """The admissibility bijection, unconstrained reals -> admissible values (a solver in z stays admissible).
 
         Parameters
         ----------
@@ -173,9 +163,8 @@ class Family:
         raise NotImplementedError
 
     def log_prior(self, p: dict):
-        """log density, up to a constant, of the family's uniform-admissible prior at the values ``p``: 0, uniform
-        on the admissible set (bounded for the orthotropic families; the rotated family's phi uniform over its
-        period)."""
+        """log density (up to a constant) of the family's uniform-admissible prior at ``p``: 0, uniform on the
+        admissible set (bounded for the orthotropic families; the rotated family's phi uniform over its period)."""
         return 0.0
 
     def canonical(self, p: dict, center: dict, fixed: dict | None = None) -> dict:
@@ -204,8 +193,7 @@ class Family:
                 raise ValueError(f"fixed {n} = {v:g} is inadmissible: it must lie in {interval}")
 
     def starts(self, n: int) -> list[dict]:
-        """Deterministic multi-start points in unconstrained coordinates: the neutral start, then a
-        Halton sequence over z in [-1.2, 1.2]."""
+        """Deterministic multi-start points in unconstrained z: the neutral start, then Halton over [-1.2, 1.2]."""
         out = [self.from_physical(self.neutral)]
         for i in range(1, n):
             z = {}
@@ -222,7 +210,7 @@ class Family:
 
 @dataclasses.dataclass(frozen=True)
 class OrthotropicFamily(Family):
-    """kb1, kb3 (kb2 = kb4 = 0, kb0 = 1), optionally the stiffness ratio r and a rotation phi."""
+    """kb1, kb3 (kb2 = kb4 = 0, kb0 = 1), optionally the stiffness ratio r and a rotation phi (fields: Family's)."""
 
     @property
     def imposed(self) -> str:
@@ -258,8 +246,8 @@ class OrthotropicFamily(Family):
     def to_physical(self, z: dict, fixed: dict | None = None) -> dict:
         """Unconstrained reals -> physical values, always admissible (see the module docstring).
 
-        With kb3 in ``fixed`` and kb1 free, kb1 ranges over the admissible |kb1| < sqrt((1 + 4 kb3)/2):
-        kb1 = sqrt((1 + 4 kb3)/2) D(z) (a profile in kb3 keeps every iterate admissible)."""
+        With kb3 in ``fixed`` and kb1 free, kb1 = sqrt((1 + 4 kb3)/2) D(z) ranges over the admissible
+        |kb1| < sqrt((1 + 4 kb3)/2) (a profile in kb3 keeps every iterate admissible)."""
         rho1 = _disc(z["kb1"]) * self.kb1_bound(fixed)
         p = {"kb1": rho1, "kb3": 0.25 * (rho1**2 + (1.0 - rho1**2) * jnp.sin(z["kb3"]))}
         if "r" in self.params:
@@ -269,10 +257,9 @@ class OrthotropicFamily(Family):
         return p
 
     def canonical(self, p: dict, center: dict, fixed: dict | None = None) -> dict:
-        """The rotated family's fabric (kb1, phi) is that of (-kb1, phi + pi/2) (the 2-fold harmonics turn by
-        e^{i pi} = -1, the 4-fold ones by 1): each value is moved by n pi/2 (kb1 times (-1)^n) into
-        [phi_c - pi/4, phi_c + pi/4], phi_c = center["phi"]; with kb1 held (in ``fixed``), by n pi into
-        [phi_c - pi/2, phi_c + pi/2] (by n pi/2 where it is held at 0). The others: as they are."""
+        """The rotated family's (kb1, phi) is the fabric of (-kb1, phi + pi/2) (2-fold harmonics turn by -1,
+        4-fold by 1): phi moves by n pi/2 (kb1 times (-1)^n) into [phi_c - pi/4, phi_c + pi/4], phi_c =
+        center["phi"]; with kb1 held (``fixed``), by n pi into [phi_c -+ pi/2] (n pi/2 if held at 0)."""
         if "phi" not in self.params or "phi" not in p:
             return p
         period = phi_period(p, fixed)
@@ -301,10 +288,9 @@ class OrthotropicFamily(Family):
     def admissible_range(self, name: str, values: dict | None = None, fixed: dict | None = None):
         """(lo, hi, closed) of one parameter, kb0 = 1, given the values it depends on.
 
-        kb1 in (-b, b) with b = 1, or b = sqrt((1 + 4 kb3)/2) when kb3 is held (in ``fixed``);
-        kb3 in [(2 kb1^2 - 1)/4, 1/4] given kb1 (in ``values`` or ``fixed``), [-1/4, 1/4] otherwise
-        (Toeplitz / Cauchy-Schwarz: 2 rho1^2 - 1 <= rho2 <= 1); r in (0, 1); anything else (phi,
-        nuisances) unbounded. Works elementwise on arrays of values.
+        kb1 in (-b, b) with b = 1, or b = sqrt((1 + 4 kb3)/2) when kb3 is held (in ``fixed``); kb3 in
+        [(2 kb1^2 - 1)/4, 1/4] given kb1 (in ``values`` or ``fixed``), [-1/4, 1/4] otherwise (Toeplitz: 2 rho1^2 - 1
+        <= rho2 <= 1); r in (0, 1); anything else (phi, nuisances) unbounded. Elementwise on arrays of values.
         """
         known = {**(fixed or {}), **(values or {})}
         if name == "kb1":
@@ -320,9 +306,8 @@ class OrthotropicFamily(Family):
         return -np.inf, np.inf, False
 
     def project(self, q: dict, fixed: dict | None = None) -> dict:
-        """Euclidean projection of physical values onto the admissible set: (kb1, kb3) onto
-        {(2 kb1^2 - 1)/4 <= kb3 <= 1/4} (the foot on the parabola solves x^3/2 + (3/4 - kb3) x - kb1 = 0,
-        by Newton), |kb1| < bound, r into (0, 1); other entries unchanged."""
+        """Euclidean projection onto the admissible set: (kb1, kb3) onto {(2 kb1^2 - 1)/4 <= kb3 <= 1/4} (the foot
+        on the parabola solves x^3/2 + (3/4 - kb3) x - kb1 = 0, by Newton), |kb1| < bound, r into (0, 1)."""
         eps = _PROJECTION_EPS
         q = dict(q)
         if "kb1" in q and "kb3" in q:
@@ -352,8 +337,10 @@ _GENERAL = ("k0", "k1", "k2", "kb1", "kb2", "kb3", "kb4")
 
 @dataclasses.dataclass(frozen=True)
 class GeneralFamily(Family):
-    """Every moment but the scale (kb0 = 1); the admissible set is the Toeplitz cone (no closed
-    per-parameter ranges, no cheap projection, no single moments held fixed)."""
+    """Every moment but the scale (kb0 = 1): the admissible set is the Toeplitz cone (fields: Family's).
+
+    No closed per-parameter ranges, no cheap projection, no single moments held fixed.
+    """
 
     can_fix = False
     can_project = False
@@ -369,10 +356,9 @@ class GeneralFamily(Family):
         return {n: getattr(f, n) for n in self.params}
 
     def log_prior(self, p: dict):
-        """The uniform-admissible prior of the general family, whose k0 is unbounded (kb0 = 1): uniform in
-        r = k0/(1 + k0) (the orthotropic families' r, where k = r/(1 - r) kb), (k1, k2) uniform on the disc
-        k1^2 + k2^2 < k0^2, (kb1 ... kb4) uniform on the Toeplitz set (a bounded set): proper, with density
-        (1 + k0)^-2 (pi k0^2)^-1 x const, i.e. log prior = -2 log(1 + k0) - 2 log k0."""
+        """The general family's uniform-admissible prior (k0 unbounded, kb0 = 1): uniform in r = k0/(1 + k0) (the
+        orthotropic r, k = r/(1 - r) kb), (k1, k2) on the disc k1^2 + k2^2 < k0^2, (kb1 ... kb4) on the (bounded)
+        Toeplitz set: density (1 + k0)^-2 (pi k0^2)^-1 x const, log prior = -2 log(1 + k0) - 2 log k0."""
         return -2.0 * jnp.log1p(p["k0"]) - 2.0 * jnp.log(p["k0"])
 
     def from_physical(self, p: dict, fixed: dict | None = None) -> dict:
@@ -380,19 +366,33 @@ class GeneralFamily(Family):
         return dict(zip(_GENERAL, [zz[i] for i in range(1, 8)]))
 
 
-FAMILIES = {
-    f.name: f
-    for f in (
+FAMILIES = Families(
+    (
         OrthotropicFamily("incompressible-orthotropic", ("kb1", "kb3"), (0.0, 0.0)),
         OrthotropicFamily("orthotropic", ("kb1", "kb3", "r"), (0.0, 0.0, 0.5)),
         OrthotropicFamily("rotated", ("kb1", "kb3", "r", "phi"), (0.0, 0.0, 0.5, 0.0)),
         GeneralFamily("general", _GENERAL, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
     )
-}
+)  # help(FAMILIES) lists them (fabricfit.fabric.registry)
 
 
 def family(name) -> Family:
-    """The family called ``name`` (or ``name`` itself if it is a Family); one-line ValueError otherwise."""
+    """The family called ``name``, or ``name`` itself if it is a Family.
+
+    Parameters
+    ----------
+    name : str or Family
+        A key of :data:`FAMILIES`, or a family.
+
+    Returns
+    -------
+    Family
+
+    Raises
+    ------
+    ValueError
+        One line naming the families, for an unknown name.
+    """
     if isinstance(name, Family):
         return name
     if name not in FAMILIES:

@@ -20,9 +20,25 @@ def stiffness(fabric: Fabric, check: bool = True):
     M = [[t0+t1+t3, -t3, t2+t4], [-t3, t0-t1+t3, t2-t4], [t2+t4, t2-t4, -t3+t5]] with
     t0 = k0+kb0, t1 = k1+kb1, t2 = (k2+kb2)/2, t3 = kb3 - kb0/4 - k2^2/(2 k0),
     t4 = kb4 + k1 k2/(2 k0), t5 = k0/2 - (k1^2+k2^2)/(2 k0).  (k0 = 0 with k1 = k2 = 0, the
-    frictionless limit r = 0, is handled by continuity.) An eager call refuses NaN or inadmissible
-    moments (one-line ValueError; ``check=False`` skips it, as the predicates ``is_stable`` and
-    ``stability_margin`` do); a traced one returns what the formula gives.
+    frictionless limit r = 0, is handled by continuity.)
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (a batch gives a batch of matrices).
+    check : bool, optional
+        An eager call refuses NaN or inadmissible moments (default); ``check=False`` skips it, as the
+        predicates ``is_stable`` and ``stability_margin`` do. A traced call returns what the formula gives.
+
+    Returns
+    -------
+    jax.Array
+        M, Voigt order (sigma = M eps), shape ``batch + (3, 3)``.
+
+    Raises
+    ------
+    ValueError
+        One line, for an eager call with NaN or inadmissible moments (``check=True``).
     """
     f = validate(fabric, "stiffness", check)  # eager: NaN or inadmissible moments are refused
     t0 = f.k0 + f.kb0
@@ -41,9 +57,21 @@ def stiffness(fabric: Fabric, check: bool = True):
 
 
 def compliance(fabric: Fabric):
-    """S = M^-1, mapping stress [sxx, syy, sxy] to strain [exx, eyy, 2 exy]: the symmetric 3x3
-    inverse by cofactors, S = adj(M)/det(M) (closed form; as accurate as LU for a 3x3, and no
-    LAPACK call in every compiled model)."""
+    """S = M^-1, mapping stress [sxx, syy, sxy] to strain [exx, eyy, 2 exy].
+
+    The symmetric 3x3 inverse by cofactors, S = adj(M)/det(M) (closed form; as accurate as LU for a
+    3x3, and no LAPACK call in every compiled model).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments (checked as by :func:`stiffness`).
+
+    Returns
+    -------
+    jax.Array
+        S, shape ``batch + (3, 3)``.
+    """
     m = stiffness(fabric)
     a, b, c = m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]
     d, e, f = m[..., 0, 1], m[..., 1, 2], m[..., 0, 2]
@@ -58,7 +86,18 @@ def fabric_tensors(fabric: Fabric):
     """(Q, P): Q_ij = int mu_Q n_i n_j, P_ijkl = int mu_P n_i n_j n_k n_l, n = (cos a, sin a).
 
     Q = [[k0+k1, k2], [k2, k0-k1]]; P from cos^4 = (3 + 4 cos2a + cos4a)/8 etc.
-    Shapes ``batch + (2, 2)`` and ``batch + (2, 2, 2, 2)``.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments.
+
+    Returns
+    -------
+    Q : jax.Array
+        Shape ``batch + (2, 2)``.
+    P : jax.Array
+        Shape ``batch + (2, 2, 2, 2)`` (fully symmetric).
     """
     f = fabric
     q = jnp.stack(jnp.broadcast_arrays(f.k0 + f.k1, f.k2, f.k2, f.k0 - f.k1), -1)
@@ -83,8 +122,20 @@ def fabric_tensors(fabric: Fabric):
 def reorientation(fabric: Fabric, strain):
     """Grain reorientation omega = [(Qxx-Qyy) exy + Qxy (eyy-exx)] / tr Q (paper eq. "angle").
 
-    ``strain`` is Voigt [exx, eyy, 2 exy] (last axis). omega is the counter-clockwise rotation
-    in the (x, y) frame, relative to the local rotation of the medium.
+    omega is the counter-clockwise rotation in the (x, y) frame, relative to the local rotation of the
+    medium.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments.
+    strain : array_like
+        Voigt [exx, eyy, 2 exy] (last axis).
+
+    Returns
+    -------
+    jax.Array
+        omega, of the broadcast batch shape.
     """
     e = jnp.asarray(strain)
     exx, eyy, exy = e[..., 0], e[..., 1], 0.5 * e[..., 2]
@@ -93,10 +144,36 @@ def reorientation(fabric: Fabric, strain):
 
 
 def stress_from_strain(fabric: Fabric, strain):
-    """sigma = M eps (Voigt, last axis)."""
+    """sigma = M eps (Voigt, last axis).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments.
+    strain : array_like
+        [exx, eyy, 2 exy] (last axis).
+
+    Returns
+    -------
+    jax.Array
+        [sxx, syy, sxy] (last axis).
+    """
     return jnp.einsum("...ij,...j->...i", stiffness(fabric), jnp.asarray(strain))
 
 
 def strain_from_stress(fabric: Fabric, stress):
-    """eps = S sigma (Voigt, last axis)."""
+    """eps = S sigma (Voigt, last axis).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The moments.
+    stress : array_like
+        [sxx, syy, sxy] (last axis).
+
+    Returns
+    -------
+    jax.Array
+        [exx, eyy, 2 exy] (last axis).
+    """
     return jnp.einsum("...ij,...j->...i", compliance(fabric), jnp.asarray(stress))
