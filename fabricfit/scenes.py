@@ -59,8 +59,10 @@ GAUSSIAN_DEPTH_RATIO = 0.5
 
 
 class ResolutionWarning(UserWarning):
-    """A solve was asked for a resolution its error model says is too coarse (a spectral part's nodes, a wide
-    sensor's mixture)."""
+    """A solve was asked for a resolution its error model says is too coarse.
+
+    A spectral part's nodes, or a wide sensor's mixture.
+    """
 
 
 BASES: dict[str, "Base"] = {}  # name -> base, filled by subclassing Base

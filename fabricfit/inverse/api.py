@@ -74,6 +74,8 @@ def fit(
         A :mod:`fabricfit.inverse.solvers` object (carrying its own tolerances) or its name (``"lm"``, the
         default, ``"lbfgs"``, ``"adam"``, ``"projected-adam"``, ``"optimistix-lm"``), built with ``rtol``,
         ``atol``, ``max_steps`` and ``learning_rate`` where given (None: the solver's own defaults).
+    rtol, atol, max_steps, learning_rate : float, float, int, float, optional
+        The settings a solver named by a string is built with (:func:`~fabricfit.inverse.solvers.as_solver`).
     n_starts : int
         Deterministic starts.
     model_rtol : float
@@ -130,19 +132,37 @@ def fit_many(
     **options,
 ) -> list[FitResult]:
     """:func:`fit` for many datasets of one shape at once (ensembles, bootstrap): one list of FitResults.
-    An item may be a list of datasets, fitted jointly (one fabric; the groups of one shape, position by
-    position); the leave-one-out check runs only with ``consistency=True``.
 
     The datasets must share depths, positions, scene and whether they carry uncertainties (their
     sigma_yy and sigma_err may differ). They are solved ``batch_size`` at a time by one vmapped,
-    jitted solver (compiled once: the last batch is padded; at most 512 per CPU device), with a tqdm progress bar
-    over the batches (``progress=None``: shown when stderr is a terminal). With several JAX devices
+    jitted solver (compiled once: the last batch is padded; at most 512 per CPU device). With several JAX devices
     (GPUs, ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` on CPU, or the processes of a
     ``jax.distributed`` cluster) each batch is rounded up to a multiple of the device count and
     split across them (:mod:`jax.sharding`); results equal the single-device run's. The model (scene, family,
-    resolution) is built from the first dataset; ``family`` defaults as in :func:`fit`. Identifiability warnings
-    are issued once, with the number of fits they concern. ``options`` are :func:`fit`'s keyword arguments, with
-    its defaults.
+    resolution) is built from the first dataset. Identifiability warnings are issued once, with the number of fits
+    they concern.
+
+    Parameters
+    ----------
+    datasets : iterable
+        Datasets; an item may be a list of datasets, fitted jointly (one fabric; the groups of one shape,
+        position by position).
+    family : str, optional
+        Defaults as in :func:`fit`.
+    n_starts : int, optional
+        Deterministic starts per fit.
+    batch_size : int, optional
+        Fits per vmapped batch.
+    progress : bool, optional
+        A tqdm progress bar over the batches (None: shown when stderr is a terminal).
+    **options
+        :func:`fit`'s keyword arguments, with its defaults; the leave-one-out check runs only with
+        ``consistency=True``.
+
+    Returns
+    -------
+    list of FitResult
+        One per item, in order.
     """
     datasets = list(datasets)
     family = default_family(datasets[:1]) if family is None else family

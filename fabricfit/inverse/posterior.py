@@ -82,9 +82,41 @@ def summarise(X: np.ndarray, held=None) -> list[dict]:
 
 @dataclasses.dataclass
 class Posterior:
-    """Draws (chains, draws, ...) of the free parameters (``names``), the eight moments and M (row-major), with
+    """NUTS draws of a family's free parameters, with the moments and M they give, a summary and diagnostics.
+
+    Draws (chains, draws, ...) of the free parameters (``names``), the eight moments and M (row-major), with
     ``summary`` (quantity name -> :func:`summarise`), diagnostics, the fit the chains started from, the
-    sampler's settings and ``warnings``."""
+    sampler's settings and ``warnings``. Built by :meth:`from_draws`, which writes the summary and the warnings.
+
+    Attributes
+    ----------
+    family : str
+        The family sampled.
+    names : list of str
+        The free parameters (family first, then nuisances), the last axis of ``values``.
+    values : numpy.ndarray
+        (chains, draws, len(names)).
+    moments : numpy.ndarray
+        (chains, draws, 8): k0 .. kb4 of each draw.
+    stiffness : numpy.ndarray
+        (chains, draws, 9): M of each draw, row-major.
+    log_density : numpy.ndarray
+        (chains, draws): the log posterior density of each draw.
+    divergent : numpy.ndarray
+        (chains, draws), bool: divergent transitions.
+    integration_steps : numpy.ndarray
+        (chains, draws): leapfrog steps of each transition.
+    step_size : numpy.ndarray
+        The adapted step size of each chain.
+    fit : FitResult
+        The fit the chains started from.
+    settings : dict
+        The sampler's settings.
+    summary : dict
+        Quantity name (parameters, moments, M entries) -> :func:`summarise` (mean, sd, R-hat, ESS, ...).
+    warnings : list of str
+        R-hat above its bound, a low effective sample size, divergent transitions.
+    """
 
     family: str
     names: list

@@ -22,6 +22,21 @@ class LikelihoodProfile:
     with measured uncertainties, s = the best fit's reduced chi^2 without; an end that reaches the
     admissible boundary is one-sided there (``lo_bound`` / ``hi_bound``), an end beyond the scanned
     values is NaN.
+
+    Attributes
+    ----------
+    name : str
+        The profiled parameter.
+    values, chi2 : list of float
+        The held values and the chi^2 of the refit at each.
+    best_value, best_chi2 : float
+        The best fit's value and the least chi^2 (of the best fit and the refits).
+    scale : float
+        s above: 1 with measured uncertainties, else the best fit's reduced chi^2.
+    admissible : tuple of float
+        (lo, hi), the parameter's admissible range over the values the others may take.
+    lo_bound, hi_bound : bool
+        Whether the 68 % interval's end is the admissible boundary.
     """
 
     name: str
@@ -80,10 +95,38 @@ def profile(
     width: float = 4.0,
     **fit_options,
 ) -> LikelihoodProfile:
-    """Profile likelihood of the family parameter ``name``: refit every other parameter with ``name``
-    held at each of ``values`` (default: ``n_values`` points over best +/- ``width`` standard errors,
-    cut to the admissible range and including its ends when reached). Each refit starts from the
-    neutral fabric and compiles once for all values (the held value is a leaf of the model)."""
+    """Profile likelihood of the family parameter ``name``: every other parameter refitted at each held value.
+
+    Each refit starts from the neutral fabric and compiles once for all values (the held value is a leaf of
+    the model).
+
+    Parameters
+    ----------
+    data : Profiles
+        The measurements, as for :func:`fit`.
+    name : str
+        A free parameter of an orthotropic family (the general family's moments have no closed range).
+    values : array_like, optional
+        At least two finite held values in the admissible range; default ``n_values`` points over best
+        +/- ``width`` standard errors, cut to the admissible range and including its ends when reached.
+    family, fixed, nuisances, scene
+        As for :func:`fit`.
+    n_values : int, optional
+        The number of default values (>= 2).
+    width : float, optional
+        The default span, in standard errors each side of the best (> 0).
+    **fit_options
+        Further :func:`fit` keywords (every fit here uses ``n_starts=1``).
+
+    Returns
+    -------
+    LikelihoodProfile
+
+    Raises
+    ------
+    ValueError
+        For a parameter that is not free, the general family, a bad ``width``, ``n_values`` or ``values``.
+    """
     fixed = dict(fixed or {})
     family = default_family(data) if family is None else family
     fam = family_of(family)

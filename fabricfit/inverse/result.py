@@ -17,31 +17,48 @@ from ..scenes import scene_from_dict
 
 @dataclasses.dataclass(frozen=True)
 class FitResult:
-    """Values, standard errors, covariance and diagnostics of a fit, built once (frozen); :meth:`to_json` is a
-    view and :meth:`from_json` reads it back.
+    """Values, standard errors, covariance and diagnostics of a fit, built once (frozen).
 
-    Attributes:
-      family, names: the family fitted and the free parameters in vector order (family first, then nuisances).
-      values, errors, intervals: name -> best value, standard error (inf along a direction the data do not
+    :meth:`to_json` is a view and :meth:`from_json` reads it back.
+
+    Attributes
+    ----------
+    family, names
+        The family fitted and the free parameters in vector order (family first, then nuisances).
+    values, errors, intervals
+        Name -> best value, standard error (inf along a direction the data do not
         determine, NaN when the fit found no answer) and the 1-sigma interval cut at the admissible boundary.
-      covariance, correlation: of the free parameters (lists of rows, in ``names`` order).
-      moments, moment_errors, moment_covariance: the eight moments k0 .. kb4 by the delta method.
-      stiffness, stiffness_errors: M (3 x 3, Voigt) and its errors.
-      chi2, dof, reduced_chi2: the weighted chi^2 at the optimum (without uncertainties the errors are scaled by
+    covariance, correlation
+        Of the free parameters (lists of rows, in ``names`` order).
+    moments, moment_errors, moment_covariance
+        The eight moments k0 .. kb4 by the delta method.
+    stiffness, stiffness_errors
+        M (3 x 3, Voigt) and its errors.
+    chi2, dof, reduced_chi2
+        The weighted chi^2 at the optimum (without uncertainties the errors are scaled by
         chi^2/dof: chi^2 then tests nothing).
-      status, converged, steps, starts, starts_agree: ``"converged"``, ``"max_steps"``, ``"nonfinite"`` or
+    status, converged, steps, starts, starts_agree
+        ``"converged"``, ``"max_steps"``, ``"nonfinite"`` or
         ``"failed"``; model evaluations of the best start; the number of starts and whether they agreed.
-      singular_values, undetermined: relative singular values of the column-normalised Jacobian and, in words, the
+    singular_values, undetermined
+        Relative singular values of the column-normalised Jacobian and, in words, the
         directions they leave undetermined.
-      at_boundary, admissibility_margin: whether the fabric lies on the admissible boundary, and its signed margin.
-      scene, solver, seconds, versions, resolution, depths: the first dataset's scene (dict), the solver's name, the
+    at_boundary, admissibility_margin
+        Whether the fabric lies on the admissible boundary, and its signed margin.
+    scene, solver, seconds, versions, resolution, depths
+        The first dataset's scene (dict), the solver's name, the
         time spent, the versions of the libraries, the resolution used and the fitted depths.
-      warnings: what the report warns about, most important first.
-      datasets: per dataset (a joint fit's several): label, scene, depths, resolution, its own chi^2 and dof, and
+    warnings
+        What the report warns about, most important first.
+    datasets
+        Per dataset (a joint fit's several): label, scene, depths, resolution, its own chi^2 and dof, and
         ``parameters`` (its own nuisance names -> this result's names).
-      consistency: the leave-one-out check (:mod:`fabricfit.inverse.consistency`), or {}.
-      units: the datasets' units (their sidecars' ``units``; {} when unknown or when they differ).
-      errors_given: whether the data carried uncertainties (sigma_err); without them the errors come from the
+    consistency
+        The leave-one-out check (:mod:`fabricfit.inverse.consistency`), or {}.
+    units
+        The datasets' units (their sidecars' ``units``; {} when unknown or when they differ).
+    errors_given
+        Whether the data carried uncertainties (sigma_err); without them the errors come from the
         residuals' scatter and chi^2 tests nothing.
     """
 

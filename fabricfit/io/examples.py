@@ -13,14 +13,36 @@ def _data_dir():
 
 
 def example_names() -> list[str]:
-    """Names of the bundled example datasets (``fabricfit/io/data/<name>.csv`` with its ``.json``)."""
+    """Names of the bundled example datasets (``fabricfit/io/data/<name>.csv`` with its ``.json``).
+
+    Returns
+    -------
+    list of str
+        Sorted.
+    """
     d = _data_dir()
     names = {p.name[:-4] for p in d.iterdir() if p.name.endswith(".csv")}
     return sorted(n for n in names if (d / f"{n}.json").is_file())
 
 
 def load_example(name: str) -> Profiles:
-    """A bundled example dataset by name (see :func:`example_names`)."""
+    """A bundled example dataset by name (see :func:`example_names`).
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`example_names`.
+
+    Returns
+    -------
+    Profiles
+        The dataset, its scene from the sidecar.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (the message lists the examples).
+    """
     names = example_names()
     if name not in names:
         raise ValueError(f"unknown example {name!r}: available examples are {', '.join(names)}")

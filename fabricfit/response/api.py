@@ -29,7 +29,13 @@ ADMISSIBLE_TOL = 1e-9
 
 
 class PolarResponse(NamedTuple):
-    """r times the polar stresses (compression positive) and r times the grain reorientation."""
+    """r times the polar stresses (compression positive) and r times the grain reorientation.
+
+    Attributes
+    ----------
+    sigma_rr, sigma_tt, sigma_rt, omega : jax.Array
+        r sigma_rr, r sigma_tt, r sigma_rt and r omega, of the shape of theta.
+    """
 
     sigma_rr: jax.Array
     sigma_tt: jax.Array
@@ -38,9 +44,8 @@ class PolarResponse(NamedTuple):
 
 
 def _dtype(fabric):
-    """Working precision: that of the fabric's moments (float64 unless they are all float32). By the
-    moments' dtypes, not JAX's promotion: a weakly typed moment (a Python float, ``jnp.asarray(0.2)``)
-    promotes with float32 to float32, which ran ``Fabric(k0=2.0, ...)`` in single precision."""
+    """Working precision: float64 unless every moment is float32 (by their dtypes, not JAX's weak-type promotion,
+    which ran ``Fabric(k0=2.0, ...)`` in single precision)."""
     dts = [np.dtype(getattr(v, "dtype", None) or np.result_type(v)) for v in jax.tree_util.tree_leaves(fabric)]
     return jnp.float32 if dts and all(d == np.float32 for d in dts) else jnp.float64
 
@@ -81,7 +86,13 @@ MAX_N_WINDOW = 64  # Gauss-Legendre nodes of a narrow window; a mixed sensor tak
 
 
 class Stress(NamedTuple):
-    """In-plane stress components, compression positive, each of shape ``depth.shape + x.shape``."""
+    """In-plane stress components, compression positive, each of shape ``depth.shape + x.shape``.
+
+    Attributes
+    ----------
+    xx, yy, xy : jax.Array
+        sigma_xx, sigma_yy, sigma_xy.
+    """
 
     xx: jax.Array
     yy: jax.Array
@@ -94,8 +105,19 @@ COMPONENTS = ("sigma_yy", "sigma_xx", "sigma_xy", "pressure")
 
 
 def component_of(stress, component: str):
-    """The ``component`` (one of :data:`COMPONENTS`) of a :class:`Stress` (or any (xx, yy, xy) triple), compression
-    positive."""
+    """The ``component`` of a :class:`Stress` (or any (xx, yy, xy) triple), compression positive.
+
+    Parameters
+    ----------
+    stress : Stress or sequence
+        (xx, yy, xy).
+    component : str
+        One of :data:`COMPONENTS` (``"pressure"`` is (xx + yy)/2); ValueError otherwise.
+
+    Returns
+    -------
+    array
+    """
     xx, yy, xy = stress[0], stress[1], stress[2]
     if component == "sigma_yy":
         return yy
@@ -109,8 +131,7 @@ def component_of(stress, component: str):
 
 
 def _masked(fabric, scene, out, x, y, method):
-    """The field with inf at the point load itself and NaN where the fabric is not a valid packing, x is not
-    finite or a point lies outside the scene (:meth:`~fabricfit.scenes.Scene.inside`; x and y broadcast)."""
+    """The field, inf at a point load, NaN for an invalid packing, non-finite x or a point outside the scene."""
     if not scene.windowed and method != "spectral":  # the delta itself
         out = (out[0], jnp.where(scene.at_load(x, y), jnp.inf, out[1]), out[2])
     ok = _valid(fabric) & jnp.all(jnp.isfinite(x)) & scene.inside(x, y)
@@ -125,10 +146,24 @@ def _stress(fabric, scene, x, depth, method, n_theta, resolution, n_window):
 
 def stress_points(fabric, scene, points, *, method="closed", n_theta=DEFAULT_N_THETA, resolution=None,
                   n_window=DEFAULT_N_WINDOW) -> Stress:  # fmt: skip
-    """The stress at scattered points (x_i, depths[i_depth_i]) (:class:`~fabricfit.response.Points`), each
-    component of shape (N,): what a fit evaluates at its data points, by the scene's
-    :meth:`~fabricfit.scenes.Scene.stress_points` at ``resolution`` (a :class:`~fabricfit.scenes.Resolution`;
-    default none). Unchecked: it runs inside the fit's jit (:func:`stress` is the checked, eager entry)."""
+    """The stress at scattered points (x_i, depths[i_depth_i]): what a fit evaluates at its data points.
+
+    By :meth:`~fabricfit.scenes.Scene.stress_points`; unchecked, inside the fit's jit (:func:`stress` checks).
+
+    Parameters
+    ----------
+    fabric, scene, method, n_theta, n_window
+        As for :func:`stress`.
+    points : Points
+        The points (:class:`~fabricfit.response.Points`).
+    resolution : Resolution, optional
+        The spectral resolution (a :class:`~fabricfit.scenes.Resolution`; default none).
+
+    Returns
+    -------
+    Stress
+        Each component of shape (N,).
+    """
     dt = _dtype(fabric)
     scene = scene.with_dtype(dt)
     resolution = Resolution() if resolution is None else resolution
@@ -166,29 +201,41 @@ def stress(
 ) -> Stress:
     """In-plane stress (compression positive) below a force on the surface, shape ``depth.shape + x.shape``.
 
-    Args:
-      fabric: the packing's moments.
-      scene: a scene (:class:`~fabricfit.HalfPlane`, :class:`~fabricfit.Layer`, :class:`~fabricfit.Box`).
-      x: horizontal positions (scalar or 1-D), same length unit as depth.
-      depth: depths y >= 0 (and <= thickness in a layer or box), scalar or 1-D.
-      method: half-plane route: ``"closed"`` (complex potentials with exact window averages,
-        the default), ``"radial"`` (the root-free simple radial distribution; point load and
-        sensor only), ``"spectral"`` (Fourier modes) or ``"orthotropic"`` (the real closed form of an
-        orthotropic fabric, kb2 = kb4 = k2 = 0, under a vertical point load with point sensors: no
-        roots, no complex arithmetic; the fitter's fast path for the orthotropic families). Bounded scenes
-        take ``"closed"`` only (their closed-form half-plane part and the field their boundaries reflect).
-      n_theta: trapezoid nodes of the radial route's force-balance integrals; an eager call warns
+    Parameters
+    ----------
+    fabric, scene : Fabric, Scene
+        The packing's moments; :class:`~fabricfit.HalfPlane`, :class:`~fabricfit.Layer` or :class:`~fabricfit.Box`.
+    x : float or array_like
+        Horizontal positions (scalar or 1-D), same length unit as depth.
+    depth : float or array_like
+        Depths y >= 0 (and <= thickness in a layer or box), scalar or 1-D.
+    method : str, optional
+        Half-plane route: ``"closed"`` (complex potentials with exact window averages, the default), ``"radial"``
+        (the root-free simple radial distribution; point load and sensor only), ``"spectral"`` (Fourier modes) or
+        ``"orthotropic"`` (the real closed form of an orthotropic fabric, kb2 = kb4 = k2 = 0, under a vertical point
+        load with point sensors: no roots, no complex arithmetic; the fitter's fast path for the orthotropic
+        families). Bounded scenes take ``"closed"`` only (a closed-form half-plane part + the reflected field).
+    n_theta : int, optional
+        Trapezoid nodes of the radial route's force-balance integrals; an eager call warns
         (``ResolutionWarning``) below what 1e-12 needs (:func:`fabricfit.response.quadrature.radial_nodes_needed`).
-      n_k, tail: the spectral resolution (a layer's Gauss-Legendre nodes and truncation in decay lengths of the
-        slowest mode, a box's modes); an eager call warns (``ResolutionWarning``) when n_k is below what the
-        error model needs. Ignored by the routes without a spectral part (a closed or radial half-plane), so a
-        caller may always pass the resolution it holds.
-      n_window: Gauss-Legendre nodes for windows narrower than y min Im p / 4.
-      rtol: if given (eager calls only), choose the resolution from this requested accuracy
-        (:meth:`~fabricfit.scenes.Scene.resolution`).
+    n_k, tail : int, float, optional
+        The spectral resolution (a layer's Gauss-Legendre nodes and truncation in decay lengths of the slowest
+        mode, a box's modes); an eager call warns (``ResolutionWarning``) below what the error model needs.
+        Ignored by the routes without a spectral part, so a caller may always pass the resolution it holds.
+    n_window : int, optional
+        Gauss-Legendre nodes for windows narrower than y min Im p / 4, in [1, 64].
+    rtol : float, optional
+        If given (eager calls only), the resolution for this accuracy (:meth:`~fabricfit.scenes.Scene.resolution`).
 
-    Returns:
-      ``Stress(xx, yy, xy)``; int sigma_yy dx = P cos(angle) at every depth.
+    Returns
+    -------
+    Stress
+        ``Stress(xx, yy, xy)``; int sigma_yy dx = P cos(angle) at every depth; inf at a point load itself.
+
+    Raises
+    ------
+    ValueError
+        One line: a route the scene lacks, inadmissible or unstable moments, bad positions, depths or n_window.
     """
     check_scene(scene)
     if method not in scene.routes:
@@ -252,8 +299,7 @@ def stress(
 
 
 def bucket_size(n: int) -> int:
-    """The smallest of 1, 2, 3, 4, 6, 8, 12, 16, 24, ... (2^k and 3 * 2^k) that holds ``n``: at most
-    a third of a padded axis is padding, and a handful of sizes cover every grid."""
+    """The smallest of 1, 2, 3, 4, 6, 8, 12, ... (2^k and 3 * 2^k) >= ``n``: at most a third is padding."""
     if n <= 2:
         return max(n, 1)
     p = 1 << (int(n - 1).bit_length() - 1)  # the largest power of two below n
@@ -269,8 +315,15 @@ def pad_to_bucket(a: np.ndarray) -> np.ndarray:
 def sigma_yy(fabric: Fabric, scene, x, depth, **options):
     """Vertical stress sigma_yy (compression positive), shape ``depth.shape + x.shape``.
 
-    ``stress(fabric, scene, x, depth, **options).yy``; see :func:`stress` for the scenes, routes
-    and resolution options. int sigma_yy dx = P cos(angle) at every depth.
+    Parameters
+    ----------
+    fabric, scene, x, depth, **options
+        As for :func:`stress` (its routes and resolution keywords).
+
+    Returns
+    -------
+    jax.Array
+        ``stress(fabric, scene, x, depth, **options).yy``; int sigma_yy dx = P cos(angle) at every depth.
     """
     return stress(fabric, scene, x, depth, **options).yy
 
@@ -286,8 +339,21 @@ def _halfplane_polar(fabric, theta, force, angle, n_theta):
 def halfplane_polar(fabric: Fabric, theta, force=1.0, angle=0.0, *, n_theta: int = DEFAULT_N_THETA) -> PolarResponse:
     """Half-plane response in polar form: r sigma_rr(theta), r omega(theta) (sigma_tt = sigma_rt = 0).
 
-    theta is measured from the downward vertical (+y), positive towards +x, |theta| <= pi/2.
     r sigma_rr = (A cos theta + B sin theta) / s(theta) with s the directional compliance.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The packing's moments (admissible and stable: ValueError otherwise).
+    theta : float or array_like
+        Measured from the downward vertical (+y), positive towards +x, |theta| <= pi/2.
+    force, angle, n_theta : float, float, int, optional
+        P and its angle, as in :class:`~fabricfit.HalfPlane`; the force-balance integrals' trapezoid nodes.
+
+    Returns
+    -------
+    PolarResponse
+        sigma_tt and sigma_rt are zeros.
     """
     _check_fabric_eager(fabric)
     check_scene(HalfPlane(force, angle))
@@ -307,11 +373,22 @@ def _fullplane_polar(fabric, theta, force, angle):
 
 
 def fullplane_polar(fabric: Fabric, theta, force=1.0, angle=0.0) -> PolarResponse:
-    """Infinite-plane point-force response (paper eq. d_j sigma_ij = f_i delta): r sigma_rr, r sigma_tt,
-    r sigma_rt, r omega.
+    """Infinite-plane point-force response (paper eq. d_j sigma_ij = f_i delta), compression positive.
 
-    theta from +y (the direction of a vertical force f = P (sin angle, cos angle)), positive
-    towards +x; compression positive; exact at and near isotropy (divided-difference potentials).
+    r sigma_rr, r sigma_tt, r sigma_rt, r omega; exact at and near isotropy (divided-difference potentials).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The packing's moments (admissible and stable: ValueError otherwise).
+    theta : float or array_like
+        From +y (the direction of a vertical force f = P (sin angle, cos angle)), positive towards +x.
+    force, angle : float, optional
+        P and its angle (finite).
+
+    Returns
+    -------
+    PolarResponse
     """
     _check_fabric_eager(fabric)
     _check_array("theta", theta)

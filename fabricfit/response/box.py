@@ -149,17 +149,24 @@ def box_stress(fabric, scene, x, y, mean, reflected, n_window):
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Box(Scene):
-    """A layer 0 <= y <= ``thickness`` between two frictionless rigid walls at x = -+``width``/2, on a rigid base,
-    with the force on the top surface at x = ``load_x``. A mirror-symmetric fabric only (k2 = kb2 = kb4 = 0: the
+    """A layer 0 <= y <= ``thickness`` between two frictionless rigid walls at x = -+``width``/2, on a rigid base.
+
+    The force acts on the top surface at x = ``load_x``. A mirror-symmetric fabric only (k2 = kb2 = kb4 = 0: the
     walls are mirror planes); the field is an exact image and Fourier series (module docstring).
 
-    Attributes:
-      width: W > 0, the distance between the walls.
-      thickness: h > 0.
-      base: ``"no-slip"`` or ``"frictionless"`` (a :class:`~fabricfit.scenes.Base` or its name; a traced
+    Attributes
+    ----------
+    width : float or jax.Array
+        W > 0, the distance between the walls.
+    thickness : float or jax.Array
+        h > 0.
+    base : Base, str or BaseValue
+        ``"no-slip"`` or ``"frictionless"`` (a :class:`~fabricfit.scenes.Base` or its name; a traced
         :class:`~fabricfit.scenes.BaseValue`).
-      load_x: where the force acts, |load_x| <= W/2 (with a footprint, inside the walls).
-      force, angle, load_width, sensor_width: as in :class:`~fabricfit.HalfPlane`.
+    load_x : float or jax.Array
+        Where the force acts, |load_x| <= W/2 (with a footprint, inside the walls).
+    force, angle, load_width, sensor_width, sensor_kernel
+        As in :class:`~fabricfit.HalfPlane`.
     """
 
     kind: ClassVar[str] = "box"

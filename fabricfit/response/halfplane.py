@@ -188,17 +188,23 @@ def route_stress(fabric: Fabric, scene, x, y, method, n_theta, resolution, n_win
 class HalfPlane(Scene):
     """Semi-infinite packing y >= 0 with a free surface y = 0 and a force on it at x = 0.
 
-    Attributes:
-      force: P (per unit length), > 0.
-      angle: radians from the downward vertical, towards +x; |angle| < pi/2.
-      load_width: None (a point force) or the width a > 0 of a uniform footprint.
-      sensor_width: None (point sensors) or the width d > 0 each value is averaged over.
-      sensor_kernel: the sensor's weight (static; :data:`fabricfit.kernels.SHAPES`, default ``"box"``: uniform over
-        [x - d/2, x + d/2]); ``sensor_width`` is its width (:mod:`fabricfit.scenes`).
-
     Every field is a differentiable leaf. Routes (``method=``): ``"closed"`` (complex potentials, the default),
     ``"radial"`` and ``"orthotropic"`` (point load and sensors), ``"spectral"`` (Fourier modes: the one route
     with a resolution).
+
+    Attributes
+    ----------
+    force : float or jax.Array
+        P (per unit length), > 0.
+    angle : float or jax.Array
+        Radians from the downward vertical, towards +x; |angle| < pi/2.
+    load_width : float, jax.Array or None
+        None (a point force) or the width a > 0 of a uniform footprint.
+    sensor_width : float, jax.Array or None
+        None (point sensors) or the width d > 0 each value is averaged over.
+    sensor_kernel : str
+        The sensor's weight (static; :data:`fabricfit.kernels.SHAPES`, default ``"box"``: uniform over
+        [x - d/2, x + d/2]); ``sensor_width`` is its width (:mod:`fabricfit.scenes`).
     """
 
     kind: ClassVar[str] = "halfplane"

@@ -248,15 +248,19 @@ MIN_FIT_N_K = 256  # the fewest wavenumber nodes a layer fit starts from
 class Layer(Scene):
     """A layer 0 <= y <= ``thickness`` with a free top surface, resting on a rigid base; the force at x = 0.
 
-    Attributes:
-      thickness: h > 0.
-      base: a :class:`~fabricfit.scenes.Base` or its name (held as a traced :class:`~fabricfit.scenes.BaseValue`):
-        ``"no-slip"`` (u = 0 at y = h) or
-        ``"frictionless"`` (u_y = 0 and sigma_xy = 0 at y = h).
-      force, angle, load_width, sensor_width: as in :class:`~fabricfit.HalfPlane`.
-
     sigma = closed-form half-plane + the field reflected by the base, integrated over wavenumbers
     (:class:`~fabricfit.scenes.Resolution`: n_k Gauss-Legendre nodes up to ``tail`` decay lengths).
+
+    Attributes
+    ----------
+    thickness : float or jax.Array
+        h > 0.
+    base : Base, str or BaseValue
+        A :class:`~fabricfit.scenes.Base` or its name (held as a traced :class:`~fabricfit.scenes.BaseValue`):
+        ``"no-slip"`` (u = 0 at y = h) or
+        ``"frictionless"`` (u_y = 0 and sigma_xy = 0 at y = h).
+    force, angle, load_width, sensor_width, sensor_kernel
+        As in :class:`~fabricfit.HalfPlane`.
     """
 
     kind: ClassVar[str] = "layer"

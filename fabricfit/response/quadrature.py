@@ -162,10 +162,30 @@ def check_nodes(fabric, ratio: float, n_k: int, tail: float, stacklevel: int = 4
 
 
 def spectral_resolution(fabric: Fabric, scene, x, depth, rtol: float) -> tuple[int, float]:
-    """(n_k, tail) that the error model says reach ``rtol`` for ``scene``'s spectral part at positions ``x`` and
-    depths ``depth`` (the scene's :meth:`~fabricfit.scenes.Scene.resolution`, for the spectral route of a
-    half-plane); concrete inputs only; pass the result to :func:`fabricfit.stress` as ``n_k=..., tail=...`` to
-    jit, vmap or grad."""
+    """(n_k, tail) that the error model says reach ``rtol`` for ``scene``'s spectral part.
+
+    The scene's :meth:`~fabricfit.scenes.Scene.resolution`, for the spectral route of a half-plane; concrete
+    inputs only; pass the result to :func:`fabricfit.stress` as ``n_k=..., tail=...`` to jit, vmap or grad.
+
+    Parameters
+    ----------
+    fabric, scene, x, depth
+        As for :func:`fabricfit.stress` (concrete).
+    rtol : float
+        The requested relative accuracy.
+
+    Returns
+    -------
+    n_k : int
+        Wavenumber nodes (a box: modes).
+    tail : float
+        Truncation, in decay lengths of the slowest mode.
+
+    Raises
+    ------
+    ValueError
+        Under a trace (jit, vmap, grad).
+    """
     if not is_concrete(fabric, scene, x, depth):
         raise ValueError("spectral_resolution chooses resolutions from concrete inputs: call it outside jit/vmap/grad")
     r = scene.resolution(fabric, x, depth, rtol, method="spectral")

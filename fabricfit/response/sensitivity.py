@@ -19,8 +19,23 @@ def sensitivity(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-8) -> dict:
     Names: the eight moments ``k0 .. kb4``; the scene's numeric leaves (``force``, ``angle`` and, where
     present, ``thickness``, ``width``, ``load_x``, ``load_width``, ``sensor_width``); ``offset``, the load moved
     by x0 relative to the sensors as a fit's offset nuisance moves it (:meth:`~fabricfit.scenes.Scene.offset`:
-    d/dx0 = -d/dx where the scene has no lateral bounds; a box's walls stay where they are). A scene with a
-    spectral part uses the resolution that ``rtol`` selects (:meth:`~fabricfit.scenes.Scene.resolution`).
+    d/dx0 = -d/dx where the scene has no lateral bounds; a box's walls stay where they are).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        The packing's moments.
+    scene : Scene
+        The scene (checked eagerly, as by :func:`fabricfit.stress`).
+    x, depth : array_like
+        Positions and depths (1-D).
+    rtol : float, optional
+        A scene with a spectral part uses the resolution it selects (:meth:`~fabricfit.scenes.Scene.resolution`).
+
+    Returns
+    -------
+    dict
+        name -> array of shape ``(depth.size, x.size)``.
     """
     x, depth = np.asarray(x, dtype=float), np.asarray(depth, dtype=float)
     r = scene.resolution(fabric, x, depth, rtol)
