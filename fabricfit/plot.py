@@ -59,6 +59,16 @@ def _scene_text(scene: dict) -> str:
     return scene_from_dict(scene).describe(short=True)
 
 
+def unit_labels(units) -> tuple[str, str]:
+    """The (length, stress) axis suffixes of a sidecar's ``units`` (``{"length": "mm", "force": "N per mm"}`` ->
+    (" (mm)", " (N per mm / mm)")); each unit is cut at its first ";" or "(" (the bundled examples explain theirs),
+    an empty suffix where a unit is not given."""
+    short = {k: str(v).split(";")[0].split("(")[0].strip() for k, v in dict(units or {}).items() if v}
+    length, force = short.get("length", ""), short.get("force", "")
+    stress = short.get("stress") or (f"{force} / {length}" if force and length else "")
+    return (f" ({length})" if length else ""), (f" ({stress})" if stress else "")
+
+
 def _profile_row(ax_d, ax_r, data, model_curve, reduced_chi2, title=""):
     """One dataset's row of :func:`fit_figure`: data and model per depth, and the residuals."""
     depths = np.asarray(data.depths)
@@ -75,13 +85,14 @@ def _profile_row(ax_d, ax_r, data, model_curve, reduced_chi2, title=""):
         model_at = pts[j][np.searchsorted(xu, data.x[m])]
         res = data.sigma_yy[m] - model_at
         ax_r.plot(data.x[m], res / (err if err is not None else 1.0), "o", ms=2.5, color=col)
-    ax_d.set_xlabel("x")
-    ax_d.set_ylabel(LABELS.get(getattr(data, "component", "sigma_yy"), "stress") + " (compression > 0)")
+    length, stress = unit_labels(getattr(data, "units", None))
+    ax_d.set_xlabel("x" + length)
+    ax_d.set_ylabel(LABELS.get(getattr(data, "component", "sigma_yy"), "stress") + stress + ", compression > 0")
     ax_d.set_title("data and fit" + (f" — {title}" if title else ""), fontsize=9 if title else None)
     ax_d.legend(fontsize=7, frameon=False)
     ax_r.axhline(0, color="0.5", lw=0.8)
-    ax_r.set_xlabel("x")
-    ax_r.set_ylabel("residual / uncertainty" if data.sigma_err is not None else "residual")
+    ax_r.set_xlabel("x" + length)
+    ax_r.set_ylabel("residual / uncertainty" if data.sigma_err is not None else "residual" + stress)
     ax_r.set_title(f"residuals, reduced $\\chi^2$ = {reduced_chi2:.3g}")
 
 
@@ -134,8 +145,8 @@ def fit_figure(data, result, model_curve=None):
     if data.fabric is not None:
         f = data.fabric
         ax_k.plot(float(f.kb1) / float(f.kb0), 4 * float(f.kb3) / float(f.kb0), "b*", ms=9, label="from contacts")
-    ax_k.set_xlabel(r"$\bar\kappa_1/\bar\kappa_0$")
-    ax_k.set_ylabel(r"$4\bar\kappa_3/\bar\kappa_0$")
+    ax_k.set_xlabel(r"kb1 = $\bar\kappa_1/\bar\kappa_0$")  # the report's names (kb0 = 1 in every family)
+    ax_k.set_ylabel(r"4 kb3 = $4\bar\kappa_3/\bar\kappa_0$")
     ax_k.set_title("admissible domain (grey squares: Fig. 1)")
     ax_k.legend(fontsize=7, frameon=False, loc="lower right")
     fig.tight_layout()

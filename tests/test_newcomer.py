@@ -122,3 +122,34 @@ def test_readme_names_no_machine_path_and_counts_the_bundled_examples():
 def test_printed_data_line_for_the_bundled_example_has_no_path(tmp_path, capsys):
     code, _, out = _cli(["fit", "--starts", "1", "--out", str(tmp_path / "r.json")], capsys)
     assert code == 0 and out.splitlines()[0].startswith("data: bundled example square45_r0.1 (")
+
+
+def test_the_figure_carries_the_sidecars_units_and_the_reports_names():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fabricfit import plot
+
+    data = _halfplane()
+    result = ff.fit(data, n_starts=1, consistency=False)
+    fig = plot.fit_figure(data, result)
+    profile, residuals, domain = fig.axes[:3]
+    assert profile.get_xlabel() == "x (mm)" and "(N / mm)" in profile.get_ylabel()
+    assert residuals.get_xlabel() == "x (mm)"
+    assert domain.get_xlabel().startswith("kb1 =") and domain.get_ylabel().startswith("4 kb3 =")
+    assert all(n in result.report() for n in ("kb1", "kb3"))  # the names the domain's axes use
+    assert plot.unit_labels({}) == ("", "") and plot.unit_labels({"length": "mm", "stress": "kPa"}) == (
+        " (mm)",
+        " (kPa)",
+    )
+    matplotlib.pyplot.close(fig)
+
+
+def test_a_joint_report_without_uncertainties_prints_no_reduced_chi_square_per_dataset():
+    data = _halfplane()
+    bare = [ff.Profiles.from_arrays(data.depth, data.x, data.sigma_yy * k, None, scene=ff.HalfPlane(), name=n)
+            for k, n in ((1.0, "a"), (1.1, "b"))]  # fmt: skip
+    text = ff.fit(bare, n_starts=1, consistency=False).report()
+    rows = [line for line in text.splitlines() if line.strip().startswith("dataset ")]
+    assert len(rows) == 2 and all("residual sum of squares" in r and "reduced" not in r for r in rows)
+    assert "reduced chi-square" not in text

@@ -205,8 +205,15 @@ class FitResult:
             f"starts, agree: {self.starts_agree})",
             *chi,
             *(
-                f"      dataset {d['label']:10s} chi-square {d['chi2']:.6g} over {d['n_points']} points, "
-                f"reduced {d['reduced_chi2']:.4g}  ({_scene_words(d['scene'])})"
+                (
+                    f"      dataset {d['label']:10s} chi-square {d['chi2']:.6g} over {d['n_points']} points, "
+                    f"reduced {d['reduced_chi2']:.4g}  ({_scene_words(d['scene'])})"
+                )
+                if self.errors_given
+                else (
+                    f"      dataset {d['label']:10s} residual sum of squares {d['chi2']:.6g} over {d['n_points']} "
+                    f"points  ({_scene_words(d['scene'])})"
+                )
                 for d in (self.datasets if len(self.datasets) > 1 else [])
             ),
             f"    admissibility margin = {self.admissibility_margin:.3g}  (the fabric's scale-free distance to the "
