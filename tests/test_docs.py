@@ -75,3 +75,18 @@ def test_the_readmes_csv_sidecar_and_python_run_as_written(tmp_path, monkeypatch
     assert result.status == "converged" and result.family == "incompressible-orthotropic"
     assert ff.Profiles.from_csv(tmp_path / "data.csv").scene == ff.scenes.scene_from_dict(side["scene"])
     assert blocks["bash"].split()[:4] == ["fabricfit", "fit", "data.csv", "--scene"]
+
+
+def test_the_command_lines_of_the_readme_and_getting_started_parse():
+    """Every ``fabricfit …`` line in their bash blocks is a valid command for the parser (its flags exist)."""
+    import shlex
+
+    from fabricfit import cli
+
+    parser = cli.build_parser()
+    texts = [README, (ROOT / "docs" / "getting-started.md").read_text()]
+    lines = [ln for t in texts for b in re.findall(r"```bash\n(.*?)```", t, re.S) for ln in b.splitlines()]
+    commands = [ln[ln.index("fabricfit ") :] for ln in lines if "fabricfit " in ln and not ln.lstrip().startswith("#")]
+    assert len(commands) >= 3
+    for command in commands:
+        parser.parse_args(shlex.split(command)[1:])
