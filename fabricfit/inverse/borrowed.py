@@ -16,10 +16,21 @@ from .solvers import RESULTS, Solver, finish
 
 @dataclasses.dataclass(frozen=True)
 class OptimistixLM(Solver):
-    """optimistix's Levenberg-Marquardt (the previous default; kept for the side-by-side benchmark:
-    it evaluates the model several times per step, see docs/performance.md), driven by
-    :func:`iterative_solve` through optimistix's own ``init``, ``step`` and ``terminate`` per pair (vmapped with
-    equinox, which keeps the state's jaxprs static)."""
+    """optimistix's Levenberg-Marquardt, driven through its own ``init``, ``step`` and ``terminate`` per pair.
+
+    The previous default, kept for the side-by-side benchmark (it evaluates the model several times per step, see
+    docs/performance.md); :func:`~fabricfit.inverse.solvers.iterative_solve` runs it per (dataset, start) pair,
+    vmapped with equinox (which keeps the state's jaxprs static). Its ``name`` is ``"optimistix-lm"``.
+
+    Attributes
+    ----------
+    rtol : float
+        optimistix's relative tolerance (its Cauchy test on the step and on chi^2).
+    max_steps : int
+        The most iterations a (dataset, start) pair may take.
+    atol : float
+        optimistix's absolute tolerance.
+    """
 
     name: ClassVar[str] = "optimistix-lm"
     restartable: ClassVar[bool] = True
@@ -130,7 +141,17 @@ class OptaxSolver(Solver):
 
 @dataclasses.dataclass(frozen=True)
 class LBFGS(OptaxSolver):
-    """optax L-BFGS with its zoom line search, in unconstrained coordinates."""
+    """optax L-BFGS with its zoom line search, in unconstrained coordinates (``name`` ``"lbfgs"``).
+
+    Stopped when chi^2/2 changes by less than ``rtol`` (relative) in one step.
+
+    Attributes
+    ----------
+    rtol : float
+        Relative tolerance on the change of the loss between steps.
+    max_steps : int
+        The most iterations a (dataset, start) pair may take.
+    """
 
     name: ClassVar[str] = "lbfgs"
 
@@ -149,7 +170,19 @@ class LBFGS(OptaxSolver):
 
 @dataclasses.dataclass(frozen=True)
 class Adam(OptaxSolver):
-    """optax Adam with a cosine-decay schedule from ``learning_rate`` over ``max_steps``."""
+    """optax Adam with a cosine-decay schedule from ``learning_rate`` over ``max_steps`` (``name`` ``"adam"``).
+
+    In unconstrained coordinates; stopped when chi^2/2 changes by less than ``rtol`` (relative) in one step.
+
+    Attributes
+    ----------
+    rtol : float
+        Relative tolerance on the change of the loss between steps.
+    max_steps : int
+        The most iterations a (dataset, start) pair may take; also the length of the schedule.
+    learning_rate : float
+        The schedule's initial learning rate (it decays to 1e-3 of it over ``max_steps``).
+    """
 
     name: ClassVar[str] = "adam"
 
@@ -163,7 +196,15 @@ class Adam(OptaxSolver):
 
 @dataclasses.dataclass(frozen=True)
 class ProjectedAdam(Adam):
-    """:class:`Adam` in the physical parameters, projected onto the admissible set after every step."""
+    """:class:`Adam` in the physical parameters, projected onto the admissible set after every step.
+
+    Its ``name`` is ``"projected-adam"``; orthotropic families only (those with a Euclidean projection).
+
+    Attributes
+    ----------
+    rtol, max_steps, learning_rate : float, int, float
+        As :class:`Adam`'s: the loss's relative tolerance, the steps (the schedule's length), the initial rate.
+    """
 
     name: ClassVar[str] = "projected-adam"
     projected: ClassVar[bool] = True

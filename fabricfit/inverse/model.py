@@ -34,7 +34,28 @@ class Model:
     A pytree (the scene's leaves, the fixed values and the resolution's tail are leaves, the rest static), so
     the jitted solvers compile once per problem shape and are reused for every dataset of that shape.
     ``resolution`` is the scene's own (:meth:`~fabricfit.scenes.Scene.fit_resolution`), ``route`` the one it
-    chooses for the family (:meth:`~fabricfit.scenes.Scene.route_for`).
+    chooses for the family (:meth:`~fabricfit.scenes.Scene.route_for`). :func:`build_model` builds one.
+
+    Attributes
+    ----------
+    family : Family
+        The fabric family (:data:`fabricfit.FAMILIES`).
+    scene : Scene
+        The scene the model's stress is computed in (a pytree leaf).
+    free : tuple of str
+        The family parameters that are optimised, in vector order.
+    fixed : dict
+        The family parameters held at given values (name -> array leaf).
+    nuisances : tuple of str
+        Of ``"force_scale"``, ``"offset"``, ``"baseline"`` (:mod:`fabricfit.inverse.params`).
+    n_depths : int
+        The number of distinct depths (one baseline each, when ``"baseline"`` is a nuisance).
+    resolution : Resolution
+        The spectral resolution the model is evaluated at.
+    route : str
+        The response route (``method`` of :func:`~fabricfit.response.stress_points`).
+    component : str
+        The measured stress component the model computes (:data:`fabricfit.response.COMPONENTS`).
     """
 
     family: Family
@@ -122,7 +143,35 @@ def _layout(free, nuisances, n_depths) -> Layout:
 def build_model(
     data, family_name="incompressible-orthotropic", *, fixed=None, nuisances=DEFAULT_NUISANCES, scene=None, rtol=1e-8
 ) -> Model:
-    """The smallest model for ``data``: only free parameters are optimised; a half-plane runs no layer solver."""
+    """The smallest model for ``data``: only free parameters are optimised; a half-plane runs no layer solver.
+
+    Parameters
+    ----------
+    data : Measurements
+        A dataset (:class:`fabricfit.Profiles`, or any :class:`~fabricfit.inverse.measurements.Measurements`):
+        its ``x``, ``depths``, ``component`` and, unless ``scene`` is given, its ``scene``.
+    family_name : str
+        A family of :data:`fabricfit.FAMILIES`.
+    fixed : dict, optional
+        Family parameters held at given values (the rest are free).
+    nuisances : tuple of str
+        Of ``"force_scale"``, ``"offset"``, ``"baseline"``.
+    scene : Scene, optional
+        Replaces the data's scene.
+    rtol : float
+        The accuracy the scene's spectral part is resolved to, at the neutral fabric
+        (:meth:`~fabricfit.scenes.Scene.fit_resolution`).
+
+    Returns
+    -------
+    Model
+        The model, its route chosen by the scene for the family and its resolution fixed.
+
+    Raises
+    ------
+    ValueError
+        One line, for bad fixed values or nuisances, no scene, or a family the scene cannot fit.
+    """
     fam = family(family_name)
     fixed = dict(fixed or {})
     fam.check_fixed(fixed)

@@ -40,7 +40,19 @@ SOLVERS: dict[str, type] = {}  # name -> class, filled by subclassing Solver (he
 
 
 class RESULTS(enum.IntEnum):
-    """Why a (dataset, start) pair stopped; the best pair's is a fit's ``status`` (its ``name``)."""
+    """Why a (dataset, start) pair stopped; the best pair's is a fit's ``status`` (its ``name``).
+
+    Attributes
+    ----------
+    converged
+        The step and the change of chi^2 fell below the tolerances (0).
+    max_steps
+        The solver used every step it was given without converging (1).
+    nonfinite
+        The residuals are not finite at the start, or at every point tried (2).
+    stalled
+        No step lowers chi^2: the damping grew without bound, a flat or non-smooth chi^2 (3).
+    """
 
     converged = 0
     max_steps = 1
@@ -203,8 +215,9 @@ class Solver:
 
 @dataclasses.dataclass(frozen=True)
 class LevenbergMarquardt(Solver):
-    """Levenberg-Marquardt on the weighted residuals, from each row of z0 (vmapped), with one model
-    evaluation per iteration: each iteration evaluates (r, J) once, at the trial point z + dz
+    """Levenberg-Marquardt on the weighted residuals (the default, ``"lm"``), one model evaluation per iteration.
+
+    From each row of z0 (vmapped), each iteration evaluates (r, J) once, at the trial point z + dz
     (:func:`~fabricfit.inverse.model.residual_and_jacobian`; the first trial is the start itself), and
     keeps it if chi^2 fell. The step solves (J^T J + mu I) dz = -J^T r by QR of [J; sqrt(mu) I], its
     family coordinates capped at MAX_STEP; mu starts at TAU max diag(J^T J) and follows Nielsen's rule
@@ -219,6 +232,15 @@ class LevenbergMarquardt(Solver):
     a trial tied with the current chi^2 to rounding is accepted (near the optimum chi^2 cannot rank them).
     The Jacobian of the accepted point comes back with the optimum, so the analysis evaluates nothing.
     ``steps`` counts model evaluations, the start's included (a restarted pass re-evaluates its start).
+
+    Attributes
+    ----------
+    rtol : float
+        Relative tolerance of the Cauchy test (on the step and on the change of chi^2).
+    max_steps : int
+        The most model evaluations a (dataset, start) pair may take.
+    atol : float
+        Absolute tolerance of the Cauchy test, and of the gradient's vanishing.
     """
 
     name: ClassVar[str] = "lm"
@@ -306,9 +328,28 @@ MU_MAX = 1e250  # LM's damping beyond which no step can lower chi^2 (stalled)
 
 
 def as_solver(solver, **settings) -> Solver:
-    """``solver`` itself if it is a :class:`Solver`, else the solver named by the string, built from the keyword
-    ``settings`` it takes (None: the solver's own default, the one owner of every default; one-line ValueError for
-    an unknown name)."""
+    """``solver`` itself if it is a :class:`Solver`, else the solver named by the string, built from ``settings``.
+
+    Parameters
+    ----------
+    solver : str or Solver
+        A solver, or the ``name`` of one in :data:`SOLVERS` (``"lm"``, ``"lbfgs"``, ``"adam"``,
+        ``"projected-adam"``, ``"optimistix-lm"``).
+    **settings
+        Fields of the named solver (``rtol``, ``atol``, ``max_steps``, ``learning_rate``); those it does not take
+        are ignored, and None leaves the solver's own default (the one owner of every default). Ignored when
+        ``solver`` is a :class:`Solver`.
+
+    Returns
+    -------
+    Solver
+        The solver.
+
+    Raises
+    ------
+    ValueError
+        One line, for an unknown name.
+    """
     if isinstance(solver, Solver):
         return solver
     if solver not in SOLVERS:

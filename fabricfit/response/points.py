@@ -16,8 +16,19 @@ import numpy as np
 
 
 class Points(NamedTuple):
-    """N points (x_i, depths[i_depth_i]): ``depths`` the sorted distinct depths (D,), ``x`` (N,) and
-    ``i_depth`` (N,) integers into ``depths``. A pytree of arrays (host or device)."""
+    """N scattered points ``(x[i], depths[i_depth[i]])``, grouped by their distinct depths.
+
+    A pytree of arrays (host or device); :func:`points_of` builds one from flat arrays.
+
+    Attributes
+    ----------
+    depths : jax.Array
+        The sorted distinct depths, (D,).
+    x : jax.Array
+        The lateral position of each point, (N,).
+    i_depth : jax.Array
+        Integers (N,) into ``depths``: point i lies at depth ``depths[i_depth[i]]``.
+    """
 
     depths: jax.Array
     x: jax.Array
@@ -30,7 +41,20 @@ class Points(NamedTuple):
 
 
 def points_of(depth, x) -> Points:
-    """The :class:`Points` of flat arrays ``depth`` and ``x`` (N,) (host numpy arrays, in the given order)."""
+    """The :class:`Points` of flat arrays ``depth`` and ``x`` (host numpy arrays, in the given order).
+
+    Parameters
+    ----------
+    depth : array_like
+        The depth of each point, (N,).
+    x : array_like
+        The lateral position of each point, (N,).
+
+    Returns
+    -------
+    Points
+        The points in the given order, their depths grouped into sorted distinct ``depths``.
+    """
     du, i_d = np.unique(np.asarray(depth, dtype=float), return_inverse=True)
     return Points(du, np.asarray(x, dtype=float).reshape(-1), i_d.reshape(-1))
 

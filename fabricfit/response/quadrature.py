@@ -66,10 +66,25 @@ def window_factor(k, windows):
 
 
 def radial_nodes_needed(fabric: Fabric, rtol: float = 1e-12) -> int:
-    """Trapezoid nodes the radial route needs for ``rtol``: its pi-periodic integrands 1/s(t) are analytic
-    in the strip |Im t| < d, d = min_j Im arctan p_j (s vanishes where tan t = p_j, the roots of
-    H(p, 1) = 0), so the rule's error falls as e^{-2 n d}: n >= (ln(1/rtol) + 2) / (2 d). Low friction
-    (r -> 0) brings the roots to the real axis (rays) and d -> 0. Concrete inputs (numpy roots)."""
+    """Trapezoid nodes the radial route needs to reach ``rtol``.
+
+    Its pi-periodic integrands 1/s(t) are analytic in the strip |Im t| < d, d = min_j Im arctan p_j (s vanishes
+    where tan t = p_j, the roots of H(p, 1) = 0), so the rule's error falls as e^{-2 n d}:
+    n >= (ln(1/rtol) + 2) / (2 d). Low friction (r -> 0) brings the roots to the real axis (rays) and d -> 0.
+    Concrete inputs (numpy roots).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        One concrete fabric.
+    rtol : float
+        The relative accuracy asked for.
+
+    Returns
+    -------
+    int
+        The number of nodes n (2**31 - 1 when a root is real, d = 0).
+    """
     S = np.asarray(_compliance(fabric.to_array()), dtype=float)
     p = np.roots([S[0, 0], 2 * S[0, 2], 2 * S[0, 1] + S[2, 2], 2 * S[1, 2], S[1, 1]])
     d = float(np.min(np.abs(np.imag(np.arctan(p.astype(complex))))))
@@ -100,6 +115,20 @@ def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEF
     for the half-plane route, h for the field reflected by a layer's base). The model,
     n_k >= 0.35 U (x_over_scale + max |Re p|) + 32 for ~1e-12 of the profile maximum, is calibrated
     by ``benchmarks/halfplane_accuracy.py`` (its numbers are in docs/accuracy.md).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        One concrete fabric.
+    x_over_scale : float
+        The reach |x| (plus the windows' half-widths) in units of the length scale.
+    tail : float
+        The truncation U min Im p of the integral, in decay lengths of the slowest mode.
+
+    Returns
+    -------
+    int
+        The number of Gauss-Legendre nodes n_k.
     """
     beta, re_max, _ = (float(v) for v in _root_summary(fabric.to_array()))
     umax = tail / beta

@@ -20,7 +20,15 @@ from ..guards import is_concrete
 
 
 class RayLimit(NamedTuple):
-    """sigma_yy in the hyperbolic limit: deltas at ``positions`` (x) with vertical loads ``weights``."""
+    """sigma_yy in the hyperbolic limit: deltas at ``positions`` (x) with vertical loads ``weights``.
+
+    Attributes
+    ----------
+    positions : jax.Array
+        The x of the two rays at each depth, ``[..., 2]``: -c0 y and +c0 y.
+    weights : jax.Array
+        The vertical load each ray carries, P/2, broadcast to the shape of ``positions``.
+    """
 
     positions: jax.Array
     weights: jax.Array
@@ -30,6 +38,21 @@ def ray_slope(fabric: Fabric):
     """c0 with rays along x = +-c0 y: c0^-2 = (kb0 - kb1)/(kb0/4 - kb3) - 1 (= tan^2 alpha0).
 
     For a lattice with contacts at +-alpha0 (symmetric about both axes; eager calls check it).
+
+    Parameters
+    ----------
+    fabric : Fabric
+        A two-direction (n = 2) lattice: kb2 = kb4 = 0 and 4 kb3/kb0 = 2 (kb1/kb0)^2 - 1, with c0^-2 > 0.
+
+    Returns
+    -------
+    jax.Array
+        c0, the slope of the rays (1/tan alpha0).
+
+    Raises
+    ------
+    ValueError
+        On a concrete fabric that is not such a lattice, or has no ray limit (c0^-2 <= 0).
     """
     f = fabric
     if is_concrete(f):
@@ -48,7 +71,22 @@ def ray_slope(fabric: Fabric):
 
 
 def ray_limit(fabric: Fabric, depth, force=1.0) -> RayLimit:
-    """Limiting sigma_yy below a vertical force at ``depth`` (array): rays at x = -+c0 y, P/2 each."""
+    """Limiting sigma_yy below a vertical force at ``depth`` (array): rays at x = -+c0 y, P/2 each.
+
+    Parameters
+    ----------
+    fabric : Fabric
+        A two-direction lattice (:func:`ray_slope`).
+    depth : array_like
+        Depths y >= 0 (any shape).
+    force : float or array_like
+        The vertical force P.
+
+    Returns
+    -------
+    RayLimit
+        The rays' positions ``[..., 2]`` (-c0 y, +c0 y) and their loads P/2.
+    """
     c0 = ray_slope(fabric)
     d = jnp.asarray(depth, dtype=float)
     if is_concrete(d) and np.any(np.asarray(d) < 0):

@@ -103,6 +103,17 @@ def upper_factor(S):
     """(s, q): p^2 - s p + q is the factor of the Lekhnitskii quartic with roots in Im p > 0.
 
     Works on batches (leading axes of S). Isotropic: s = 2i, q = -1 (double root p = i).
+
+    Parameters
+    ----------
+    S : jax.Array
+        Compliances ``[..., 3, 3]`` (Voigt xx, yy, shear), e.g. :func:`fabricfit.fabric.compliance`.
+
+    Returns
+    -------
+    s, q : jax.Array
+        Complex, of S's leading shape: s = p1 + p2 and q = p1 p2 of the upper roots (smooth at p1 = p2;
+        differentiable through the implicit-function derivative).
     """
     a = quartic(S)
     flat = a.reshape(-1, 4)
