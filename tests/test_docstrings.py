@@ -28,10 +28,6 @@ SUMMARY_CHARS = 120
 #: names whose docstrings are not yet in the style, and what they lack (issue 29): the test says so, and fails
 #: (XPASS strict) once one of them is fixed, so the list only shrinks
 LEFT: dict[str, str] = {
-    "fabricfit.Design": "needs Attributes (18 fields)",
-    "fabricfit.Profiles": "needs a one-line summary; Attributes (12 fields)",
-    "fabricfit.design": "needs a one-line summary; Returns; Parameters (18 missing)",
-    "fabricfit.sample": "needs a one-line summary; Returns; Parameters (17 missing)",
     "fabricfit.io.ContactFabric": "needs a one-line summary; Attributes (8 fields)",
     "fabricfit.io.ContactProfiles": "needs a one-line summary; Attributes (16 fields)",
     "fabricfit.io.Contacts": "needs a one-line summary; Attributes (8 fields)",

@@ -91,20 +91,50 @@ def sample(
     model_rtol: float = 1e-8,
     quadrature_tol: float = QUADRATURE_TOL,
 ) -> Posterior:
-    """Draws from the posterior of ``family`` (+ nuisances) given ``data`` (a Profiles, or a list fitted
-    jointly, as :func:`fabricfit.fit`): ``chains`` NUTS chains of ``warmup`` adaptation steps (below 20 only the
-    step size is adapted: blackjax's schedule) then ``draws``
-    draws each, from ``seed``. ``prior`` "uniform-admissible" (module docstring); ``log_prior(values)`` (a
-    JAX function of the dict name -> physical value) is added to it. ``coordinates``: "box" (each parameter
-    mapped on its own), "ridge" (kb3 and r along their ridge, :class:`Ridge`) or "auto" (a ridge where the fit
-    correlates kb3 and r beyond 0.9), bent along the data's valley); ``chain_method`` "vectorized",
-    "sequential" (:func:`run_chains`), "parallel" (:func:`run_parallel`: sequential groups of chains, one per
-    CPU core, at once) or "auto": parallel on a CPU with several cores (sequential on one), where a batch of chains
-    costs as much as its chains one by one and vmapped chains wait for the deepest tree, vectorized on an
-    accelerator.
-    ``quadrature_tol``: a layer is sampled at the fewest wavenumber nodes whose weighted residuals stay within
-    this many noise standard deviations of the fit's resolution (:func:`sampling_resolution`; 0 keeps the fit's).
-    Returns a :class:`Posterior`."""
+    """Draws from the posterior of ``family`` (+ nuisances) given ``data``, by NUTS chains started at the fit.
+
+    ``chains`` NUTS chains of ``warmup`` adaptation steps then ``draws`` draws each, from ``seed``, in coordinates
+    where the admissible set is the whole space (module docstring); they start at the optimum of
+    :func:`fabricfit.fit`, their adaptation seeded with its Laplace covariance.
+
+    Parameters
+    ----------
+    data : Profiles or list of Profiles
+        One dataset, or a list fitted jointly, as :func:`fabricfit.fit`.
+    family : str, optional
+        A family of :data:`fabricfit.FAMILIES`; default :func:`fit`'s (``default_family``).
+    draws, chains, warmup : int
+        Draws per chain, the number of chains, and each chain's adaptation steps (below 20 only the step size is
+        adapted: blackjax's schedule).
+    seed : int
+        The chains' keys come from it: reproducible.
+    prior : str
+        ``"uniform-admissible"`` (module docstring; :meth:`Family.log_prior <fabricfit.fabric.Family.log_prior>`).
+    log_prior : callable, optional
+        A JAX function of the dict name -> physical value (in the data's units), added to ``prior``.
+    fixed, nuisances, shared, scene
+        As in :func:`fabricfit.fit`.
+    max_tree_depth : int
+        NUTS's largest tree depth (at most 2**max_tree_depth leapfrog steps per draw).
+    coordinates : str
+        ``"box"`` (each parameter mapped on its own), ``"ridge"`` (kb3 and r along their ridge, :class:`Ridge`,
+        bent along the data's valley) or ``"auto"`` (a ridge where the fit correlates kb3 and r beyond 0.9).
+    chain_method : str
+        ``"vectorized"``, ``"sequential"`` (:func:`run_chains`), ``"parallel"`` (:func:`run_parallel`: sequential
+        groups of chains, one per CPU core, at once) or ``"auto"``: parallel on a CPU with several cores
+        (sequential on one), where a batch of chains costs as much as its chains one by one and vmapped chains wait
+        for the deepest tree; vectorized on an accelerator.
+    model_rtol : float
+        The accuracy the fit resolves a scene's spectral part to (as :func:`fabricfit.fit`).
+    quadrature_tol : float
+        A layer is sampled at the fewest wavenumber nodes whose weighted residuals stay within this many noise
+        standard deviations of the fit's resolution (:func:`sampling_resolution`; 0 keeps the fit's).
+
+    Returns
+    -------
+    Posterior
+        The draws (the free parameters, the moments, M), their summary, diagnostics and the fit they started from.
+    """
     from .api import default_family, fit  # the optimum and the Laplace covariance the chains start from
 
     family = default_family(data) if family is None else family

@@ -47,17 +47,37 @@ def _as_flat(name, v):
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Profiles(Measurements):
-    """Measured sigma_yy(x) profiles at several depths, with their scene and metadata: the validated
-    :class:`~fabricfit.inverse.measurements.Measurements` with a file format.
+    """Measured sigma_yy(x) profiles at several depths, with their scene and metadata, and a file format.
 
-    Points are stored flat (long format), one entry per measured point, in the order given:
-    ``depth``, ``x``, ``sigma_yy`` and ``sigma_err`` (or None) are read-only float64 arrays of
-    one length N. ``scene`` is the :class:`~fabricfit.HalfPlane` or :class:`~fabricfit.Layer`
-    of the experiment; its ``force`` is the nominal force (a fitter may fit a scale).
-    ``fabric`` holds the true or measured moments when known. ``meta`` keeps every other
-    sidecar key; ``source`` is the CSV path or ``"<arrays>"``. The constructor validates
-    everything (see the module docstring). ``==`` compares everything except ``source``,
-    arrays exactly.
+    The validated :class:`~fabricfit.inverse.measurements.Measurements`. Points are stored flat (long format), one
+    entry per measured point, in the order given. The constructor validates everything (see the module docstring).
+    ``==`` compares everything except ``source``, arrays exactly.
+
+    Attributes
+    ----------
+    depth, x, sigma_yy : numpy.ndarray
+        Read-only float64 arrays (N,): the points (depth y down from the loaded surface, x from the load's
+        reference position) and the measured values of ``component`` (named for the usual one), compression-positive.
+    sigma_err : numpy.ndarray or None
+        One standard deviation per point (N,), read-only; None: unweighted (the errors come from the scatter).
+    scene : Scene
+        The scene of the experiment (a :class:`~fabricfit.HalfPlane`, :class:`~fabricfit.Layer` or
+        :class:`~fabricfit.Box`); its ``force`` is the nominal force (a fitter may fit a scale).
+    grain_diameter : float or None
+        The grain size in the length unit (> 0), when known.
+    units : dict
+        The units' names (e.g. of length and stress).
+    name : str
+        A label.
+    source : str
+        The CSV path, or ``"<arrays>"``.
+    component : str
+        Which stress the values are (:data:`fabricfit.response.COMPONENTS`: sigma_yy, sigma_xx, sigma_xy,
+        pressure = (sigma_xx + sigma_yy)/2); the model computes that one.
+    fabric : Fabric or None
+        The true or measured moments, when known (checked admissible and stable).
+    meta : dict
+        Every other sidecar key (none of ``name``, ``units``, ``scene``, ``grain_diameter``, ``fabric``).
     """
 
     fabric: Fabric | None = None

@@ -1,12 +1,10 @@
 """Experiment design: the experiment whose data would determine the fabric best (D-optimal).
 
-For a prior fabric and a space of experiments — scenes (thickness, base, force angle, widths) and sensor
-grids to choose among, n depths in a range — :func:`design` maximises log det of the Fisher information
-of the chosen parameters (:mod:`fabricfit.planning.information`): the depths continuously, by gradient
-through the model, the scenes and sensor grids by enumeration. Its :class:`Design` carries the predicted
-standard errors (sqrt diag F^-1: what a fit of such data reports), the same for evenly spaced depths, and
-:meth:`Design.simulate` makes noisy virtual data of it. Scenes that differ only in their numeric leaves
-(thickness, angle, widths) share one compiled program.
+:func:`design` maximises log det of the Fisher information of the chosen parameters
+(:mod:`fabricfit.planning.information`) over n depths in a range (continuously, by gradient through the model) and
+over scenes and sensor grids (by enumeration). Its :class:`Design` carries the predicted standard errors (sqrt diag
+F^-1: what a fit of such data reports), the same for evenly spaced depths, and :meth:`Design.simulate` makes noisy
+virtual data of it. Scenes that differ only in their numeric leaves (thickness, angle, widths) share one program.
 """
 
 from __future__ import annotations
@@ -42,15 +40,30 @@ NOISE = (0.03, 2e-4)  # (relative, floor) of the bundled examples (scripts/make_
 
 @dataclasses.dataclass(frozen=True)
 class Design:
-    """The chosen experiment and what it is predicted to determine.
+    """The chosen experiment and what it is predicted to determine (:func:`design`).
 
-    ``scene``, ``depths`` and ``x`` (the sensor positions of every profile) make the experiment;
-    ``errors`` are the predicted standard errors of every model parameter (``names``), ``covariance``
-    their covariance; ``log_det`` the log det of the chosen ``parameters``' information; ``naive`` the same
-    for evenly spaced depths over the range in the same scene, and ``gain`` the factor by which the
-    design's geometric-mean standard error of ``parameters`` is smaller; ``candidates`` every discrete
-    choice (scene, number of sensors) with its best depths, log det and errors, and the same for its evenly
-    spaced depths, best first."""
+    Attributes
+    ----------
+    scene, depths, x : Scene, numpy.ndarray, numpy.ndarray
+        The experiment: its scene, its depths and the sensor positions of every profile.
+    family, parameters, names : str, tuple of str, tuple of str
+        The family; the parameters whose information was maximised; every model parameter (family's, nuisances).
+    prior, fixed, nuisances, noise : dict, dict, tuple of str, (float, float)
+        The prior's free family values, the fixed ones, the (marginalised) nuisances, the noise (relative, floor).
+    log_det : float
+        The log det of the information of ``parameters``.
+    errors, covariance : dict, numpy.ndarray
+        The predicted standard errors of every parameter of ``names`` (sqrt diag F^-1), and their covariance F^-1.
+    naive : dict
+        The ``depths``, ``log_det`` and ``errors`` of evenly spaced depths over the range, in the same scene.
+    gain : float
+        The factor by which the design's geometric-mean standard error of ``parameters`` is below ``naive``'s.
+    candidates : list of dict
+        Every discrete choice (scene, number of sensors ``n_x``) with its best depths, log det and errors, and the
+        same for its evenly spaced depths (``naive_*``), best first.
+    resolution, component : dict, str
+        The ``n_k`` and ``tail`` it was computed (and simulates) at; the stress the sensors measure.
+    """
 
     scene: Scene
     depths: np.ndarray
@@ -144,18 +157,42 @@ def design(
     model_rtol: float = 1e-8,
     component: str = "sigma_yy",
 ) -> Design:
-    """The D-optimal experiment among ``candidates`` (a Scene, or a list of them) for the ``prior`` fabric (a
-    :class:`~fabricfit.Fabric` of the family, a dict of its parameter values, or a FitResult's values): ``n``
-    depths in ``depth_range`` = (lo, hi) (a layer's hi is at most its thickness less ``min_spacing``), at least
-    ``min_spacing`` apart, with sensors at ``x`` (one array, or a list of arrays to choose among; default
-    41 sensors one length unit apart), maximising the information about ``parameters`` (default: the free
-    family parameters of ``family``, default the prior fit's or :func:`~fabricfit.fit`'s; nuisances are
-    marginalised) under ``noise`` = (relative, floor). ``given`` adds the
-    information of a fit already made (its family-parameter covariance). Lengths are in the data's unit
-    (grain diameters in the bundled data). The depths: a coordinate exchange on a table of 48 depths from
-    ``starts`` starts (the evenly spaced design first, then seeded random ones), then ``steps`` Adam steps
-    (``learning_rate``) through the model from the best (:mod:`fabricfit.planning.information`). ``component``: the
-    stress the sensors measure (:data:`fabricfit.response.COMPONENTS`; its noise model relative to its own values)."""
+    """The D-optimal experiment among ``candidates`` for the ``prior`` fabric: its depths, sensors and scene.
+
+    The depths: a coordinate exchange on a table of 48 depths from ``starts`` starts (the evenly spaced design first,
+    then seeded random ones), then ``steps`` Adam steps through the model from the best. Lengths are in the data's
+    unit (grain diameters in the bundled data).
+
+    Parameters
+    ----------
+    prior : Fabric, dict or FitResult
+        A :class:`~fabricfit.Fabric` of the family, a dict of its parameter values, or a FitResult's values.
+    candidates : Scene or list of Scene
+        The scenes to choose among.
+    n, depth_range, min_spacing : int, (float, float or None), float
+        ``n`` depths in ``depth_range`` = (lo, hi) at least ``min_spacing`` apart (a layer's hi is at most its
+        thickness less ``min_spacing``; None: that; a half-plane needs a finite hi).
+    x : array_like or list of array_like, optional
+        Sensor positions of every profile (one array, or a list of arrays to choose among); default 41, 1 apart.
+    parameters, family : str or tuple of str, str, optional
+        Whose information is maximised (default the free family parameters; nuisances are marginalised), and the
+        family (default the prior fit's, else :func:`~fabricfit.fit`'s).
+    fixed, nuisances : dict, tuple of str
+        Family parameters held at given values, and the nuisances, as in :func:`~fabricfit.fit`.
+    noise : (float, float)
+        (relative, floor) of sigma_err, the relative part of the measured component's own values.
+    given : FitResult, optional
+        A fit already made, whose information (its family-parameter covariance) is added.
+    starts, steps, learning_rate, seed : int, int, float, int
+        The exchange's starts, the Adam steps and their learning rate, the seed of the random starts.
+    model_rtol, component : float, str
+        The accuracy the scenes are resolved to; the stress measured (:data:`fabricfit.response.COMPONENTS`).
+
+    Returns
+    -------
+    Design
+        The best experiment, its predicted errors, the same for evenly spaced depths, and every candidate.
+    """
     if component not in COMPONENTS:
         raise ValueError(f"unknown stress component {component!r}: choose one of {', '.join(COMPONENTS)}")
     scenes = [candidates] if isinstance(candidates, Scene) else list(candidates)
@@ -238,47 +275,25 @@ def design(
         )
     k = len(sel)
     return Design(
-        scene=win["scene"],
-        depths=win["depths"],
-        x=win["x"],
-        family=fam.name,
-        parameters=parameters,
-        names=names,
-        prior={k_: values[k_] for k_ in probe.free},
-        fixed=dict(fixed or {}),
-        nuisances=tuple(nuisances),
-        noise=(float(noise[0]), float(noise[1])),
-        log_det=float(win["log_det"]),
-        errors=_errors(names, win["F"]),
+        scene=win["scene"], depths=win["depths"], x=win["x"], family=fam.name, parameters=parameters, names=names,
+        prior={k_: values[k_] for k_ in probe.free}, fixed=dict(fixed or {}), nuisances=tuple(nuisances),
+        noise=(float(noise[0]), float(noise[1])), log_det=float(win["log_det"]), errors=_errors(names, win["F"]),
         covariance=_inverse(win["F"]),
-        naive=dict(
-            depths=win["naive"],
-            log_det=float(win["naive_log_det"]),
-            errors=_errors(names, win["F_naive"]),
-        ),
+        naive=dict(depths=win["naive"], log_det=float(win["naive_log_det"]), errors=_errors(names, win["F_naive"])),
         gain=float(np.exp((win["log_det"] - win["naive_log_det"]) / (2 * k))),
         candidates=[
-            dict(
-                scene=r["scene"].to_dict(),
-                n_x=int(r["x"].size),
-                depths=r["depths"].tolist(),
-                log_det=float(r["log_det"]),
-                errors=_errors(names, r["F"]),
-                naive_depths=r["naive"].tolist(),
-                naive_log_det=float(r["naive_log_det"]),
-                naive_errors=_errors(names, r["F_naive"]),
-            )
+            dict(scene=r["scene"].to_dict(), n_x=int(r["x"].size), depths=r["depths"].tolist(),
+                 log_det=float(r["log_det"]), errors=_errors(names, r["F"]), naive_depths=r["naive"].tolist(),
+                 naive_log_det=float(r["naive_log_det"]), naive_errors=_errors(names, r["F_naive"]))
             for r in rows
-        ],  # fmt: skip
-        resolution=win["resolution"],
-        component=component,
-    )
+        ],
+        resolution=win["resolution"], component=component,
+    )  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- host helpers
 def scene_words(d: dict) -> str:
-    """A scene's dictionary in a few words: "layer h = 14.1 (no-slip), angle 0, sensor 1.41"
-    (:meth:`Scene.describe <fabricfit.scenes.Scene.describe>`)."""
+    """A scene's dictionary in a few words, "layer h = 14.1 (no-slip), angle 0, sensor 1.41" (``Scene.describe``)."""
     return scene_from_dict(d).describe()
 
 
