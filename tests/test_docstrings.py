@@ -27,24 +27,7 @@ NAMESPACES = (
 SUMMARY_CHARS = 120
 #: names whose docstrings are not yet in the style, and what they lack (issue 29): the test says so, and fails
 #: (XPASS strict) once one of them is fixed, so the list only shrinks
-LEFT: dict[str, str] = {
-    "fabricfit.io.ContactFabric": "needs a one-line summary; Attributes (8 fields)",
-    "fabricfit.io.ContactProfiles": "needs a one-line summary; Attributes (16 fields)",
-    "fabricfit.io.Contacts": "needs a one-line summary; Attributes (8 fields)",
-    "fabricfit.io.Grains": "needs Attributes (5 fields)",
-    "fabricfit.io.Region": "needs Attributes (4 fields)",
-    "fabricfit.io.atomic_path": "needs a one-line summary; Yields; Parameters (1 missing)",
-    "fabricfit.io.atomic_paths": "needs a one-line summary; Yields",
-    "fabricfit.io.check_destinations": "needs a one-line summary",
-    "fabricfit.io.contact_fabric": "needs a one-line summary; Returns; Parameters (3 missing)",
-    "fabricfit.io.contact_stress": "needs a one-line summary; Returns; Parameters (6 missing)",
-    "fabricfit.io.hold_signal": "needs a one-line summary; Returns; Parameters (1 missing)",
-    "fabricfit.io.incremental": "needs a one-line summary; Returns; Parameters (2 missing)",
-    "fabricfit.io.placed": "needs Returns",
-    "fabricfit.io.profiles_from_contacts": "needs a one-line summary; Returns; Parameters (11 missing)",
-    "fabricfit.io.read_contacts": "needs Returns; Parameters (3 missing)",
-    "fabricfit.io.read_grains": "needs Returns; Parameters (2 missing)",
-}
+LEFT: dict[str, str] = {}
 
 
 def _public():

@@ -108,10 +108,23 @@ def _reaches(kernel, y0, dy, y, band):
 
 
 def contact_stress(contacts: Contacts, depths, x, kernel: Kernel, band: float = 0.0, origin=(0.0, 0.0)) -> dict:
-    """The coarse-grained stress (compression positive) at every (depth, x) of one snapshot: a dict of
-    (D, M) arrays ``xx``, ``yy``, ``xy`` (xy: -sum f_x D_y ..., the shear traction on horizontal lines) and
-    ``force_passed`` (D,): the vertical force the contacts pass across the weight's lines at each depth.
-    ``depths`` and ``x`` are measured from ``origin`` (a point (x, y) in the grains' frame)."""
+    """The coarse-grained stress (compression positive) at every (depth, x) of one snapshot.
+
+    Parameters
+    ----------
+    contacts : Contacts
+        One snapshot's contacts.
+    depths, x, origin : array_like, array_like, (float, float)
+        The depths (D,) and positions (M,), measured from ``origin``, a point (x, y) in the grains' frame.
+    kernel, band : Kernel, float
+        The weight: the sensor kernel along x, and the depth band's height (0: the line y = depth).
+
+    Returns
+    -------
+    dict
+        (D, M) arrays ``xx``, ``yy``, ``xy`` (xy: -sum f_x D_y ..., the shear traction on horizontal lines) and
+        ``force_passed`` (D,): the vertical force the contacts pass across the weight's lines at each depth.
+    """
     depths, x = np.asarray(depths, float).reshape(-1), np.asarray(x, float).reshape(-1)
     start = contacts.contact_point() - np.asarray(origin, float)[None, :]
     f, d = contacts.force, contacts.branch
@@ -153,8 +166,7 @@ def _depth_mass(kernel, y0, dy, y, band):
 
 
 def applied_force(contacts: Contacts, grain_row: int):
-    """The external force on grain ``grain_row`` that its contacts balance: F = -(sum of the contact forces on it),
-    (F_x, F_y) with y down (a load pushing into the packing has F_y > 0)."""
+    """The external force (F_x, F_y) on grain ``grain_row`` that its contacts balance (y down: F_y > 0 pushes in)."""
     on_i = contacts.i == grain_row
     on_j = contacts.j == grain_row
     if not (np.any(on_i) or np.any(on_j)):
@@ -166,10 +178,26 @@ def applied_force(contacts: Contacts, grain_row: int):
 # ----------------------------------------------------------------------------- profiles from contacts
 @dataclasses.dataclass(frozen=True)
 class ContactProfiles:
-    """Profiles of ``component`` made from contacts: ``values`` and ``errors`` (D, M; errors None for one
-    snapshot) at ``depths`` (D,) and ``x`` (M,) from ``origin``; ``force_passed`` (R, D) per realisation and
-    depth; ``load`` the force on the loaded grain (F_x, F_y), ``kernel`` and ``band`` the weight, ``fabric`` the
-    :class:`ContactFabric` of the same contacts (None when it cannot be measured: ``fabric_note`` says why)."""
+    """Profiles of ``component`` made from contacts (:func:`profiles_from_contacts`), and the contacts' fabric.
+
+    Attributes
+    ----------
+    component, kernel, band : str, Kernel, float
+        The stress measured; the weight: the sensor kernel along x and the depth band's height (0: the line).
+    depths, x, origin : numpy.ndarray, numpy.ndarray, tuple
+        The depths (D,) and positions (M,), measured from ``origin`` (x, y) in the grains' frame.
+    values, errors : numpy.ndarray, numpy.ndarray or None
+        (D, M): the mean over the R realisations and its standard error (floored at a tenth of the depth's
+        median; None for one snapshot).
+    force_passed : numpy.ndarray
+        (R, D): the vertical force the contacts pass across the weight's lines, per realisation and depth.
+    load, loads, load_grain : numpy.ndarray, numpy.ndarray, int
+        The force on the loaded grain (F_x, F_y), y down: the mean, and per realisation (R, 2); that grain's id.
+    fabric, fabric_note : ContactFabric or None, str
+        The :class:`ContactFabric` of the same contacts, or None when it cannot be measured (the note says why).
+    grain_diameter, sources : float, tuple of str
+        The mean grain diameter; the realisations' sources (file names).
+    """
 
     component: str
     depths: np.ndarray
@@ -190,15 +218,13 @@ class ContactProfiles:
 
     @property
     def balance_error(self) -> np.ndarray:
-        """max over realisations of |force passed - its own F_y| / |F| per depth: ~1e-12 where the weight lies
-        inside the packing and no body force acts."""
+        """max over realisations of ``|force passed - F_y| / |F|`` per depth: ~1e-12 inside, with no body force."""
         F = np.hypot(self.loads[:, 0], self.loads[:, 1])[:, None]
         return np.max(np.abs(self.force_passed - self.loads[:, 1:2]) / F, axis=0)
 
     def scene(self):
-        """The half-plane scene of this measurement: the measured load, its angle, and its kernel as the scene's
-        sensor (``sensor_kernel``, ``sensor_width``; a band's average in depth is not modelled, :meth:`profiles`
-        warns)."""
+        """The half-plane scene of this measurement: the measured load and its angle, its kernel as the sensor
+        (``sensor_kernel``, ``sensor_width``; a band's average in depth is not modelled: :meth:`profiles` warns)."""
         from ..scenes import SCENES
 
         P, angle = float(np.hypot(*self.load)), float(math.atan2(self.load[0], self.load[1]))
@@ -253,8 +279,7 @@ class ContactProfiles:
                                     component=self.component)  # fmt: skip
 
     def write(self, path, name: str | None = None):
-        """Write the profiles CSV (``depth,x,<component>[,sigma_err]``) and its sidecar atomically
-        (:meth:`~fabricfit.io.Profiles.to_csv` of :meth:`profiles`)."""
+        """Write :meth:`profiles` atomically: the CSV ``depth,x,<component>[,sigma_err]`` and its JSON sidecar."""
         import pathlib
         import warnings
 
@@ -269,16 +294,32 @@ class ContactProfiles:
 def profiles_from_contacts(realisations, load_grain, depths, *, kernel: Kernel, band: float | None = None,
                            component: str = "sigma_yy", x=None, origin=None, ratio=None,
                            region: Region | None = None, fabric_contacts=None) -> ContactProfiles:  # fmt: skip
-    """Coarse-grained profiles of ``component`` at ``depths`` below the loaded grain (:func:`contact_stress`,
-    averaged over ``realisations``: a list of :class:`~fabricfit.io.grains.Contacts` of the same grains), with
-    the fabric of the same contacts (:func:`contact_fabric`; of ``fabric_contacts`` when given: the unloaded
-    state's, for an incremental response).
+    """Coarse-grained profiles of ``component`` at ``depths`` below the loaded grain, with the contacts' fabric.
 
-    ``load_grain``: the id of the grain the force acts on; the origin is its centre unless ``origin`` (x, y) is
-    given. ``x``: the positions (default: every mean grain diameter across the packing, a kernel's reach from its
-    sides). ``band``: the depth weight's height (default 0, the line, for sigma_yy and sigma_xy; one mean grain
-    diameter for sigma_xx and pressure). A depth whose weight reaches above the origin or below the deepest grain
-    centre is refused."""
+    Parameters
+    ----------
+    realisations : iterable of Contacts
+        :class:`~fabricfit.io.grains.Contacts` of the same grains, over which :func:`contact_stress` is averaged.
+    load_grain, origin : int, (float, float), optional
+        The id of the grain the force acts on, and the origin (x, y) of the depths and positions (default its centre).
+    depths, x : array_like, array_like (optional)
+        Distinct depths (one whose weight reaches above the origin or below the deepest grain centre is refused), and
+        the positions (default: every mean grain diameter across the packing, a kernel's reach from its sides).
+    kernel, band : Kernel, float, optional
+        The sensor kernel along x; the depth weight's height (default 0, the line, for sigma_yy and sigma_xy; one
+        mean grain diameter for sigma_xx and pressure).
+    component : str
+        The stress, of :data:`fabricfit.response.COMPONENTS`.
+    ratio, region : float, Region, optional
+        As :func:`contact_fabric`'s (the geometric fabric's k_perp/k_par; the region its moments are per area of).
+    fabric_contacts : iterable of Contacts, optional
+        Whose fabric is measured instead (the unloaded state's, for an incremental response).
+
+    Returns
+    -------
+    ContactProfiles
+        The profiles, their errors (R >= 2), the forces passed and the load, and :func:`contact_fabric`'s fabric.
+    """
     realisations = list(realisations)
     if not realisations:
         raise ValueError("no contacts given")

@@ -36,9 +36,27 @@ def _moment_terms(contacts: Contacts, region: Region, ratio):
 
 @dataclasses.dataclass(frozen=True)
 class ContactFabric:
-    """The fabric measured from contacts: ``fabric`` (the eight moments per unit area), their covariance
-    ``cov`` (8, 8) and ``errors`` (dict), the uniform ratio ``r`` = k_perp/k_par when every contact has the same
-    (else None), ``n_contacts`` counted, the ``region`` and ``assumes`` (what the moments rest on, in words)."""
+    """The fabric measured from contacts (:func:`contact_fabric`): the eight moments, their errors, what they rest on.
+
+    Attributes
+    ----------
+    fabric : Fabric
+        The eight moments per unit area of ``region`` (the mean over the realisations).
+    cov : numpy.ndarray
+        (8, 8): their covariance, in the order ``k0 k1 k2 kb0 kb1 kb2 kb3 kb4``.
+    errors : dict
+        Moment name -> its standard error (the square root of ``cov``'s diagonal).
+    r : float or None
+        The ratio k_perp/k_par when every contact counted has the same, else None.
+    n_contacts : int
+        The contacts counted (their branch's midpoint in ``region``), over all realisations.
+    region : Region
+        The region the moments are per unit area of.
+    assumes : str
+        What the moments rest on, in words (the file's stiffnesses, or the geometric fabric's ratio).
+    uncertainty : str
+        How the errors were estimated, in words (the realisations' spread, or the Poisson bootstrap).
+    """
 
     fabric: object
     cov: np.ndarray
@@ -74,13 +92,30 @@ def check_alike(realisations, ratio) -> None:
 
 
 def contact_fabric(realisations, region: Region | None = None, ratio=None) -> ContactFabric:
-    """The fabric of the contacts (:meth:`~fabricfit.Fabric.from_contacts`'s normalisation: each contact once, per
-    unit area of ``region``, default :meth:`Region.interior`), pooled over ``realisations`` (a list of
-    :class:`~fabricfit.io.grains.Contacts` of the same grains). With stiffnesses kn, kt: mu_Q ~ kt |D|^2,
-    mu_P ~ (kn - kt)|D|^2. Without them the geometric fabric: every contact k_par = 1 (the stiffness unit) and
-    k_perp = ``ratio`` (needed). Errors: the covariance over realisations (>= 2) or, for one snapshot, the Poisson
-    bootstrap's over contacts in closed form (sum of t t^T: contacts independent, an underestimate where
-    neighbouring contacts are correlated)."""
+    """The fabric of the contacts in ``region``, pooled over ``realisations``, with its covariance.
+
+    :meth:`~fabricfit.Fabric.from_contacts`'s normalisation: each contact once (counted when its branch's midpoint
+    lies in the region), per unit area of ``region``. With stiffnesses kn, kt: mu_Q ~ kt |D|^2,
+    mu_P ~ (kn - kt) |D|^2. Without them the geometric fabric: every contact k_par = 1 (the stiffness unit) and
+    k_perp = ``ratio``. Errors: the covariance over realisations (>= 2) or, for one snapshot, the Poisson bootstrap's
+    over contacts in closed form (sum of t t^T: contacts independent, an underestimate where neighbouring contacts
+    are correlated).
+
+    Parameters
+    ----------
+    realisations : iterable of Contacts
+        :class:`~fabricfit.io.grains.Contacts` of the same grains (snapshots, realisations), all with stiffnesses
+        or none.
+    region : Region, optional
+        Default :meth:`Region.interior` of the first realisation's grains.
+    ratio : float, optional
+        k_perp/k_par in [0, 1) of the geometric fabric: needed for contacts without stiffnesses, refused with them.
+
+    Returns
+    -------
+    ContactFabric
+        The mean moments, their covariance and errors, and what they rest on.
+    """
     from ..fabric import FIELDS, Fabric
 
     realisations = list(realisations)

@@ -21,9 +21,19 @@ _PLACED: list[str] = []  # the targets this process has written
 
 
 def check_destinations(*paths) -> None:
-    """One-line ValueError, naming the user's path, unless every path can be written: distinct files,
-    not folders, links, devices or pipes, in folders that exist and are
-    writable. Call it before the work that fills them."""
+    """Check that every path can be written, before the work that fills them.
+
+    Parameters
+    ----------
+    *paths : str or os.PathLike or None
+        The outputs (None entries are skipped): distinct files, not folders, links, devices or pipes, in folders
+        that exist and are writable.
+
+    Raises
+    ------
+    ValueError
+        One line, naming the user's path, for the first that cannot be written.
+    """
     seen = {}
     for path in paths:
         if path is None:
@@ -65,13 +75,30 @@ def remove_pending() -> None:
 
 
 def placed() -> list[str]:
-    """The files this process has written (renamed into place) so far, as the caller named them."""
+    """The files this process has written (renamed into place) so far, as the caller named them.
+
+    Returns
+    -------
+    list of str
+        The targets, in the order they were placed (a copy).
+    """
     return list(_PLACED)
 
 
 def hold_signal(signum: int) -> bool:
-    """For a signal handler: True (and the signal kept, to be raised again when the commit ends) while several
-    outputs are being renamed into place; False otherwise (the handler may clean up and exit at once)."""
+    """For a signal handler: whether to hold ``signum`` until the outputs being renamed into place are all placed.
+
+    Parameters
+    ----------
+    signum : int
+        The signal the handler received.
+
+    Returns
+    -------
+    bool
+        True while several outputs are being renamed into place (the signal is kept, to be raised again when the
+        commit ends); False otherwise (the handler may clean up and exit at once).
+    """
     if _COMMIT["depth"]:
         _COMMIT["held"] = signum
         return True
@@ -99,9 +126,23 @@ def _temporary(path: str) -> str:
 
 @contextlib.contextmanager
 def atomic_paths(*paths):
-    """Yield temporary paths (a dict: path -> temporary) in the targets' folders; on success rename each onto
-    its target (mode 0666 less the umask, as for a plain ``open``), all of them or none: the renames run with
-    signals held, and a failed rename removes the targets already placed."""
+    """Write several files atomically: temporary paths to write, renamed onto their targets together on success.
+
+    On success each temporary is renamed onto its target (mode 0666 less the umask, as for a plain ``open``), all
+    of them or none: the renames run with signals held, and a failed rename removes the targets already placed. On
+    failure the temporaries are removed and no target is touched. The destinations are checked first
+    (:func:`check_destinations`).
+
+    Parameters
+    ----------
+    *paths : str or os.PathLike
+        The targets.
+
+    Yields
+    ------
+    dict
+        Target path (str) -> its temporary path, in the target's folder.
+    """
     paths = [os.fspath(p) for p in paths]
     check_destinations(*paths)
     tmps = {}
@@ -139,7 +180,17 @@ def atomic_paths(*paths):
 
 @contextlib.contextmanager
 def atomic_path(path: str):
-    """Yield a temporary path in the target's folder; rename it onto ``path`` only on success (mode
-    0666 less the umask, as for a plain ``open``)."""
+    """Write one file atomically: a temporary path to write, renamed onto ``path`` only on success.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The target (mode 0666 less the umask once placed, as for a plain ``open``).
+
+    Yields
+    ------
+    str
+        The temporary path, in the target's folder.
+    """
     with atomic_paths(path) as tmps:
         yield tmps[os.fspath(path)]

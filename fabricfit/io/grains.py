@@ -40,7 +40,21 @@ LONG_BRANCH = 1.5
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Grains:
-    """Grains: integer ``id``, centre (``x``, ``y``; y = depth, down) and ``radius`` (> 0), host arrays (N,)."""
+    """Grains: integer ``id``, centre (``x``, ``y``; y = depth, down) and ``radius`` (> 0), host arrays (N,).
+
+    The constructor validates them (one-line ValueError naming ``source``): finite, radii > 0, distinct ids.
+
+    Attributes
+    ----------
+    id : numpy.ndarray
+        Integer grain ids (N,), distinct.
+    x, y : numpy.ndarray
+        The centres (N,), y the depth (pointing down).
+    radius : numpy.ndarray
+        The radii (N,), > 0.
+    source : str
+        Where they came from (a file name), for the messages.
+    """
 
     id: np.ndarray
     x: np.ndarray
@@ -101,9 +115,27 @@ class Grains:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Contacts:
-    """The contacts of one snapshot: grain rows ``i``, ``j`` (indices into ``grains``), the force on i by j
-    (``force``, (C, 2)), the branch vector from i to j (``branch``, (C, 2)), stiffnesses ``kn``, ``kt``
-    ((C,) or None)."""
+    """The contacts of one snapshot: the grains they join, the force on i by j, branch vectors and stiffnesses.
+
+    Each contact once (as (i, j) or (j, i)); the constructor refuses a grain joined to itself, a contact listed
+    twice, and a branch longer than ``LONG_BRANCH`` times the two radii's sum or of zero length.
+    :meth:`from_ids` builds them from grain ids.
+
+    Attributes
+    ----------
+    grains : Grains
+        The grains of the snapshot.
+    i, j : numpy.ndarray
+        Integer rows (C,) of the two grains of each contact (indices into ``grains``, not ids).
+    force : numpy.ndarray
+        (C, 2): the force on grain i by grain j.
+    branch : numpy.ndarray
+        (C, 2): the branch vector from i's centre to j's (across a periodic side where the contact crosses one).
+    kn, kt : numpy.ndarray or None
+        (C,): the contacts' normal and tangential stiffnesses (k_par, k_perp), or None (both or neither).
+    source : str
+        Where they came from (a file name), for the messages.
+    """
 
     grains: Grains
     i: np.ndarray
@@ -208,11 +240,23 @@ class Contacts:
 
 
 def incremental(loaded: Contacts, unloaded: Contacts) -> Contacts:
-    """The incremental response, loaded minus unloaded contact forces, pair by pair (a contact is the unordered
-    pair of its grains; (i, j) with force f is (j, i) with -f): gravity's and the preparation's stresses drop out.
-    A contact present in one state only enters with the other's force zero (contacts that open, close or were
-    made by the load are counted); branch vectors and stiffnesses are the loaded state's where it has the
-    contact. Both states on the same grains (ids)."""
+    """The incremental response: loaded minus unloaded contact forces, pair by pair.
+
+    A contact is the unordered pair of its grains ((i, j) with force f is (j, i) with -f): gravity's and the
+    preparation's stresses drop out. A contact present in one state only enters with the other's force zero
+    (contacts that open, close or were made by the load are counted); branch vectors and stiffnesses are the loaded
+    state's where it has the contact.
+
+    Parameters
+    ----------
+    loaded, unloaded : Contacts
+        The two states, on the same grains (ids); both with stiffnesses or neither.
+
+    Returns
+    -------
+    Contacts
+        The force differences on the loaded state's grains, each contact with i < j (rows).
+    """
     g = loaded.grains
     if not np.array_equal(np.sort(g.id), np.sort(unloaded.grains.id)):
         raise ValueError(f"{unloaded.source}: the unloaded state has other grains than {loaded.source}")
@@ -253,14 +297,42 @@ def _exact_ids(t, names, label):
 
 
 def read_grains(path, *, y_up: bool = False) -> Grains:
-    """The grains table ``id,x,y,radius`` of ``path`` (``y_up``: y points up in the file)."""
+    """The grains table ``id,x,y,radius`` of ``path`` (the module docstring gives the format).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file.
+    y_up : bool
+        Whether y points up in the file (image or lab coordinates): negated here, y is depth.
+
+    Returns
+    -------
+    Grains
+        The grains, their ``source`` the file's name.
+    """
     t = read_table(path, GRAIN_COLUMNS)
     _exact_ids(t, ("id",), pathlib.Path(path).name)
     return Grains.from_columns(t["id"], t["x"], t["y"], t["radius"], y_up=y_up, source=pathlib.Path(path).name)
 
 
 def read_contacts(path, grains: Grains, *, y_up: bool = False) -> Contacts:
-    """The contacts table ``i,j,fx,fy[,bx,by][,kn,kt]`` of ``path`` on ``grains`` (``y_up``: y points up)."""
+    """The contacts table ``i,j,fx,fy[,bx,by][,kn,kt]`` of ``path`` on ``grains`` (the module docstring's format).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file: one contact per line, each contact once, ``(fx, fy)`` the force on grain i by grain j.
+    grains : Grains
+        The grains its ``i`` and ``j`` name (by id).
+    y_up : bool
+        Whether y points up in the file: fy and by are negated here (as :func:`read_grains` negates y).
+
+    Returns
+    -------
+    Contacts
+        The contacts; the branch vectors default to the centres' differences.
+    """
     t = read_table(path, CONTACT_COLUMNS, CONTACT_OPTIONAL)
     _exact_ids(t, ("i", "j"), pathlib.Path(path).name)
     return Contacts.from_ids(grains, t["i"], t["j"], t["fx"], t["fy"], t.get("bx"), t.get("by"), t.get("kn"),
@@ -269,7 +341,15 @@ def read_contacts(path, grains: Grains, *, y_up: bool = False) -> Contacts:
 
 @dataclasses.dataclass(frozen=True)
 class Region:
-    """A rectangle of the grains' frame, x0 <= x <= x1, y0 <= y <= y1 (y down)."""
+    """A rectangle of the grains' frame, x0 <= x <= x1, y0 <= y <= y1 (y down).
+
+    Attributes
+    ----------
+    x0, x1 : float
+        Its lateral extent, x0 < x1.
+    y0, y1 : float
+        Its depth extent, y0 < y1.
+    """
 
     x0: float
     x1: float
