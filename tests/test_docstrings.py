@@ -27,45 +27,7 @@ NAMESPACES = (
 SUMMARY_CHARS = 120
 #: names whose docstrings are not yet in the style, and what they lack (issue 29): the test says so, and fails
 #: (XPASS strict) once one of them is fixed, so the list only shrinks
-LEFT: dict[str, str] = {
-    "fabricfit.Design": "needs Attributes (18 fields)",
-    "fabricfit.Profiles": "needs a one-line summary; Attributes (12 fields)",
-    "fabricfit.design": "needs a one-line summary; Returns; Parameters (18 missing)",
-    "fabricfit.sample": "needs a one-line summary; Returns; Parameters (17 missing)",
-    "fabricfit.response.Points": "needs a one-line summary; Attributes (3 fields)",
-    "fabricfit.response.RayLimit": "needs Attributes (2 fields)",
-    "fabricfit.response.points_of": "needs Returns; Parameters (2 missing)",
-    "fabricfit.response.radial_nodes_needed": "needs a one-line summary; Returns; Parameters (2 missing)",
-    "fabricfit.response.ray_limit": "needs Returns; Parameters (3 missing)",
-    "fabricfit.response.ray_slope": "needs Returns; Parameters (1 missing)",
-    "fabricfit.response.spectral_nodes_needed": "needs Returns; Parameters (3 missing)",
-    "fabricfit.response.upper_factor": "needs Returns; Parameters (1 missing)",
-    "fabricfit.inverse.LBFGS": "needs Attributes (2 fields)",
-    "fabricfit.inverse.Adam": "needs Attributes (3 fields)",
-    "fabricfit.inverse.LevenbergMarquardt": "needs a one-line summary; Attributes (3 fields)",
-    "fabricfit.inverse.Model": "needs Attributes (9 fields)",
-    "fabricfit.inverse.OptimistixLM": "needs a one-line summary; Attributes (3 fields)",
-    "fabricfit.inverse.ProjectedAdam": "needs Attributes (3 fields)",
-    "fabricfit.inverse.RESULTS": "needs Attributes (4 fields)",
-    "fabricfit.inverse.as_solver": "needs a one-line summary; Returns; Parameters (1 missing)",
-    "fabricfit.inverse.build_model": "needs Returns; Parameters (6 missing)",
-    "fabricfit.io.ContactFabric": "needs a one-line summary; Attributes (8 fields)",
-    "fabricfit.io.ContactProfiles": "needs a one-line summary; Attributes (16 fields)",
-    "fabricfit.io.Contacts": "needs a one-line summary; Attributes (8 fields)",
-    "fabricfit.io.Grains": "needs Attributes (5 fields)",
-    "fabricfit.io.Region": "needs Attributes (4 fields)",
-    "fabricfit.io.atomic_path": "needs a one-line summary; Yields; Parameters (1 missing)",
-    "fabricfit.io.atomic_paths": "needs a one-line summary; Yields",
-    "fabricfit.io.check_destinations": "needs a one-line summary",
-    "fabricfit.io.contact_fabric": "needs a one-line summary; Returns; Parameters (3 missing)",
-    "fabricfit.io.contact_stress": "needs a one-line summary; Returns; Parameters (6 missing)",
-    "fabricfit.io.hold_signal": "needs a one-line summary; Returns; Parameters (1 missing)",
-    "fabricfit.io.incremental": "needs a one-line summary; Returns; Parameters (2 missing)",
-    "fabricfit.io.placed": "needs Returns",
-    "fabricfit.io.profiles_from_contacts": "needs a one-line summary; Returns; Parameters (11 missing)",
-    "fabricfit.io.read_contacts": "needs Returns; Parameters (3 missing)",
-    "fabricfit.io.read_grains": "needs Returns; Parameters (2 missing)",
-}
+LEFT: dict[str, str] = {}
 
 
 def _public():
