@@ -90,3 +90,15 @@ def test_the_command_lines_of_the_readme_and_getting_started_parse():
     assert len(commands) >= 3
     for command in commands:
         parser.parse_args(shlex.split(command)[1:])
+
+
+def test_every_sidecar_on_the_data_format_page_reads(tmp_path):
+    """The page's JSON examples are valid sidecars for its CSV example (a half-plane and a layer)."""
+    page = (ROOT / "docs" / "data-format.md").read_text()
+    csv_text = re.search(r"```text\n(.*?)```", page, re.S).group(1)
+    kinds = []
+    for i, side in enumerate(re.findall(r"```json\n(.*?)```", page, re.S)):
+        (tmp_path / f"d{i}.csv").write_text(csv_text)
+        (tmp_path / f"d{i}.json").write_text(side)
+        kinds.append(ff.Profiles.from_csv(tmp_path / f"d{i}.csv").scene.kind)
+    assert {"halfplane", "layer"} <= set(kinds)
