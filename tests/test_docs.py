@@ -74,7 +74,9 @@ def test_the_readmes_csv_sidecar_and_python_run_as_written(tmp_path, monkeypatch
     result = namespace["result"]
     assert result.status == "converged" and result.family == "incompressible-orthotropic"
     assert ff.Profiles.from_csv(tmp_path / "data.csv").scene == ff.scenes.scene_from_dict(side["scene"])
-    assert blocks["bash"].split()[:4] == ["fabricfit", "fit", "data.csv", "--scene"]
+    first, flags = blocks["bash"].splitlines()[:2]
+    assert first.split()[:3] == ["fabricfit", "fit", "data.csv"] and "--scene" not in first  # the sidecar's scene
+    assert "--scene halfplane" in flags
 
 
 def test_the_command_lines_of_the_readme_and_getting_started_parse():

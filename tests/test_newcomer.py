@@ -153,3 +153,34 @@ def test_a_joint_report_without_uncertainties_prints_no_reduced_chi_square_per_d
     rows = [line for line in text.splitlines() if line.strip().startswith("dataset ")]
     assert len(rows) == 2 and all("residual sum of squares" in r and "reduced" not in r for r in rows)
     assert "reduced chi-square" not in text
+
+
+def test_a_misspelled_sidecar_field_warns_and_a_semicolon_csv_says_what_to_do(tmp_path):
+    rows = "1,0,1\n1,1,1\n1,2,1\n"
+    (tmp_path / "b.csv").write_text("depth,x,sigma_yy\n" + rows)
+    (tmp_path / "b.json").write_text(json.dumps({"scene": {"type": "halfplane"}, "fabirc": None, "notes": "kept"}))
+    with pytest.warns(UserWarning, match=r"key 'fabirc' is not one fabricfit reads \(did you mean 'fabric'\?\)"):
+        data = ff.Profiles.from_csv(tmp_path / "b.csv")
+    assert data.meta == {"fabirc": None, "notes": "kept"}  # an unrelated key passes without a word
+    (tmp_path / "c.csv").write_text("depth;x;sigma_yy\n" + rows.replace(",", ";"))
+    with pytest.raises(ValueError, match="separate the values with commas, and write decimals with a point"):
+        ff.Profiles.from_csv(tmp_path / "c.csv", scene=ff.HalfPlane())
+    (tmp_path / "d.csv").write_text("Depth,x,sigma_yy\n" + rows)
+    with pytest.raises(ValueError, match="the names are exact, lower case, without units"):
+        ff.Profiles.from_csv(tmp_path / "d.csv", scene=ff.HalfPlane())
+
+
+def test_a_result_reads_back_from_its_file_and_the_known_moments_heading(tmp_path, capsys):
+    data = _halfplane()
+    path, _ = data.replace(fabric=TRUTH).to_csv(tmp_path / "d.csv")
+    code, err, out = _cli(["fit", str(path), "--starts", "1", "--out", str(tmp_path / "r.json")], capsys)
+    assert code == 0, err
+    assert "[[Against the known moments (the sidecar's fabric)]]" in out and "fixed by the family or held" in out
+    back = ff.FitResult.from_json(tmp_path / "r.json")
+    assert (
+        back
+        == ff.FitResult.from_json(str(tmp_path / "r.json"))
+        == ff.FitResult.from_json((tmp_path / "r.json").read_text())
+    )
+    with pytest.raises(ValueError, match="neither JSON text nor a file"):
+        ff.FitResult.from_json(str(tmp_path / "missing.json"))

@@ -260,10 +260,8 @@ def fit(args) -> int:
         raise ValueError(f"{result.warnings[0]} (status {result.status}): nothing written")
     known = datasets[0].fabric
     if known is not None:
-        print("[[Against the moments measured from the packing's contacts]]")
+        print("[[Against the known moments (the sidecar's fabric)]]")
         for name, (known, fitted, err) in result.compare(known).items():
-            print(
-                f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, "
-                f"{(fitted - known) / err if err > 0 else float('nan'):+.2g} sigma)"
-            )
+            off = f"{(fitted - known) / err:+.2g} sigma" if err > 0 else "fixed by the family or held"
+            print(f"    {name:14s} = {known: .6g}   (fit {fitted: .6g} +/- {err:.2g}, {off})")
     return write_outputs(args, outputs, result.to_json(), fig)

@@ -267,7 +267,25 @@ class FitResult:
         return json.dumps(finite_json(dataclasses.asdict(self)), indent=1, allow_nan=False)
 
     @classmethod
-    def from_json(cls, text: str) -> "FitResult":
+    def from_json(cls, text) -> "FitResult":
+        """A result from :meth:`to_json`'s text, or from the path of a file holding it (``fabricfit fit --out``).
+
+        Parameters
+        ----------
+        text : str or os.PathLike
+            The JSON text, or a path (a ``pathlib.Path``, or a string that is not JSON: no leading ``{``).
+
+        Returns
+        -------
+        FitResult
+        """
+        import pathlib
+
+        if isinstance(text, pathlib.PurePath) or (isinstance(text, str) and not text.lstrip().startswith("{")):
+            path = pathlib.Path(text)
+            if not path.is_file():
+                raise ValueError(f"FitResult.from_json: {str(text)[:80]!r} is neither JSON text nor a file")
+            text = path.read_text()
         return cls(**_from_finite_json(json.loads(text)))
 
 

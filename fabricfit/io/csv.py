@@ -207,7 +207,12 @@ def _dataset_header(names, line):
     ok = len(names) in (3, 4) and names[:2] == ("depth", "x") and names[2] in COMPONENTS
     if ok and names[3:] in ((), ("sigma_err",)):
         return None
-    return f"expected header depth,x,{'|'.join(COMPONENTS)}[,sigma_err], got {line!r}"
+    hint = ""
+    if ";" in line or "\t" in line:
+        hint = " (separate the values with commas, and write decimals with a point)"
+    elif any(n.lower() != n or n.strip() != n for n in names) or any(n.lower() in ("depth", "x") for n in names):
+        hint = " (the names are exact, lower case, without units)"
+    return f"expected header depth,x,{'|'.join(COMPONENTS)}[,sigma_err], got {line!r}{hint}"
 
 
 def parse_csv(text: str, label: str):

@@ -309,6 +309,19 @@ def read_profiles(path, *, scene=None, sidecar=None, as_given=False) -> tuple[Pr
     return data, side
 
 
+def warn_near_misses(sidecar: str, meta) -> None:
+    """A warning for each extra sidecar key that looks like a misspelled field ("fabirc": kept in ``meta``, so the
+    known fabric would be silently missing)."""
+    import difflib
+    import warnings
+
+    for key in meta:
+        close = difflib.get_close_matches(str(key).lower(), _RESERVED, n=1, cutoff=0.75)
+        if close and key != close[0]:
+            warnings.warn(f"{sidecar}: key {key!r} is not one fabricfit reads (did you mean {close[0]!r}?); it is "
+                          "kept, unread, in Profiles.meta", UserWarning, stacklevel=4)  # fmt: skip
+
+
 def profiles_from_text(text, label, side, side_name, scene, *, source, default_name, expected_sidecar):
     depth, x, s, e, lnos, component = parse_csv(text, label)
     side = {} if side is None else side
@@ -336,6 +349,7 @@ def profiles_from_text(text, label, side, side_name, scene, *, source, default_n
     if fab is not None:
         check_fabric(fab, where=f"{sl}: fabric")
     meta = {k: v for k, v in side.items() if k not in _RESERVED}
+    warn_near_misses(sl, meta)
 
     def loc(i, short=False):
         return label if i is None else (f"line {lnos[i]}" if short else f"{label}:{lnos[i]}")
