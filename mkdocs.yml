@@ -26,6 +26,7 @@ plugins:
         python:
           options:
             docstring_style: numpy
+            docstring_section_style: list  # a grouped entry ("n_k, tail : int, float") shows no misread default
             show_source: false
             show_root_heading: false
             members_order: source
