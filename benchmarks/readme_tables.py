@@ -9,7 +9,8 @@ Run: python benchmarks/readme_tables.py [--check]
   benchmarks/consistency.json, ``design`` from
   benchmarks/design.json, ``posterior`` from benchmarks/posterior.json, ``posterior_layer`` from
   benchmarks/posterior_layer.json, ``sampler_gradient`` from benchmarks/sampler_gradient.json and
-  ``lammps_study`` from benchmarks/lammps_study.json (with the others that exist); ``--check``
+  ``lammps_study`` from benchmarks/lammps_study.json, ``discrete_study`` from
+  benchmarks/discrete_study.json (with the others that exist); ``--check``
   exits 1 if a page is out of date.
 """
 
@@ -428,6 +429,68 @@ def lammps_study_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def _b(s: dict) -> str:
+    """A group's bias/sigma: mean, and the fraction beyond 3 sigma."""
+    return "—" if not s.get("n") else f"{s['mean']:+.2f} ({100 * s['over_3']:.0f} %)"
+
+
+def discrete_study_table(data: dict) -> str:
+    """benchmarks/discrete_study.py: noise-free network profiles fitted with 3 % errors; bias over the error."""
+    s, names = data["summary"], ("kb1", "kb3", "r", "force_scale")
+    sym = {"kb1": "κ̄1", "kb3": "κ̄3", "r": "r", "force_scale": "force scale"}
+    lines = [
+        f"`{data['command']}`: {s['fits']} noise-free fits of {len(data['records'])} network configurations "
+        f"({data['cpu_seconds'] / 60:.0f} min of CPU). Bias/σ = (fit − contacts) / the fit's error; flagged: a noisy "
+        f"experiment (3 % noise) is more likely than not to fail χ² or the leave-one-depth-out check at "
+        f"p < {data['alpha']:g}.",
+        "",
+        "| parameter | fits (undetermined) | median \\|bias/σ\\| | \\|bias/σ\\| > 1 | > 3 "
+        "| of those > 3: flagged by χ² | … by the check | … by either | mean power |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for n in names:
+        o = s["overall"][n]
+        k = o["over_3_count"]
+        frac = lambda key: f"{o[key]}/{k}" if k else "—"  # noqa: E731
+        power = "—" if o["over_3_mean_power_either"] is None else f"{o['over_3_mean_power_either']:.2f}"
+        lines.append(f"| {sym[n]} | {o['n']} ({o['undetermined']}) | {o['median_abs']:.2g} | "
+                     f"{100 * o['over_1']:.0f} % | {100 * o['over_3']:.0f} % | {frac('over_3_flagged_chi2')} | "
+                     f"{frac('over_3_flagged_consistency')} | {frac('over_3_flagged_either')} | {power} |")  # fmt: skip
+    a = s["any_parameter"]
+    lines += [
+        "",
+        f"Any parameter beyond 1σ: {100 * a['over_1']:.0f} % of the fits, beyond 3σ: {100 * a['over_3']:.0f} %; "
+        f"flagged: {100 * s['flagged_fraction_all_fits']:.0f} % of all fits.",
+        "",
+        "| group | fits | " + " | ".join(f"{sym[n]}: mean bias/σ (> 3σ)" for n in names) + " |",
+        "|---|---:|" + "---:|" * len(names),
+    ]
+    words = {"rows": "rows", "h_over_grain": "h / d", "base": "base", "lattice": "lattice", "depth_set": "depths",
+             "r": "r", "base_rotation": "base rotation", "angle": "force angle"}  # fmt: skip
+    for key, groups in s["by"].items():
+        if key == "rows":
+            continue
+        for label, st in groups.items():
+            cells = " | ".join(_b(st[n]) for n in names)
+            lines.append(f"| {words[key]} {label} | {max(st[n]['n'] for n in names)} | {cells} |")
+    lines += [
+        "",
+        "| configuration (depths 0.1–0.8 h) | seeds | "
+        + " | ".join(f"{sym[n]}: noise-free / noisy mean ± sd" for n in names)
+        + " |",
+        "|---|---:|" + "---:|" * len(names),
+    ]
+    for row in data["noisy_confirmation"]:
+        c = row["config"]
+        cells = []
+        for n in names:
+            nf, m, sd = row["noise_free"][n], row["noisy_mean"][n], row["noisy_sd"][n]
+            cells.append("—" if nf is None or m is None else f"{nf:+.2f} / {m:+.2f} ± {sd:.2f}")
+        lines.append(f"| {c['lattice']}, {c['rows']} rows, {c['base']}, r = {c['r']:g} | {row['seeds']} | "
+                     + " | ".join(cells) + " |")  # fmt: skip
+    return "\n".join(lines)
+
+
 QUESTIONS = [  # (key, the question in words); benchmarks/questions.py asks them in this order
     ("halfplane.first_fit", "half-plane (3 × 41 points): first fit, incompressible-orthotropic"),
     ("halfplane.warm_repeat", "… the same fit again (warm)"),
@@ -507,6 +570,7 @@ TABLES = {  # block name -> (benchmark JSON, renderer); a JSON not yet written l
     "components": ("components.json", components_table),
     "contacts": ("contacts.json", contacts_table),
     "lammps_study": ("lammps_study.json", lammps_study_table),
+    "discrete_study": ("discrete_study.json", discrete_study_table),
 }
 
 

@@ -96,3 +96,35 @@ def test_lammps_study_measures_two_small_packings(tmp_path):
     assert np.all(balance < 1e-3), balance  # the force each depth passes is the load (the relaxation's residual)
     np.testing.assert_allclose(integral, 1.0, atol=1e-3)
     assert all(s["stats"]["contacts"] > 600 and 0 <= s["stats"]["at_coulomb_limit_loaded"] <= 1 for s in seeds)
+
+
+def test_discrete_study_smoke(tmp_path):
+    """benchmarks/discrete_study.py --smoke (one 60-row 45 deg square layer; ~1.5 min with a cold compilation cache,
+    mostly compiling its layer fit): every key is written, the truth is the contacts' fabric (the lattice's exact
+    moments; the bond-anisotropic lattice's too), and the noise-free fit of this thick layer lands within 2 of its
+    errors of the contacts' kb1, kb3, r and the unit force, with chi^2 far below dof and no flag expected."""
+    import discrete_study
+
+    import fabricfit.validation.network as net
+
+    out = tmp_path / "discrete.json"
+    discrete_study.main(["--smoke", "--json", str(out)])
+    data = json.loads(out.read_text())
+    for key in ("command", "noise", "depth_sets", "summary", "noisy_confirmation", "records", "cpu_seconds"):
+        assert key in data, key
+    assert set(data["summary"]["overall"]) == set(discrete_study.PARAMS)
+    assert {"base", "lattice", "depth_set", "h_over_grain", "base_rotation"} <= set(data["summary"]["by"])
+    (square,) = data["records"]
+    np.testing.assert_allclose([square["truth"][k] for k in ("kb1", "kb3", "r")], [0.0, -0.25, 0.2], atol=1e-9)
+    f = square["fits"]["spread"]
+    assert all(set(f["params"][p]) == {"fit", "error", "truth", "bias_over_sigma"} for p in discrete_study.PARAMS)
+    for p in discrete_study.PARAMS:
+        assert abs(f["params"][p]["bias_over_sigma"]) < 2, (p, f["params"][p])
+    assert f["chi2"] < 0.05 * f["dof"] and f["dof"] > 100 and f["consistent"]
+    assert f["flag_power_chi2"] < 0.1 and f["flag_power_consistency"] < 0.5
+    (row,) = data["noisy_confirmation"]
+    assert len(row["noisy"]["kb1"]) == row["seeds"] == 2
+    fab = net.fabric(net.layer(discrete_study.lattice_of("aniso", 0.3), 30.0, 12.0))  # in-row bonds 2.5x stiffer
+    np.testing.assert_allclose(
+        [fab.kb1 / fab.kb0, fab.kb3 / fab.kb0, fab.k0 / (fab.k0 + fab.kb0)], [1 / 3, 1 / 12, 0.3]
+    )
