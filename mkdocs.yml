@@ -66,7 +66,9 @@ nav:
           - fabricfit.inverse: api/inverse.md
           - fabricfit.planning: api/planning.md
           - fabricfit.io: api/io.md
-  - Validation: validation.md
+  - Validation:
+      - validation.md
+      - Discrete packings: discreteness.md
   - Performance: performance.md
   - Limitations: limitations.md
   - Design: design.md
