@@ -2,6 +2,8 @@ site_name: fabricfit
 site_description: Stress response of 2D granular packings from their contact fabric, forward and inverse, in JAX
 docs_dir: docs
 strict: true
+exclude_docs: |
+  hooks/
 theme:
   name: material
   features:
@@ -25,6 +27,8 @@ plugins:
       handlers:
         python:
           options:
+            extensions:
+              - docs/hooks/roles.py:SphinxRoles  # :func:`x` -> `x` on the site
             docstring_style: numpy
             docstring_section_style: list  # a grouped entry ("n_k, tail : int, float") shows no misread default
             show_source: false

@@ -34,7 +34,9 @@ def test_the_site_builds_strictly_with_every_public_name_in_the_api_pages(site):
     for name in NAMESPACES:
         mod = importlib.import_module(name)
         page = site / "api" / (name.split(".")[1] if "." in name else "fabricfit") / "index.html"
-        ids = set(re.findall(r'id="([^"]+)"', page.read_text()))
+        text = page.read_text()
+        ids = set(re.findall(r'id="([^"]+)"', text))
+        assert not re.search(r":(func|meth|class|mod|data|attr):`", text), f"a Sphinx role left on {page}"
         for n in mod.__all__:
             obj = getattr(mod, n)
             own = f"{getattr(obj, '__module__', '')}.{getattr(obj, '__qualname__', '')}"
