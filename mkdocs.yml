@@ -19,7 +19,7 @@ markdown_extensions:
 plugins:
   - search
   - mkdocs-jupyter:
-      # stored notebooks carry no outputs; FABRICFIT_DOCS_EXECUTE=1 runs them at build time (~6 min on 2 cores)
+      # stored notebooks carry no outputs; FABRICFIT_DOCS_EXECUTE=true runs them at build time (~6 min on 2 cores)
       execute: !ENV [FABRICFIT_DOCS_EXECUTE, false]
       allow_errors: false
       include_source: true

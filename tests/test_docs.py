@@ -106,3 +106,12 @@ def test_every_sidecar_on_the_data_format_page_reads(tmp_path):
         (tmp_path / f"d{i}.json").write_text(side)
         kinds.append(ff.Profiles.from_csv(tmp_path / f"d{i}.csv").scene.kind)
     assert {"halfplane", "layer"} <= set(kinds)
+
+
+def test_the_documented_switch_that_executes_the_notebooks_is_a_yaml_boolean():
+    """mkdocs-jupyter's ``execute`` takes a boolean: ``FABRICFIT_DOCS_EXECUTE=1`` (an int) aborts the build."""
+    import yaml
+
+    for page in (README, (ROOT / "docs" / "tutorials.md").read_text()):
+        (value,) = set(re.findall(r"FABRICFIT_DOCS_EXECUTE=(\w+)", page))
+        assert yaml.safe_load(value) is True
