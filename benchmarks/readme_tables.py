@@ -556,6 +556,46 @@ def render(pages: dict, name: str, table: str) -> None:
     pages[holders[0]] = text[:i] + "\n" + table + "\n" + text[j:]
 
 
+def discrete_budget_table(data: dict) -> str:
+    """benchmarks/discrete_budget.py: the discreteness systematic per base and h/d band, and its leave-one-lattice-out
+    coverage."""
+    t, cv = data["table"], data["leave_one_lattice_out"]
+    sym = {"kb1": "κ̄1", "kb3": "κ̄3", "r": "r", "force_scale": "force scale"}
+    e = t["h_edges"]
+    bands = [f"h/d < {e[0]:g}", *(f"{a:g}–{b:g}" for a, b in zip(e, e[1:])), f"≥ {e[-1]:g}"]
+    lines = [
+        f"`{data['command']}`: the systematic s = the {100 * t['quantile']:.0f} % quantile of \\|fit − contacts\\| "
+        f"(study fits per cell in brackets; the study's layers span h = {t['thickness_range'][0]:.3g}–"
+        f"{t['thickness_range'][1]:.3g} d):",
+        "",
+        "| base | parameter | " + " | ".join(bands) + " |",
+        "|---|---|" + "---:|" * len(bands),
+    ]
+    for base, ps in t["systematic"].items():
+        for p, v in ps.items():
+            n = t["counts"][base][p]
+            cells = " | ".join("—" if s is None else f"{s:.2g} ({k})" for s, k in zip(v, n))
+            lines.append(f"| {base} | {sym[p]} | {cells} |")
+    lines += [
+        "",
+        "Leave one lattice out (the table built from the other lattices, applied to this one's fits); "
+        "unflagged fits, with the statistical error σ alone and with the total √(σ² + s²):",
+        "",
+        "| parameter | fits (unflagged) | within 1 σ / 1 total | within 2 σ / 2 total | beyond 3: σ / total |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for p in ("all", *sym):
+        c = cv[p]
+        lines.append(f"| {'every parameter' if p == 'all' else sym[p]} | {c['n']} ({c['unflagged']}) | "
+                     f"{100 * c['cover1_stat']:.0f} % / {100 * c['cover1_total']:.0f} % | "
+                     f"{100 * c['cover2_stat']:.0f} % / {100 * c['cover2_total']:.0f} % | "
+                     f"{c['over3_unflagged_stat']} / {c['over3_unflagged_total']} |")  # fmt: skip
+    h = cv["honest_fits"]
+    lines += ["", f"Flagged: {100 * cv['all']['flagged_share']:.0f} % of the fits; of the {h['n']} honest fits (every "
+                  f"parameter within one total error) {100 * h['flagged_share']:.0f} %."]  # fmt: skip
+    return "\n".join(lines)
+
+
 TABLES = {  # block name -> (benchmark JSON, renderer); a JSON not yet written leaves its block as it is
     "first_answer": ("first_answer.json", first_answer_table),
     "performance": ("full.json", performance_table),
@@ -571,6 +611,7 @@ TABLES = {  # block name -> (benchmark JSON, renderer); a JSON not yet written l
     "contacts": ("contacts.json", contacts_table),
     "lammps_study": ("lammps_study.json", lammps_study_table),
     "discrete_study": ("discrete_study.json", discrete_study_table),
+    "discrete_budget": ("discrete_budget.json", discrete_budget_table),
 }
 
 

@@ -279,6 +279,17 @@ def shared_units(group) -> dict:
     return units[0] if all(u == units[0] for u in units) else {}
 
 
+def with_systematics(result, group):
+    """``result`` with its discreteness systematic (:mod:`fabricfit.inverse.discreteness`) and, where one exceeds
+    its statistical error, the warning that says so (after the others: the statistical diagnostics come first)."""
+    from .discreteness import systematic_warning, systematics
+
+    grains = [getattr(d, "grain_diameter", None) for d in group]
+    r = dataclasses.replace(result, systematics=systematics(result.datasets, grains, result.names))
+    w = systematic_warning(r) if r.status not in FAILED else ""
+    return dataclasses.replace(r, warnings=r.warnings + [w]) if w else r
+
+
 def copy_shared(shared):
     """A fresh copy of the batch-wide fields for one FitResult (two levels of plain dicts and lists)."""
     return {k: (dict(v) if isinstance(v, dict) else list(v) if isinstance(v, list) else v) for k, v in shared.items()}
@@ -365,6 +376,7 @@ def fit_datasets(
                 data_scale=cs,
             )
             for group, r in zip(groups[start:stop], res[: stop - start]):
-                out.append(dataclasses.replace(r, units=shared_units(group), errors_given=bool(has_err)))
+                out.append(with_systematics(dataclasses.replace(r, units=shared_units(group),
+                                                                errors_given=bool(has_err)), group))  # fmt: skip
             bar.update(stop - start)
     return out

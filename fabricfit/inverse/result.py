@@ -60,6 +60,10 @@ class FitResult:
     errors_given
         Whether the data carried uncertainties (sigma_err); without them the errors come from the
         residuals' scatter and chi^2 tests nothing.
+    systematics
+        The continuum's own error on grain networks (:mod:`fabricfit.inverse.discreteness`): ``parameters``
+        (name -> systematic s), ``regime``, ``notes``, ``source``; or ``{"none": reason}`` where the network study
+        does not apply (a half-plane, an unknown grain diameter). :meth:`total_errors` combines it.
     """
 
     family: str
@@ -97,6 +101,7 @@ class FitResult:
     consistency: dict = dataclasses.field(default_factory=dict)  # leave-one-out check (inverse.consistency)
     units: dict = dataclasses.field(default_factory=dict)  # the sidecars' units, when known and shared
     errors_given: bool = True  # False: no sigma_err, the errors come from the residuals' scatter
+    systematics: dict = dataclasses.field(default_factory=dict)  # discreteness systematic (inverse.discreteness)
 
     @property
     def fabric(self) -> Fabric:
@@ -125,6 +130,12 @@ class FitResult:
         out = stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts)
         s = np.asarray(component_of(out, info.get("component", "sigma_yy")))
         return value("force_scale", 1.0) * s + base[:, None]
+
+    def total_errors(self) -> dict:
+        """Name -> sqrt(error^2 + s^2): the statistical error and the discreteness systematic s of
+        :attr:`systematics` combined (the error alone where there is none)."""
+        s = (self.systematics or {}).get("parameters") or {}
+        return {n: float(np.hypot(e, s.get(n, 0.0))) for n, e in self.errors.items()}
 
     def compare(self, fabric: Fabric) -> dict:
         """The fit against a known fabric (e.g. the moments measured from a packing's contacts):
@@ -253,6 +264,7 @@ class FitResult:
             )
             for lab, T, k, pv in zip(c["labels"], c["statistic"], c["dof"], c["p_values"]):
                 lines.append(f"    {c['groups']} {lab:>10s}: T = {T:8.3g}  dof {k}  p = {pv:.3g}")
+        lines += _systematics_lines(self)
         if self.undetermined:
             lines.append("[[Not determined by these data]]")
             lines += [f"    {u}" for u in self.undetermined]
@@ -307,7 +319,7 @@ def finite_json(v):
 #: named "nan" or "inf" keeps its name through :meth:`FitResult.to_json` and back
 TEXT_FIELDS = frozenset(
     ("family", "solver", "status", "names", "warnings", "undetermined", "label", "labels", "worst", "groups",
-     "parameters", "type", "base", "versions", "message")
+     "parameters", "type", "base", "versions", "message", "regime", "notes", "source", "none")
 )  # fmt: skip
 
 
@@ -334,6 +346,19 @@ def versions():
         except PackageNotFoundError:  # pragma: no cover - not installed
             pass
     return out
+
+
+def _systematics_lines(r) -> list[str]:
+    """The report's discreteness section: each systematic, its ratio to the error, the total error."""
+    s = r.systematics or {}
+    if "parameters" not in s:
+        return []
+    lines = [f"[[Model error: discreteness]] ({s['regime']}; {s['source']}; total = sqrt(error^2 + s^2))"]
+    for n, v in s["parameters"].items():
+        e = r.errors[n]
+        ratio = f"{v / e:6.2g} x its error" if 0 < e < np.inf else "its error is not finite"
+        lines.append(f"    {n:14s} s = {v:.3g}   ({ratio}; total {np.hypot(e, v):.3g})")
+    return lines + [f"    note: {w}" for w in s.get("notes", [])]
 
 
 def _scene_words(d) -> str:

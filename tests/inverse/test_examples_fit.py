@@ -39,8 +39,19 @@ def test_ordered_lattice_fit_recovers_the_contact_moments(name):
         warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
         r = ff.fit(data, "orthotropic", n_starts=1)
     assert r.converged and 0.8 < r.reduced_chi2 < 1.3
+    total = r.total_errors()  # with the discreteness systematic (fabricfit.inverse.discreteness)
     for n, (known, fitted, err) in r.compare(data.fabric).items():
         assert abs(fitted - known) <= ORDERED_TOL[name][n], (name, n, known, fitted, err)
+        # these layers are not in the network study's grid: its systematic covers them (kb1 of the triangular
+        # one is 6 statistical errors off, 1.3 total errors)
+        assert total[n] == pytest.approx(np.hypot(err, r.systematics["parameters"][n]))
+        assert abs(fitted - known) <= 2 * total[n], (name, n, known, fitted, err, total[n])
+    text = r.report()
+    assert "[[Model error: discreteness]]" in text and r.systematics["regime"] in text
+    assert ff.FitResult.from_json(r.to_json()).systematics == r.systematics
+    if name == "triangular_r0.5":  # the statistical error alone fails, and the report says so
+        assert abs(r.values["kb1"]) > 3 * r.errors["kb1"]
+        assert any(w.startswith("discreteness:") for w in r.warnings)
 
 
 def _evaluate(fabric, data):

@@ -87,6 +87,8 @@ def test_result_round_trips_through_json_and_reports():
     assert back == r
     text = r.report()
     assert "[[Variables]]" in text and "kb1" in text and "reduced chi-square" in text
+    # a half-plane of continuum data: the network study's discreteness systematic does not apply
+    assert "parameters" not in r.systematics and r.total_errors() == r.errors and "Model error" not in text
 
 
 def test_the_jitted_solver_compiles_once_per_problem_shape():

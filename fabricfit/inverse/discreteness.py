@@ -1,0 +1,142 @@
+"""The continuum's own error on discrete packings: a systematic for every layer fit, from the network study.
+
+A continuum fit of a grain network is off by more than its statistical error in about half the cases the study
+``benchmarks/discrete_study.py`` measured (docs/discreteness.md), while chi^2/dof ~ 1. The study fitted noise-free
+network profiles, so its |fit - contacts| is the estimator's bias itself, independent of the noise. Its
+distribution, for each base and band of thickness in grain diameters h/d, is the **discreteness systematic**
+s_p of parameter p: the :data:`QUANTILE` quantile of |fit - contacts| over the study's lattices, r values, base
+rotations, force angles and depth sets in that band. A result reports s_p beside its statistical error sigma_p and
+the total sqrt(sigma_p^2 + s_p^2) (:meth:`FitResult.total_errors <fabricfit.inverse.result.FitResult.total_errors>`).
+
+Leave-one-lattice-out (``benchmarks/discrete_budget.py``: the table built without a lattice, tested on it), the
+total error covers the network fits that neither chi^2 nor the consistency check flags as docs/discreteness.md
+states. The table (``data/discreteness.json``) is built from the study's JSON by :func:`build_table`; a test
+rebuilds it. It applies to layers only (the study's scenes), needs the data's grain diameter (the sidecar's
+``grain_diameter``), and measured sigma_yy.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from importlib import resources
+
+import numpy as np
+
+#: the quantile of |fit - contacts| taken as the 1-sigma-like systematic (see the module docstring)
+QUANTILE = 0.68
+#: the study's fitted quantities (the fit's names: kb1, kb3 normalised by kb0; r = k_perp/k_par; the force scale)
+PARAMETERS = ("kb1", "kb3", "r", "force_scale")
+#: h / d band edges, in grain diameters
+H_EDGES = (15.0, 30.0, 60.0)
+TABLE_FILE = "discreteness.json"
+
+
+def h_band(thickness_over_grain: float) -> int:
+    """The index of the h/d band (:data:`H_EDGES`) holding ``thickness_over_grain``."""
+    return int(np.searchsorted(H_EDGES, thickness_over_grain, side="right"))
+
+
+def study_fits(records):
+    """(lattice, base, h/d, parameter, fit - contacts) of every determined parameter of the study's fits
+    (``records`` of benchmarks/discrete_study.json; a disordered ensemble counts as its lattice)."""
+    for rec in records:
+        c = rec["config"]
+        for f in rec["fits"].values():
+            for p in PARAMETERS:
+                q = f["params"][p]
+                if q["error"] is not None and np.isfinite(q["error"]):
+                    yield c["lattice"], c["base"], float(rec["thickness"]), p, float(q["fit"] - q["truth"])
+
+
+def build_table(records, quantile: float = QUANTILE, source: str = "") -> dict:
+    """The systematic table from the study's records: base -> parameter -> per h/d band the ``quantile`` of
+    |fit - contacts| (None where the study has no determined fit), with the counts and the thickness range."""
+    cells: dict = {}
+    hs = []
+    for _, base, h, p, delta in study_fits(records):
+        cells.setdefault(base, {}).setdefault(p, [[] for _ in range(len(H_EDGES) + 1)])[h_band(h)].append(abs(delta))
+        hs.append(h)
+    systematic = {
+        b: {p: [float(np.quantile(v, quantile)) if v else None for v in bands] for p, bands in ps.items()}
+        for b, ps in cells.items()
+    }
+    counts = {b: {p: [len(v) for v in bands] for p, bands in ps.items()} for b, ps in cells.items()}
+    return dict(source=source, quantile=quantile, h_edges=list(H_EDGES), thickness_range=[min(hs), max(hs)],
+                systematic=systematic, counts=counts)  # fmt: skip
+
+
+@functools.lru_cache(maxsize=1)
+def table() -> dict:
+    """The bundled table (``fabricfit/inverse/data/discreteness.json``)."""
+    return json.loads(resources.files(__package__).joinpath("data", TABLE_FILE).read_text())
+
+
+def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy"):
+    """(parameter -> s_p, regime words, notes) of one dataset, or (None, reason, []) where the study does not
+    apply.
+
+    ``scene``: the dataset's scene as a dict (``Scene.to_dict``); ``grain_diameter``: its length unit's grain size
+    (None: unknown)."""
+    t = table()
+    if scene.get("type") != "layer":
+        return None, f"the network study covers layers only (this scene: {scene.get('type')})", []
+    if grain_diameter is None or not np.isfinite(grain_diameter) or grain_diameter <= 0:
+        return None, "the data's grain diameter is unknown (give the sidecar a grain_diameter)", []
+    if component != "sigma_yy":
+        return None, f"the network study measured sigma_yy only (these data: {component})", []
+    h = float(scene["thickness"]) / float(grain_diameter)
+    rows = t["systematic"].get(scene.get("base"))
+    if rows is None:
+        return None, f"the network study has no {scene.get('base')} base", []
+    band = h_band(h)
+    out = {p: v[band] for p, v in rows.items() if v[band] is not None}
+    lo, hi = t["thickness_range"]
+    notes = []
+    if h < lo:
+        notes.append(f"thinner than the study's thinnest layer ({lo:.3g} d): a lower estimate")
+    elif h > hi:
+        notes.append(f"thicker than the study's thickest layer ({hi:.3g} d): extrapolated from its thickest band")
+    return out, f"h = {h:.3g} d on a {scene['base']} base", notes
+
+
+def systematics(infos, grains, names) -> dict:
+    """A result's ``systematics`` field: {"parameters": name -> s, "regime", "notes", "source"}, or {} with only
+    ``{"none": reason}`` where the study does not apply to any dataset.
+
+    ``infos``: the result's per-dataset records (label, scene, component, ``parameters``: own name -> the result's
+    name); ``grains``: each dataset's grain diameter; ``names``: the result's free parameters. A joint fit takes,
+    for each parameter, the smallest of its datasets' systematics (the study fitted one dataset at a time: the
+    joint fit's own is not known, and a joint fit of different thicknesses or bases tests the continuum)."""
+    per, reasons, regimes, notes = {}, [], [], []
+    for info, d in zip(infos, grains):
+        got = dataset_systematic(info.get("scene") or {}, d, info.get("component", "sigma_yy"))
+        if got[0] is None:
+            reasons.append(got[1])
+            continue
+        own = info.get("parameters") or {}
+        regimes.append(got[1])
+        notes += got[2]
+        for p, s in got[0].items():
+            name = own.get(p, p) if p == "force_scale" else p
+            if name in names:
+                per[name] = min(per.get(name, np.inf), s)
+    if not per:
+        return {"none": reasons[0] if reasons else "no parameter of this fit was measured by the network study"}
+    t = table()
+    return dict(parameters=per, regime="; ".join(regimes), notes=notes,
+                source=f"{t['source']}; the {t['quantile']:.0%} quantile of |fit - contacts|")  # fmt: skip
+
+
+def systematic_warning(result) -> str:
+    """One warning when some systematic exceeds its parameter's statistical error, else ''."""
+    s = (result.systematics or {}).get("parameters") or {}
+    big = [(n, v, v / result.errors[n]) for n, v in s.items() if 0 < result.errors.get(n, 0) < v]
+    if not big:
+        return ""
+    words = ", ".join(f"{n} {v:.2g} ({k:.2g} x its error)" for n, v, k in big)
+    return (
+        f"discreteness: on grain networks ({result.systematics['regime']}) the continuum's own error is larger than "
+        f"the statistical one: {words}; quote FitResult.total_errors(); a joint fit with a second layer of another "
+        "thickness or on the other base tests the continuum (docs/discreteness.md)"
+    )
