@@ -59,6 +59,7 @@ both files or neither.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import pathlib
 import re
@@ -81,6 +82,29 @@ def read_text(path, label) -> str:
     except FileNotFoundError:
         raise ValueError(f"{label}: no such file") from None
     return decode(data, label)
+
+
+def file_key(path):
+    """A file's identity and version, (resolved path, inode, size, mtime in ns), or None when it cannot be
+    stat'ed (the read then raises its own one-line error)."""
+    try:
+        p = pathlib.Path(path).resolve()
+        st = p.stat()
+    except (OSError, RuntimeError):
+        return None
+    return (str(p), st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def read_lines(path, label) -> tuple[str, ...]:
+    """The lines of :func:`read_text`, read and split once per version of the file (the snapshot readers scan a
+    file for its snapshots, then read one of them, often for several contact files: each file is read once)."""
+    key = file_key(path)
+    return tuple(read_text(path, label).splitlines()) if key is None else _lines_of(key, label)
+
+
+@functools.lru_cache(maxsize=4)  # a grains file, a contacts file and their references
+def _lines_of(key, label) -> tuple[str, ...]:
+    return tuple(read_text(key[0], label).splitlines())
 
 
 def decode(data: bytes, label) -> str:

@@ -29,7 +29,7 @@ import re
 
 import numpy as np
 
-from .csv import read_text
+from .csv import read_lines
 from .grains import Contacts, Grains
 from .snapshots import missing_snapshot, real_argument
 
@@ -49,7 +49,7 @@ def snapshots(path, kind: str) -> list[tuple[int, list[str], np.ndarray]]:
     (dump custom) or "ENTRIES" (dump local)."""
     path = pathlib.Path(path)
     label = path.name
-    lines = read_text(path, label).splitlines()
+    lines = read_lines(path, label)
     out, k = [], 0
     count_item = "NUMBER OF ATOMS" if kind == "ATOMS" else "NUMBER OF ENTRIES"
     step = n = None

@@ -45,7 +45,7 @@ import pathlib
 
 import numpy as np
 
-from .csv import numeric_rows, read_text
+from .csv import numeric_rows, read_lines
 from .grains import LONG_BRANCH, Grains
 from .sides import TOLERANCE, SidedContacts, check_listed, merge_sides
 from .snapshots import missing_snapshot, real_argument
@@ -62,7 +62,7 @@ _DATA = {6: ("2D", 4), 8: ("3D", 6)}  # header fields: (kind, radius column)
 
 def _lines(path):
     label = pathlib.Path(path).name
-    return label, read_text(path, label).splitlines()
+    return label, read_lines(path, label)
 
 
 def _number(text, what, label, k):
@@ -92,7 +92,10 @@ def _table(lines, rows, names, label):
 
 def data_snapshots(path) -> list[tuple[float, int, int, int]]:
     """The snapshots of a ``.data`` file: (time, header line index, particle count, header field count)."""
-    label, lines = _lines(path)
+    return _data_snapshots(*_lines(path))
+
+
+def _data_snapshots(label, lines):
     out, k = [], 0
     while k < len(lines):
         fields = lines[k].split()
@@ -121,7 +124,7 @@ def read_data(path, *, time=None, y_up: bool = False) -> Grains:
 
     Ids are the particles' indices (rows, 0-based); ``y_up``: y points up in the file (MercuryDPM's usual frame)."""
     label, lines = _lines(path)
-    snaps = data_snapshots(path)
+    snaps = _data_snapshots(label, lines)
     t, head, n, width = snaps[_pick([s[0] for s in snaps], time, label, "snapshot")]
     kind, rcol = _DATA[width]
     names = (("x", "y", "vx", "vy", "r", "angleZ", "-omegaZ", "info") if kind == "2D" else
@@ -135,7 +138,10 @@ def read_data(path, *, time=None, y_up: bool = False) -> Grains:
 
 def fstat_snapshots(path) -> list[tuple[float, list[int]]]:
     """The snapshots of a ``.fstat`` file: (time, the indices of its contact lines)."""
-    label, lines = _lines(path)
+    return _fstat_snapshots(*_lines(path))
+
+
+def _fstat_snapshots(label, lines):
     out = []
     for k, s in enumerate(lines):
         s = s.strip()
@@ -160,7 +166,7 @@ def read_fstat(path, grains: Grains, *, time=None, y_up: bool = False, tolerance
     ``grains``: from :func:`read_data`, the same snapshot and ``y_up``; wall contacts are dropped and counted;
     ``tolerance``: how far a pair's two sides may disagree, relative to the largest force."""
     label, lines = _lines(path)
-    snaps = fstat_snapshots(path)
+    snaps = _fstat_snapshots(label, lines)
     t, rows = snaps[_pick([s[0] for s in snaps], time, label, "snapshot")]
     if not rows:
         raise ValueError(f"{label}: time {t:g}: no contacts in the snapshot")

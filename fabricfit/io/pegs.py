@@ -38,12 +38,13 @@ Out of scope: PeGS1's ``.mat`` files (and PeGS2's), and PeGS1's symmetrised forc
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import pathlib
 
 import numpy as np
 
-from .csv import numeric_rows, read_text
+from .csv import file_key, numeric_rows, read_lines
 from .grains import Grains
 from .sides import SidedContacts, check_listed, merge_sides
 from .snapshots import missing_snapshot, real_argument
@@ -74,9 +75,23 @@ class AdjacencyContacts(SidedContacts):
 
 
 def _table(path, names):
-    """(label, rows (L, len(names)), their 1-based line numbers) of a comma-separated numeric file."""
+    """(label, rows (L, len(names)), their 1-based line numbers) of a comma-separated numeric file, parsed once per
+    version of the file (read-only arrays: the frames, the positions and the adjacency readers share them)."""
+    key = file_key(path)
+    return _parsed(path, names) if key is None else _parsed_once(key, tuple(names))
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed_once(key, names):
+    out = _parsed(key[0], names)
+    for v in out[1:]:
+        v.setflags(write=False)
+    return out
+
+
+def _parsed(path, names):
     label = pathlib.Path(path).name
-    lines = read_text(path, label).splitlines()
+    lines = read_lines(path, label)
     keep = [k for k, s in enumerate(lines) if s.strip()]
     if not keep:
         raise ValueError(f"{label}: empty file: no lines {','.join(names)}")
@@ -108,7 +123,7 @@ def frames(path) -> list[int]:
 
 def _width(path):
     label = pathlib.Path(path).name
-    first = next((s for s in read_text(path, label).splitlines() if s.strip()), "")
+    first = next((s for s in read_lines(path, label) if s.strip()), "")
     return len(first.split(","))
 
 

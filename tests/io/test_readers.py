@@ -426,3 +426,33 @@ def test_snapshot_and_tolerance_arguments_are_checked_alike(packing, mercury, tm
         with pytest.raises(kind) as exc:
             call()
         assert msg in str(exc.value) and "\n" not in str(exc.value), (msg, str(exc.value))
+
+
+def test_each_file_is_read_once_per_command_and_again_when_it_changes(packing, tmp_path, monkeypatch, capsys):
+    """The snapshot readers scan a file for its snapshots and then read one, for several contact files: one read
+    of each file per command (``profiles --format mercury`` / ``pegs``); a file changed on disk is read again."""
+    import pathlib
+
+    pk, res = packing
+    reads = {}
+    original = pathlib.Path.read_bytes
+
+    def counted(self):
+        reads[self.name] = reads.get(self.name, 0) + 1
+        return original(self)
+
+    monkeypatch.setattr(pathlib.Path, "read_bytes", counted)
+    data, fstat = write_mercury(tmp_path, pk, res)
+    args = ["--format", "mercury", "--y-up", "--load-grain", str(res.loaded), "--depths", "2,4"]
+    assert main(["profiles", str(data), str(fstat), *args, "--out", str(tmp_path / "m.csv")]) == 0
+    assert reads == {"run.data": 1, "run.fstat": 1}
+    ppath, apath = write_pegs(tmp_path, pk, res, "cw")
+    reads.clear()
+    args = ["--format", "pegs", "--load-grain", str(res.loaded + 1), "--depths", "2,4", "--frame", "1"]
+    assert main(["profiles", str(ppath), str(apath), *args, "--out", str(tmp_path / "p.csv")]) == 0
+    assert reads == {"particle_positions.txt": 1, "Adjacency_list.txt": 1}
+    before = read_positions(ppath, frame=1)
+    text = ppath.read_text().replace(f",{R},0\n", f",{2 * R},0\n")  # every radius doubled: another size
+    ppath.write_text(text)
+    assert np.allclose(read_positions(ppath, frame=1).radius, 2 * before.radius)
+    capsys.readouterr()
