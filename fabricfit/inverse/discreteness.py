@@ -135,8 +135,13 @@ def systematic_warning(result) -> str:
     if not big:
         return ""
     words = ", ".join(f"{n} {v:.2g} ({k:.2g} x its error)" for n, v, k in big)
+    test = (
+        "this joint fit's consistency check over its datasets is the test of the continuum"
+        if len(result.datasets) > 1
+        else "a joint fit with a second layer of another thickness or on the other base tests the continuum"
+    )
     return (
-        f"discreteness: on grain networks ({result.systematics['regime']}) the continuum's own error is larger than "
-        f"the statistical one: {words}; quote FitResult.total_errors(); a joint fit with a second layer of another "
-        "thickness or on the other base tests the continuum (docs/discreteness.md)"
+        f"discreteness: on the network study's grain packings of this regime ({result.systematics['regime']}) the "
+        f"continuum's own error is typically larger than this fit's statistical error: {words}; quote "
+        f"FitResult.total_errors(); {test} (docs/discreteness.md)"
     )

@@ -356,7 +356,7 @@ def _systematics_lines(r) -> list[str]:
     lines = [f"[[Model error: discreteness]] ({s['regime']}; {s['source']}; total = sqrt(error^2 + s^2))"]
     for n, v in s["parameters"].items():
         e = r.errors[n]
-        ratio = f"{v / e:6.2g} x its error" if 0 < e < np.inf else "its error is not finite"
+        ratio = f"{v / e:.2g} x its error" if 0 < e < np.inf else "its error is not finite"
         lines.append(f"    {n:14s} s = {v:.3g}   ({ratio}; total {np.hypot(e, v):.3g})")
     return lines + [f"    note: {w}" for w in s.get("notes", [])]
 

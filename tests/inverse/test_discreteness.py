@@ -8,6 +8,7 @@ import json
 import pathlib
 import sys
 
+import numpy as np
 import pytest
 
 import fabricfit as ff
@@ -91,3 +92,18 @@ def test_leave_one_lattice_out_coverage_meets_the_goals():
     assert cv["all"]["cover2_stat"] < 0.9  # the statistical error alone does not
     assert cv["honest_fits"]["flagged_share"] <= 1 / 3
     assert cv["all"]["over3_unflagged_total"] <= 0.01 * cv["all"]["unflagged"]
+
+
+def test_the_warning_names_the_test_of_the_continuum_and_only_when_a_systematic_dominates():
+    from types import SimpleNamespace
+
+    sys_ = {"parameters": {"kb1": 0.04, "kb3": 0.01}, "regime": "h = 40 d on a no-slip base"}
+    one = SimpleNamespace(systematics=sys_, errors={"kb1": 0.002, "kb3": 0.1}, datasets=[{}])
+    w = dz.systematic_warning(one)
+    assert w.startswith("discreteness:") and "kb1 0.04 (20 x its error)" in w and "kb3" not in w
+    assert "a second layer of another thickness or on the other base" in w
+    joint = SimpleNamespace(**{**vars(one), "datasets": [{}, {}]})
+    assert "this joint fit's consistency check" in dz.systematic_warning(joint)
+    assert dz.systematic_warning(SimpleNamespace(**{**vars(one), "errors": {"kb1": 0.1, "kb3": 0.1}})) == ""
+    assert dz.systematic_warning(SimpleNamespace(**{**vars(one), "errors": {"kb1": np.inf, "kb3": np.nan}})) == ""
+    assert dz.systematic_warning(SimpleNamespace(systematics={"none": "a half-plane"}, errors={}, datasets=[])) == ""
