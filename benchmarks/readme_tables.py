@@ -596,6 +596,25 @@ def discrete_budget_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def surface_shift_table(data: dict) -> str:
+    """benchmarks/surface_shift.py: bias/sigma at the top row (a), a surface 0.3 d higher for rows bonded in-row
+    (b), the chi^2-best surface (c)."""
+    s = data["summary"]
+    b, c = s["b"], s["c"]
+    return "\n".join([
+        f"`{data['command']}` ({data['cpu_seconds'] / 60:.0f} min of CPU): bias/σ = (fit − contacts) / error of "
+        "noise-free network profiles (the example data's 3 % errors), (a) the surface at the top row's centres, "
+        f"(b) {data['skin']:g} d above it for rows with in-row bonds (0 for square45), (c) the χ²-best surface δ "
+        "(± its Δχ² = 1 half-width); Δχ²(0): how far χ² at the top row lies above the best.",
+        "",
+        data["table"].rstrip("\n"),
+        "",
+        f"Of the {b['over_3_at_a']} |bias/σ| > 3 under (a), (b) brings {b['removed']} within 3σ and (c) {c['removed']} "
+        f"(none is pushed beyond); median |bias/σ| {s['median_abs']['a']:.2f} (a), {s['median_abs']['b']:.2f} (b), "
+        f"{s['median_abs']['c']:.2f} (c).",
+    ])  # fmt: skip
+
+
 TABLES = {  # block name -> (benchmark JSON, renderer); a JSON not yet written leaves its block as it is
     "first_answer": ("first_answer.json", first_answer_table),
     "performance": ("full.json", performance_table),
@@ -612,6 +631,7 @@ TABLES = {  # block name -> (benchmark JSON, renderer); a JSON not yet written l
     "lammps_study": ("lammps_study.json", lammps_study_table),
     "discrete_study": ("discrete_study.json", discrete_study_table),
     "discrete_budget": ("discrete_budget.json", discrete_budget_table),
+    "surface_shift": ("surface_shift.json", surface_shift_table),
 }
 
 
