@@ -233,6 +233,14 @@ class Resolution:
 
 
 # ----------------------------------------------------------------------------- leaf rules
+def _as_dtype(v, dtype):
+    """``jnp.asarray(v, dtype=dtype)``, for a concrete value without a JAX program (jnp.asarray compiles one per
+    shape and dtype in every process): NumPy's conversion, then a transfer."""
+    if isinstance(v, jax.core.Tracer) or (isinstance(v, jax.Array) and v.dtype == dtype):
+        return jnp.asarray(v, dtype=dtype)
+    return jax.device_put(np.asarray(v, dtype=dtype))
+
+
 def leaf_problem(name: str, a) -> str:
     """What is wrong with the values ``a`` of scene leaf ``name`` ("" if nothing): the one rule set for
     the leaves every scene shares (a kind adds its own in :meth:`Scene.leaf_rule`)."""
@@ -421,7 +429,7 @@ class Scene:
 
     def with_dtype(self, dtype):
         """The scene with every numeric leaf an array of ``dtype``."""
-        return jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=dtype), self)
+        return jax.tree_util.tree_map(lambda v: _as_dtype(v, dtype), self)
 
     # ------------------------------------------------------------------ geometry
     @property

@@ -273,6 +273,15 @@ def _margins(fabric):
     return admissibility_margin(fabric), stability_margin(fabric)
 
 
+def _host_margins(vals):
+    """:func:`_margins` of the moments ``vals`` (a NumPy array [..., 8]) as NumPy arrays: the leaves are passed as
+    NumPy arrays of one dtype, so a fabric of Python floats and one of arrays share one compiled program, and
+    always under ``jax.ensure_compile_time_eval`` (as :func:`~fabricfit.fabric.core.validate` calls it: a jitted
+    function compiles again in another such context)."""
+    with jax.ensure_compile_time_eval():
+        return tuple(np.asarray(v) for v in _margins(Fabric(*np.moveaxis(vals, -1, 0))))
+
+
 def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> None:
     """Raise a one-line ValueError if a concrete fabric is non-finite, inadmissible or unstable.
 
@@ -290,10 +299,10 @@ def check_fabric(fabric: Fabric, tol: float = 1e-9, where: str = "fabric") -> No
     ValueError
         Non-finite moments, an admissibility margin below -tol, or a stiffness M not positive definite.
     """
-    vals = np.asarray(fabric.to_array(), dtype=float)
+    vals = fabric.host_array()
     if not np.all(np.isfinite(vals)):
-        raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
-    margin, smargin = (np.asarray(v) for v in _margins(fabric))
+        raise ValueError(f"{where}: moments must be finite, got {vals.astype(float).reshape(-1, 8)[0].tolist()}")
+    margin, smargin = _host_margins(vals)
     if np.any(~(margin >= -tol)):
         raise ValueError(
             f"{where}: inadmissible moments (no non-negative contact density has them; "
@@ -317,10 +326,10 @@ def rounding_tol(dtype, tol: float = 1e-9) -> float:
 def check_moments(fabric: Fabric, where: str = "fabric") -> None:
     """One-line ValueError for a concrete fabric with NaN or inadmissible moments (stability is not
     required: a columnar packing is a fabric, without an elastic response)."""
-    vals = np.asarray(fabric.to_array(), dtype=float)
+    vals = fabric.host_array()
     if not np.all(np.isfinite(vals)):
-        raise ValueError(f"{where}: moments must be finite, got {vals.reshape(-1, 8)[0].tolist()}")
-    margin = np.asarray(_margins(fabric)[0])
+        raise ValueError(f"{where}: moments must be finite, got {vals.astype(float).reshape(-1, 8)[0].tolist()}")
+    margin = _host_margins(vals)[0]
     tol = rounding_tol(np.asarray(fabric.kb0).dtype)
     if np.any(~(margin >= -tol)):
         raise ValueError(

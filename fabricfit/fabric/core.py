@@ -79,6 +79,14 @@ class Fabric:
         """The moments as an array ``[..., 8]`` in the order ``k0 k1 k2 kb0 kb1 kb2 kb3 kb4``."""
         return jnp.stack(jnp.broadcast_arrays(*[jnp.asarray(getattr(self, f)) for f in FIELDS]), axis=-1)
 
+    def host_array(self) -> np.ndarray:
+        """:meth:`to_array` of a concrete fabric as a NumPy array (same values and dtype), without running a JAX
+        program: for host-side checks and resolution choices, which would otherwise compile a few tiny ones in
+        every process."""
+        leaves = [getattr(self, f) for f in FIELDS]
+        out = np.stack(np.broadcast_arrays(*[np.asarray(v) for v in leaves]), axis=-1)
+        return out.astype(jnp.result_type(*leaves), copy=False)
+
     @classmethod
     def from_array(cls, a) -> "Fabric":
         """Inverse of :meth:`to_array`: ``a[..., 8]`` -> Fabric."""
@@ -161,12 +169,17 @@ class Fabric:
         r = 2/3 (Hertz-Mindlin, incompressible grains) gives k = 2 kb; r -> 0 is low friction.
         """
         check_range("r", r, 0.0, 1.0, closed_high=False)
-        r = jnp.asarray(r, dtype=float)
+        xp = np if is_concrete(r, kb0, kb1, kb2, kb3, kb4) else jnp  # concrete: NumPy, no JAX program to compile
+        dtype = jnp.result_type(float)
+        r = xp.asarray(r, dtype=dtype)
         f = r / (1.0 - r)
-        kb = [jnp.asarray(v, dtype=float) for v in (kb0, kb1, kb2, kb3, kb4)]
-        kb = jnp.broadcast_arrays(*kb, f)
+        kb = [xp.asarray(v, dtype=dtype) for v in (kb0, kb1, kb2, kb3, kb4)]
+        kb = xp.broadcast_arrays(*kb, f)
         f = kb[-1]
-        return validate(cls(f * kb[0], f * kb[1], f * kb[2], *kb[:5]), "Fabric.with_ratio", check)
+        leaves = (f * kb[0], f * kb[1], f * kb[2], *kb[:5])
+        if xp is np:
+            leaves = jax.device_put(leaves)
+        return validate(cls(*leaves), "Fabric.with_ratio", check)
 
     @classmethod
     def incompressible(cls, kb1=0.0, kb3=0.0, kb0=1.0, kb2=0.0, kb4=0.0, *, check: bool = True) -> "Fabric":

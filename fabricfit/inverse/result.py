@@ -7,7 +7,6 @@ import functools
 import json
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import FAMILIES, FIELDS, Fabric, family
@@ -100,7 +99,7 @@ class FitResult:
 
     @property
     def fabric(self) -> Fabric:
-        return Fabric(**{k: jnp.asarray(v) for k, v in self.moments.items()})
+        return Fabric(**{k: jax.device_put(v) for k, v in self.moments.items()})  # (jnp.asarray compiles a copy)
 
     def predict(self, x, depths=None, dataset: int = 0):
         """The fitted model of one dataset's measured component (sigma_yy, ...; a joint fit's ``dataset``-th), shape
@@ -122,7 +121,7 @@ class FitResult:
         res = info.get("resolution", self.resolution)
         opts = dict(n_k=int(res["n_k"]), tail=float(res["tail"]))
         x0 = value("offset", 0.0)
-        out = stress(self.fabric, scene, jnp.asarray(x, dtype=float) - x0, jnp.asarray(du), **opts)
+        out = stress(self.fabric, scene, np.asarray(x, dtype=float) - x0, du, **opts)
         s = np.asarray(component_of(out, info.get("component", "sigma_yy")))
         return value("force_scale", 1.0) * s + base[:, None]
 

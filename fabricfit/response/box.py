@@ -299,7 +299,7 @@ class Box(Scene):
             raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
         tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
         L, h = 2.0 * float(self.width), float(self.thickness)
-        beta = min(root_summary(a)[0] for a in np.asarray(fabric.to_array()).reshape(-1, 8))
+        beta = min(root_summary(a)[0] for a in fabric.host_array().reshape(-1, 8))
         need = tail * L / (2.0 * np.pi * h * beta)
         n = int(2 ** np.ceil(np.log2(max(need, 8.0))))
         if n > MAX_RTOL_N_K:
@@ -316,7 +316,7 @@ class Box(Scene):
     def check_resolution(self, fabric, x, depth, resolution: Resolution, method: str | None = None) -> None:
         """Warn when the modes reach fewer than ``resolution.tail`` decay lengths of this fabric's slowest mode."""
         L, h = 2.0 * float(self.width), float(self.thickness)
-        beta = root_summary(np.asarray(fabric.to_array()))[0]
+        beta = root_summary(fabric.host_array())[0]
         need = 0.97 * float(resolution.tail) * L / (2.0 * np.pi * h * beta)  # 3 % slack: a nearby fabric's roots
         if resolution.n_k < need:
             warnings.warn(

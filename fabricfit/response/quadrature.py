@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache import traced_once
 from ..fabric import Fabric, compliance
 from ..guards import is_concrete
 from ..kernels import fourier_factor
@@ -85,7 +86,7 @@ def radial_nodes_needed(fabric: Fabric, rtol: float = 1e-12) -> int:
     int
         The number of nodes n (2**31 - 1 when a root is real, d = 0).
     """
-    S = np.asarray(_compliance(fabric.to_array()), dtype=float)
+    S = np.asarray(_compliance(fabric.host_array()), dtype=float)
     p = np.roots([S[0, 0], 2 * S[0, 2], 2 * S[0, 1] + S[2, 2], 2 * S[1, 2], S[1, 1]])
     d = float(np.min(np.abs(np.imag(np.arctan(p.astype(complex))))))
     return int(np.ceil((np.log(1.0 / rtol) + 2.0) / (2.0 * max(d, 1e-300)))) if d > 0 else 2**31 - 1
@@ -96,16 +97,39 @@ def _compliance(moments):
     return compliance(Fabric.from_array(moments))
 
 
-@jax.jit
+@traced_once
 def _root_summary(moments):
     """(min Im p, max |Re p|, max |p|) of one fabric's upper roots, in one compiled call (the error
     models run on concrete fabrics before every eager spectral solve)."""
     return jnp.stack(slowest_decay(compliance(Fabric.from_array(moments))))
 
 
+@functools.lru_cache(maxsize=1024)
+def _summary_of(dtype: str, moments: tuple) -> tuple[float, float, float]:
+    """:func:`_root_summary` of the moments (eight host floats) in ``dtype``, remembered: a resolution is chosen,
+    refined and checked on the same fabrics several times in a fit and its figure."""
+    return tuple(float(v) for v in np.asarray(_root_summary(np.asarray(moments, dtype=dtype))))
+
+
+def _summaries(fabric: Fabric) -> list[tuple[float, float, float]]:
+    """:func:`_root_summary` of each fabric of a concrete (batch of) fabric(s), in the fabric's own dtype."""
+    a = fabric.host_array()
+    return [_summary_of(a.dtype.str, tuple(row)) for row in a.reshape(-1, 8).tolist()]
+
+
 def root_summary(moments) -> tuple[float, float, float]:
     """(min Im p, max |Re p|, max |p|) of one fabric's upper Lekhnitskii roots (eight moments; host floats)."""
-    return tuple(float(v) for v in _root_summary(np.asarray(moments, dtype=float)))
+    a = np.asarray(moments, dtype=float)
+    if a.shape != (8,):
+        raise ValueError(f"root_summary needs eight moments, got shape {a.shape}")
+    return _summary_of(a.dtype.str, tuple(a.tolist()))
+
+
+def _nodes_needed(summary, x_over_scale: float, tail: float) -> int:
+    """:func:`spectral_nodes_needed` of a fabric whose :func:`_root_summary` is ``summary``."""
+    beta, re_max, _ = summary
+    umax = tail / beta
+    return int(np.ceil(0.35 * umax * (x_over_scale + re_max))) + 32
 
 
 def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEFAULT_TAIL) -> int:
@@ -130,9 +154,10 @@ def spectral_nodes_needed(fabric: Fabric, x_over_scale: float, tail: float = DEF
     int
         The number of Gauss-Legendre nodes n_k.
     """
-    beta, re_max, _ = (float(v) for v in _root_summary(fabric.to_array()))
-    umax = tail / beta
-    return int(np.ceil(0.35 * umax * (x_over_scale + re_max))) + 32
+    summaries = _summaries(fabric)
+    if len(summaries) != 1:
+        raise ValueError(f"spectral_nodes_needed takes one fabric, got a batch of {len(summaries)}")
+    return _nodes_needed(summaries[0], x_over_scale, tail)
 
 
 def reach(scene, x) -> float:
@@ -161,8 +186,8 @@ def nodes_for(fabric: Fabric, ratio: float, rtol: float, scale_words: str) -> tu
     if not (0 < rtol < 1):
         raise ValueError(f"rtol must lie in (0, 1), got {rtol}")
     tail = float(max(np.log(1.0 / rtol) + 2.0, 8.0))
-    fabrics = [Fabric.from_array(a) for a in np.asarray(fabric.to_array()).reshape(-1, 8)]
-    need = max(spectral_nodes_needed(f, ratio, tail) for f in fabrics)
+    summaries = _summaries(fabric)
+    need = max(_nodes_needed(s, ratio, tail) for s in summaries)
     n_k = int(2 ** np.ceil(np.log2(need)))
     if n_k > MAX_RTOL_N_K:
         raise ValueError(
@@ -170,7 +195,7 @@ def nodes_for(fabric: Fabric, ratio: float, rtol: float, scale_words: str) -> tu
             f"(more than {MAX_RTOL_N_K}); keep x where the data are, or pass n_k= and tail= yourself"
         )
     # the longest tail these n_k nodes still integrate: spectral_nodes_needed = ceil(c tail) + 32
-    c = max((spectral_nodes_needed(f, ratio, 1e9) - 32) / 1e9 for f in fabrics)
+    c = max((_nodes_needed(s, ratio, 1e9) - 32) / 1e9 for s in summaries)
     longest = 0.97 * (n_k - 32) / c if c > 0 else MAX_TAIL  # 3 % short of the edge: float32 roots differ slightly
     return n_k, float(min(max(tail, longest), MAX_TAIL))
 
