@@ -3,9 +3,10 @@
 ``import fabricfit`` points JAX's persistent compilation cache at ``$FABRICFIT_CACHE`` (default
 ``~/.cache/fabricfit/jax``); ``FABRICFIT_CACHE=off`` leaves JAX's own setting alone (no cache unless
 ``JAX_COMPILATION_CACHE_DIR`` is set). A cache directory the user already chose for JAX is kept.
-Programs that compile in less than ``MIN_COMPILE_SECONDS`` are not written (they cost more to
-store than to rebuild). The cache is keyed by JAX on the program, the backend and the versions,
-so a stale entry is never used.
+Programs that compile in less than ``MIN_COMPILE_SECONDS`` (0.05 s) are not written (reading one back
+costs about as much); the fit's small programs (the family's chain rule, the moments' map, the admissibility
+check: 0.15-0.4 s each to compile, about 0.015 s to read) are kept. The cache is keyed by JAX on the
+program, the backend and the versions, so a stale entry is never used.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import jaxlib
 import numpy as np
 from jax import export
 
-MIN_COMPILE_SECONDS = 0.5
+MIN_COMPILE_SECONDS = 0.05
 ENV = "FABRICFIT_CACHE"
 
 
