@@ -15,6 +15,11 @@ Bases are values (:class:`Base`: ``NoSlip()``, ``Frictionless()``, registered by
 supply their own boundary rows to the layer solvers; ``Layer(base="no-slip")`` takes the name too and holds it as
 a :class:`BaseValue` (the base's index, a pytree leaf), whose :meth:`~BaseValue.select` picks the base's rows.
 
+A half-plane's, layer's or box's ``surface`` (default 0, a traced leaf) moves the continuum's free surface, where the
+force acts, that far above the data's depth origin: the model is the unmoved scene's field at depth + surface in a
+scene of thickness + surface (its base stays put), :meth:`Scene.surfaced`, which every evaluation, mask and
+resolution method sees once (a grain network whose surface row is bonded in-row: ~0.3 grain diameters).
+
 Coordinates: x horizontal, y vertical **pointing down** into the packing (depth). The force P acts on the
 surface at ``angle`` radians from the downward vertical (positive towards +x): f = P (sin angle, cos angle);
 stresses are compression-positive. The force is positive and pushes into the packing (|angle| < pi/2).
@@ -232,6 +237,28 @@ class Resolution:
         return (int(self.n_k), self.tier)
 
 
+# ----------------------------------------------------------------------------- a moved surface
+#: the methods a kind overrides that take depths, and where (the positional index after self): each is wrapped
+#: (:func:`on_surfaced`) when a kind defines it, so it sees the kind's surfaced scene and depths
+SURFACED = {"resolution": 2, "fit_resolution": 2, "check_resolution": 2, "refine": 3}
+
+
+def on_surfaced(method, at: int):
+    """``method`` of a scene evaluated on :meth:`Scene.surfaced` (its ``depth`` argument, at position ``at`` or
+    by keyword, measured from the continuum's free surface). Idempotent: a surfaced scene returns itself."""
+
+    @functools.wraps(method)
+    def surfaced(self, *args, **kw):
+        if "depth" in kw:
+            scene, kw["depth"] = self.surfaced(kw["depth"])
+        else:
+            scene, depth = self.surfaced(args[at])
+            args = (*args[:at], depth, *args[at + 1 :])
+        return method(scene, *args, **kw)
+
+    return surfaced
+
+
 # ----------------------------------------------------------------------------- leaf rules
 def leaf_problem(name: str, a) -> str:
     """What is wrong with the values ``a`` of scene leaf ``name`` ("" if nothing): the one rule set for
@@ -267,7 +294,10 @@ class Scene:
     :meth:`at_load`, :meth:`check_points`, :meth:`offset` and :meth:`offset_note` for lateral bounds and a load
     elsewhere than x = 0; :meth:`check_fabric` and :meth:`check_family` for fabrics it cannot take;
     :meth:`leaf_rule` and :meth:`relation_problem` for its own fields; :meth:`route_for`, :meth:`noun`,
-    :meth:`undetermined_advice`. A kind is a frozen dataclass registered as a pytree
+    :meth:`undetermined_advice`. A kind with a ``surface`` leaf (a moved free surface) implements its methods for
+    the surface at depth 0: :func:`fabricfit.stress` and the fit evaluate it on :meth:`surfaced`, and the
+    resolution methods a kind defines (:data:`SURFACED`) are wrapped to see the surfaced scene and depths.
+    A kind is a frozen dataclass registered as a pytree
     (``jax.tree_util.register_dataclass``: numeric fields leaves, a base a :class:`BaseValue` leaf, other named
     choices ``metadata=dict(static=True)``);
     subclassing registers it in :data:`SCENES`. No code outside a scene's own asks which kind it holds.
@@ -286,8 +316,37 @@ class Scene:
         super().__init_subclass__(**kw)
         if "kind" in cls.__dict__:
             SCENES[cls.kind] = cls
+        for name, at in SURFACED.items():  # a kind's resolution methods see its surfaced scene and depths
+            if name in cls.__dict__:
+                setattr(cls, name, on_surfaced(cls.__dict__[name], at))
 
     # ------------------------------------------------------------------ what every scene shares
+    def surfaced(self, depth):
+        """(scene, depth + surface): the equivalent scene whose free surface is the depth origin (``surface`` 0, a
+        layer's or box's ``thickness`` + ``surface``: its base stays put; a box's width and load_x unchanged) and
+        the depths measured from that surface (traced or not). A scene without a ``surface`` field, or one already
+        surfaced, returns itself and ``depth`` (adding 0 is exact, so the shift is applied once on every path:
+        :func:`fabricfit.stress` and the fit's points, the masks and every resolution method, :data:`SURFACED`)."""
+        if "surface" not in self.leaves:
+            return self, depth
+        s = self.surface
+        moved = {"thickness": self.thickness + s} if "thickness" in self.leaves else {}
+        return dataclasses.replace(self, surface=0.0, **moved), depth + s
+
+    def check_surface(self, depth, loc) -> None:
+        """One-line ValueError for a depth (``loc(i)`` names point i) at or above the continuum's free surface
+        when it is moved (``surface`` != 0): every depth + surface must be > 0."""
+        s = getattr(self, "surface", 0.0)
+        if not is_concrete(s) or not np.any(np.asarray(s)):
+            return
+        s = float(np.min(s))  # a batch of scenes: the lowest surface
+        depth = np.asarray(depth, dtype=float).reshape(-1)
+        bad = depth + s <= 0
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{loc(i)}: depth {depth[i]:.10g} lies at or above the continuum's free surface (surface "
+                             f"{s:.10g} above the depth origin): depth + surface must be > 0")  # fmt: skip
+
     def force_vector(self):
         """f = P (sin angle, cos angle) in (x, y), y down."""
         return self.force * jnp.sin(self.angle), self.force * jnp.cos(self.angle)
@@ -339,6 +398,8 @@ class Scene:
                 if a.shape != ():
                     raise ValueError(f"scene: {name} must be a scalar, got shape {a.shape}")
                 v = float(a)
+                if name == "surface" and v == 0:
+                    continue  # the default: sidecars without a moved surface stay as they were
             out[name] = v
         return out
 
@@ -448,21 +509,24 @@ class Scene:
         return ""
 
     def check_sensor(self, depth, loc, route: str = "closed") -> None:
-        """A disk sensor must lie a radius inside the packing (one-line ValueError, ``loc(i)`` naming point i: its
-        average is over the grain's area); a gaussian wider than :data:`GAUSSIAN_DEPTH_RATIO` of a depth warns
+        """Every depth below a moved surface (:meth:`check_surface`); a disk sensor must lie a radius inside the
+        packing (one-line ValueError, ``loc(i)`` naming point i: its average is over the grain's area); a gaussian
+        wider than :data:`GAUSSIAN_DEPTH_RATIO` of a depth (from the continuum's surface) warns
         (``ResolutionWarning``) on the closed ``route`` (a fit's), whose mixture of boxes is then inexact."""
+        self.check_surface(depth, loc)
         d = self.sensor_width
         if d is None or not is_concrete(d) or self.sensor_kernel not in ("disk", "gaussian"):
             return
-        r, h = float(np.max(d)), float(np.min(np.asarray(self.depth_limit)))
-        depth = np.asarray(depth, dtype=float).reshape(-1)
+        scene, below = self.surfaced(np.asarray(depth, dtype=float).reshape(-1))  # from the continuum's surface
+        r, h = float(np.max(d)), float(np.min(np.asarray(scene.depth_limit)))
+        depth, below = np.asarray(depth, dtype=float).reshape(-1), np.asarray(below, dtype=float)
         if self.sensor_kernel == "disk":
-            bad = (depth < r) | (depth > h - r)
+            bad = (below < r) | (below > h - r)
             if bad.any():
                 i = int(np.argmax(bad))
                 raise ValueError(f"{loc(i)}: a disk sensor of radius {r:.10g} at depth {depth[i]:.10g} leaves the "
                                  "packing (its centre must lie a radius inside it)")  # fmt: skip
-        elif route != "spectral" and r > GAUSSIAN_DEPTH_RATIO * float(depth[depth > 0].min(initial=np.inf)):
+        elif route != "spectral" and r > GAUSSIAN_DEPTH_RATIO * float(below[below > 0].min(initial=np.inf)):
             import warnings
 
             warnings.warn(f"a gaussian sensor of deviation {r:.4g} wider than half the shallowest depth is averaged by "
@@ -600,6 +664,8 @@ class Scene:
                 if d.get(k) is not None:
                     kernel = d.get(SENSOR_KERNEL, "box") if k == "sensor_width" else "box"
                     out += f", {word} {'' if kernel == 'box' else kernel + ' '}{d[k]:.3g}"
+        if d.get("surface"):
+            out += f", surface {d['surface']:.3g} above the depth origin"
         return out
 
     def undetermined_advice(self) -> tuple[int, str]:

@@ -185,14 +185,14 @@ def note_replaced_scene(path, side, scene) -> None:
             return False  # null (not measured), or not a number: the replaced scene is not read
         return b is None or abs(a - b) > 1e-9 * max(abs(a), abs(b), 1.0)
 
-    lost = [f"{k} {old[k]:.6g}" for k in ("force", "angle", "load_width", "sensor_width") if differs(k)]
+    lost = [f"{k} {old[k]:.6g}" for k in ("force", "angle", "load_width", "sensor_width", "surface") if differs(k)]
     kernel = old.get("sensor_kernel")
     if isinstance(kernel, str) and old.get("sensor_width") is not None and kernel != new.get("sensor_kernel"):
         lost.append(f"sensor_kernel {kernel}")
     if lost:
         name = pathlib.Path(path).with_suffix(".json").name
         print(f"note: --scene replaces {name}'s scene, whose {', '.join(lost)} this fit does not use (give the "
-              "flags, e.g. --angle, --sensor-width, --sensor-kernel, to keep them)")  # fmt: skip
+              "flags, e.g. --angle, --sensor-width, --sensor-kernel, --surface, to keep them)")  # fmt: skip
 
 
 def sample(args) -> int:

@@ -140,6 +140,7 @@ def _masked(fabric, scene, out, x, y, method):
 
 @traced_once(static_argnames=("method", "n_theta", "n_window"))
 def _stress(fabric, scene, x, depth, method, n_theta, resolution, n_window):
+    scene, depth = scene.surfaced(depth)  # from the continuum's free surface: the field, its masks
     out = scene.stress_grid(fabric, x, depth, resolution, method, n_theta, n_window)
     return _masked(fabric, scene, out, x[None, :], depth[:, None], method)
 
@@ -165,10 +166,9 @@ def stress_points(fabric, scene, points, *, method="closed", n_theta=DEFAULT_N_T
         Each component of shape (N,).
     """
     dt = _dtype(fabric)
-    scene = scene.with_dtype(dt)
     resolution = Resolution() if resolution is None else resolution
-    depths, i_depth = jnp.asarray(points.depths, dtype=dt), jnp.asarray(points.i_depth)
-    points = Points(depths, jnp.asarray(points.x, dtype=dt), i_depth)
+    scene, depths = scene.with_dtype(dt).surfaced(jnp.asarray(points.depths, dtype=dt))  # from the free surface
+    points = Points(depths, jnp.asarray(points.x, dtype=dt), i_depth := jnp.asarray(points.i_depth))
     out = scene.stress_points(fabric, points, resolution, method, n_theta, n_window)
     return _masked(fabric, scene, out, points.x, depths[i_depth], method)
 

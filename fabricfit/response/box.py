@@ -165,13 +165,15 @@ class Box(Scene):
         :class:`~fabricfit.scenes.BaseValue`).
     load_x : float or jax.Array
         Where the force acts, |load_x| <= W/2 (with a footprint, inside the walls).
-    force, angle, load_width, sensor_width, sensor_kernel
-        As in :class:`~fabricfit.HalfPlane`.
+    force, angle, load_width, sensor_width, sensor_kernel, surface
+        As in :class:`~fabricfit.HalfPlane` (a moved surface: the continuum is ``thickness + surface`` thick, its
+        width and load_x unchanged).
     """
 
     kind: ClassVar[str] = "box"
-    leaves: ClassVar[tuple[str, ...]] = ("width", "thickness", "load_x", "force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = ("width", "thickness", "base", "load_x", "force", "angle", *WIDTHS, SENSOR_KERNEL)
+    leaves: ClassVar[tuple[str, ...]] = ("width", "thickness", "load_x", "force", "angle", *WIDTHS, "surface")
+    keys: ClassVar[tuple[str, ...]] = ("width", "thickness", "base", "load_x", "force", "angle", *WIDTHS,
+                                       SENSOR_KERNEL, "surface")  # fmt: skip
     required: ClassVar[tuple[str, ...]] = ("width", "thickness", "base")
     flags: ClassVar[dict] = {
         "width": "distance between the box's frictionless walls",
@@ -190,6 +192,7 @@ class Box(Scene):
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
     sensor_kernel: str = dataclasses.field(default="box", metadata=dict(static=True))
+    surface: jax.Array = 0.0
 
     def __post_init__(self):
         object.__setattr__(self, "base", BaseValue.of(self.base))

@@ -205,10 +205,15 @@ class HalfPlane(Scene):
     sensor_kernel : str
         The sensor's weight (static; :data:`fabricfit.kernels.SHAPES`, default ``"box"``: uniform over
         [x - d/2, x + d/2]); ``sensor_width`` is its width (:mod:`fabricfit.scenes`).
+    surface : float or jax.Array
+        Where the continuum's free surface (and the force) lies above the data's depth origin (default 0; a leaf):
+        the field at depth y is the unmoved scene's at y + surface (a layer's base stays put:
+        :meth:`~fabricfit.scenes.Scene.surfaced`); every depth + surface must be > 0. A grain network's surface row
+        bonded in-row is a stiffer skin: ~0.3 grain diameters above the top row's centres (docs/discreteness.md).
     """
 
     kind: ClassVar[str] = "halfplane"
-    leaves: ClassVar[tuple[str, ...]] = ("force", "angle", *WIDTHS)
+    leaves: ClassVar[tuple[str, ...]] = ("force", "angle", *WIDTHS, "surface")
     keys: ClassVar[tuple[str, ...]] = (*leaves, SENSOR_KERNEL)
     flags: ClassVar[dict] = {
         "force": "nominal force P",
@@ -216,6 +221,8 @@ class HalfPlane(Scene):
         "load_width": "load footprint width",
         "sensor_width": "sensor (grain) width",
         **SENSOR_FLAG,
+        "surface": "the continuum's free surface this far above the data's depth origin (a stiff surface row of "
+        "grains: ~0.3 grain diameters; docs/discreteness.md)",
     }
     choices: ClassVar[dict] = {SENSOR_KERNEL: SHAPES}
     routes: ClassVar[tuple[str, ...]] = ("closed", "radial", "spectral", "orthotropic")
@@ -225,6 +232,7 @@ class HalfPlane(Scene):
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
     sensor_kernel: str = dataclasses.field(default="box", metadata=dict(static=True))
+    surface: jax.Array = 0.0
 
     @property
     def depth_limit(self):
@@ -232,8 +240,8 @@ class HalfPlane(Scene):
         return jnp.inf
 
     def check_points(self, depth, x, loc, scene_src: str = "") -> None:
-        """A half-plane takes every depth >= 0 (checked by every scene's rules), a disk sensor a radius below the
-        surface."""
+        """A half-plane takes every depth >= 0 (checked by every scene's rules) below a moved surface, a disk sensor
+        a radius below the surface."""
         self.check_sensor(depth, lambda i: f"{loc(i)}: column depth")
 
     def route_for(self, family) -> str:

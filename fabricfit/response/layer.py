@@ -259,13 +259,14 @@ class Layer(Scene):
         A :class:`~fabricfit.scenes.Base` or its name (held as a traced :class:`~fabricfit.scenes.BaseValue`):
         ``"no-slip"`` (u = 0 at y = h) or
         ``"frictionless"`` (u_y = 0 and sigma_xy = 0 at y = h).
-    force, angle, load_width, sensor_width, sensor_kernel
-        As in :class:`~fabricfit.HalfPlane`.
+    force, angle, load_width, sensor_width, sensor_kernel, surface
+        As in :class:`~fabricfit.HalfPlane` (``thickness`` is the base's depth below the data's origin: a moved
+        surface makes the continuum ``thickness + surface`` thick).
     """
 
     kind: ClassVar[str] = "layer"
-    leaves: ClassVar[tuple[str, ...]] = ("thickness", "force", "angle", *WIDTHS)
-    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS, SENSOR_KERNEL)
+    leaves: ClassVar[tuple[str, ...]] = ("thickness", "force", "angle", *WIDTHS, "surface")
+    keys: ClassVar[tuple[str, ...]] = ("thickness", "base", "force", "angle", *WIDTHS, SENSOR_KERNEL, "surface")
     required: ClassVar[tuple[str, ...]] = ("thickness", "base")
     flags: ClassVar[dict] = {
         "thickness": "layer thickness",
@@ -282,6 +283,7 @@ class Layer(Scene):
     load_width: jax.Array | None = None
     sensor_width: jax.Array | None = None
     sensor_kernel: str = dataclasses.field(default="box", metadata=dict(static=True))
+    surface: jax.Array = 0.0
 
     def __post_init__(self):  # a BaseValue passes through when JAX rebuilds the pytree (with any leaf)
         object.__setattr__(self, "base", BaseValue.of(self.base))

@@ -17,7 +17,8 @@ def sensitivity(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-8) -> dict:
     """{name: d sigma_yy / d name} on the grid depth x x (forward-mode jacobians).
 
     Names: the eight moments ``k0 .. kb4``; the scene's numeric leaves (``force``, ``angle`` and, where
-    present, ``thickness``, ``width``, ``load_x``, ``load_width``, ``sensor_width``); ``offset``, the load moved
+    present, ``thickness``, ``width``, ``load_x``, ``load_width``, ``sensor_width``, a non-zero ``surface``);
+    ``offset``, the load moved
     by x0 relative to the sensors as a fit's offset nuisance moves it (:meth:`~fabricfit.scenes.Scene.offset`:
     d/dx0 = -d/dx where the scene has no lateral bounds; a box's walls stay where they are).
 
@@ -48,8 +49,10 @@ def sensitivity(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-8) -> dict:
         moved, at = dataclasses.replace(scene, **leaves).offset(grid, x0)
         return stress_points(Fabric.from_array(a), moved, at, resolution=r).yy.reshape(depth.size, x.size)
 
-    # the scene's numeric leaves only (its base is an index: not differentiable)
-    leaves = {n: jnp.asarray(getattr(scene, n), dtype=float) for n in scene.leaves if getattr(scene, n) is not None}
+    # the scene's numeric leaves its dictionary names (its base is an index: not differentiable; a surface at 0 is
+    # opt-in, as in a sidecar)
+    named = scene.to_dict()
+    leaves = {n: jnp.asarray(getattr(scene, n), dtype=float) for n in scene.leaves if named.get(n) is not None}
     ja, js, jo = jax.jacfwd(syy, argnums=(0, 1, 2))(fabric.to_array(), leaves, jnp.asarray(0.0))
     out = {n: ja[..., i] for i, n in enumerate(FIELDS)}
     out.update(js)
