@@ -36,9 +36,9 @@ def test_a_half_plane_with_a_moved_surface_is_the_unmoved_one_deeper():
 
 def test_flamant_at_depth_plus_surface():
     """sigma_yy = 2 P y^3 / (pi (x^2 + y^2)^2) (compression positive) of the isotropic half-plane, at y + surface."""
-    P = 1.7
-    got = ff.sigma_yy(ff.Fabric.isotropic(), ff.HalfPlane(force=P, surface=D), X, Y)
-    yy = (Y + D)[:, None]
+    P, y = 1.7, np.array([0.0, *Y])  # depth 0 (the top row) is D below the continuum's surface: finite under the load
+    got = ff.sigma_yy(ff.Fabric.isotropic(), ff.HalfPlane(force=P, surface=D), X, y)
+    yy = (y + D)[:, None]
     np.testing.assert_allclose(got, 2 * P * yy**3 / (np.pi * (X[None, :] ** 2 + yy**2) ** 2), rtol=1e-12)
 
 
