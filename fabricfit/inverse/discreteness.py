@@ -93,6 +93,8 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
     out = {p: v[band] for p, v in rows.items() if v[band] is not None}
     lo, hi = t["thickness_range"]
     notes = []
+    if scene.get("surface", 0.0):  # the study's fits put the surface at the top row
+        notes.append("the study's fits had surface 0: with a moved surface the bias is smaller (docs/discreteness.md)")
     if h < lo:
         notes.append(f"thinner than the study's thinnest layer ({lo:.3g} d): a lower estimate")
     elif h > hi:

@@ -64,6 +64,8 @@ def test_dataset_systematic_applies_to_layers_with_a_grain_size_only():
     assert thin == {p: t[p][0] for p in dz.PARAMETERS} and "lower estimate" in notes[0]
     thick, _, notes = dz.dataset_systematic(ff.Layer(thickness=10 * hi).to_dict(), 1.0)
     assert thick == {p: t[p][-1] for p in dz.PARAMETERS} and "extrapolated" in notes[0]
+    moved = dz.dataset_systematic(ff.Layer(thickness=40.0, surface=0.3).to_dict(), 2.0)
+    assert moved[0] == s and "surface 0" in moved[2][0]
     frictionless = dz.dataset_systematic(ff.Layer(thickness=40.0, base="frictionless").to_dict(), 1.0)[0]
     assert set(frictionless) == {"force_scale"}  # the study's frictionless fits determine only the force scale
 
