@@ -560,7 +560,7 @@ def discrete_budget_table(data: dict) -> str:
     """benchmarks/discrete_budget.py: the discreteness systematic per base and h/d band, and its leave-one-lattice-out
     coverage."""
     t, cv = data["table"], data["leave_one_lattice_out"]
-    sym = {"kb1": "κ̄1", "kb3": "κ̄3", "r": "r", "force_scale": "force scale"}
+    sym = {"kb1": "κ̄1", "kb3": "κ̄3", "r": "r", "force_scale": "force scale (relative)"}
     e = t["h_edges"]
     bands = [f"h/d < {e[0]:g}", *(f"{a:g}–{b:g}" for a, b in zip(e, e[1:])), f"≥ {e[-1]:g}"]
     lines = [

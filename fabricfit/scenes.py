@@ -523,7 +523,11 @@ class Scene:
         (``ResolutionWarning``) on the closed ``route`` (a fit's), whose mixture of boxes is then inexact."""
         self.check_surface(depth, loc)
         d = self.sensor_width
-        if d is None or not is_concrete(d) or self.sensor_kernel not in ("disk", "gaussian"):
+        if (
+            d is None
+            or not is_concrete(d, getattr(self, "surface", 0.0))
+            or self.sensor_kernel not in ("disk", "gaussian")
+        ):
             return
         scene, below = self.surfaced(np.asarray(depth, dtype=float).reshape(-1))  # from the continuum's surface
         r, h = float(np.max(d)), float(np.min(np.asarray(scene.depth_limit)))

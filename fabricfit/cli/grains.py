@@ -13,6 +13,7 @@ import numpy as np
 
 from ..io.coarse import COMPONENTS, profiles_from_contacts
 from ..io.contact_fabric import contact_fabric
+from ..io.csv import read_once
 from ..io.grains import Region, incremental, read_contacts, read_grains
 from ..io.pegs import SENSES
 from ..kernels import SHAPES, Kernel
@@ -214,6 +215,11 @@ def _read(args):
         raise ValueError("--pair-tolerance goes with --format mercury or pegs")
     if args.pair_tolerance is not None and not (math.isfinite(args.pair_tolerance) and args.pair_tolerance >= 0):
         raise ValueError(f"--pair-tolerance: expected a finite number >= 0, got {args.pair_tolerance:g}")
+    with read_once():  # the snapshot readers scan and read each file: once per command
+        return _read_files(args, refs)
+
+
+def _read_files(args, refs):
     if args.format == "lammps":
         from ..io import lammps
 

@@ -284,9 +284,11 @@ def with_systematics(result, group):
     its statistical error, the warning that says so (after the others: the statistical diagnostics come first)."""
     from .discreteness import systematic_warning, systematics
 
+    if result.status in FAILED:
+        return dataclasses.replace(result, systematics={"none": "the fit found no answer"})
     grains = [getattr(d, "grain_diameter", None) for d in group]
-    r = dataclasses.replace(result, systematics=systematics(result.datasets, grains, result.names))
-    w = systematic_warning(r) if r.status not in FAILED else ""
+    r = dataclasses.replace(result, systematics=systematics(result.datasets, grains, result.values, result.family))
+    w = systematic_warning(r)
     return dataclasses.replace(r, warnings=r.warnings + [w]) if w else r
 
 

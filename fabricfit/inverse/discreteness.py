@@ -5,7 +5,9 @@ A continuum fit of a grain network is off by more than its statistical error in 
 network profiles, so its |fit - contacts| is the estimator's bias itself, independent of the noise. Its
 distribution, for each base and band of thickness in grain diameters h/d, is the **discreteness systematic**
 s_p of parameter p: the :data:`QUANTILE` quantile of |fit - contacts| over the study's lattices, r values, base
-rotations, force angles and depth sets in that band. A result reports s_p beside its statistical error sigma_p and
+rotations, force angles and depth sets in that band (for the force scale, relative: the study's true force scale is
+1, and a result's systematic is s times its fitted force scale). A result reports s_p beside its statistical error
+sigma_p and
 the total sqrt(sigma_p^2 + s_p^2) (:meth:`FitResult.total_errors <fabricfit.inverse.result.FitResult.total_errors>`).
 
 Leave-one-lattice-out (``benchmarks/discrete_budget.py``: the table built without a lattice, tested on it), the
@@ -94,7 +96,10 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
     lo, hi = t["thickness_range"]
     notes = []
     if scene.get("surface", 0.0):  # the study's fits put the surface at the top row
-        notes.append("the study's fits had surface 0: with a moved surface the bias is smaller (docs/discreteness.md)")
+        notes.append(
+            "the study's fits had surface 0: a moved surface makes the bias smaller on rows bonded along the "
+            "surface and larger on packings without such rows (docs/discreteness.md)"
+        )
     if h < lo:
         notes.append(f"thinner than the study's thinnest layer ({lo:.3g} d): a lower estimate")
     elif h > hi:
@@ -102,12 +107,14 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
     return out, f"h = {h:.3g} d on a {scene['base']} base", notes
 
 
-def systematics(infos, grains, names) -> dict:
+def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
     """A result's ``systematics`` field: {"parameters": name -> s, "regime", "notes", "source"}, or {} with only
     ``{"none": reason}`` where the study does not apply to any dataset.
 
     ``infos``: the result's per-dataset records (label, scene, component, ``parameters``: own name -> the result's
-    name); ``grains``: each dataset's grain diameter; ``names``: the result's free parameters. A joint fit takes,
+    name); ``grains``: each dataset's grain diameter; ``values``: the result's fitted values (a force scale's
+    systematic is relative to it); ``family``: the fitted family (the study fitted the orthotropic one: another
+    family's estimate carries a note). A joint fit takes,
     for each parameter, the smallest of its datasets' systematics (the study fitted one dataset at a time: the
     joint fit's own is not known, and a joint fit of different thicknesses or bases tests the continuum)."""
     per, reasons, regimes, notes = {}, [], [], []
@@ -121,10 +128,13 @@ def systematics(infos, grains, names) -> dict:
         notes += got[2]
         for p, s in got[0].items():
             name = own.get(p, p) if p == "force_scale" else p
-            if name in names:
+            if name in values:
+                s = s * abs(float(values[name])) if p == "force_scale" else s
                 per[name] = min(per.get(name, np.inf), s)
     if not per:
         return {"none": reasons[0] if reasons else "no parameter of this fit was measured by the network study"}
+    if family != "orthotropic":
+        notes.append(f"the study fitted the orthotropic family with r free; for {family} the estimate is indicative")
     t = table()
     return dict(parameters=per, regime="; ".join(regimes), notes=notes,
                 source=f"{t['source']}; the {t['quantile']:.0%} quantile of |fit - contacts|")  # fmt: skip

@@ -46,6 +46,11 @@ def prepare(datasets, family_name, *, fixed, nuisances, shared=(), scene=None, m
     for i, group in enumerate(groups):
         check_group(group, i, len(groups[0]))
     scenes = joint.group_scenes(groups[0], scene)
+    if scene is not None:  # the datasets' points were checked against their own scenes: check them in these
+        for g, group in enumerate(groups):
+            for j, (d, sc) in enumerate(zip(group, scenes)):
+                where = f"dataset {g}" if len(group) == 1 else f"group {g}, dataset {j}"
+                sc.check_points(np.asarray(d.depth), np.asarray(d.x), lambda i, w=where: f"{w}, point {i}")
     for i, group in enumerate(groups[1:], 1):
         check_same_shape(group, groups[0], i, scene is None)
     first = groups[0]

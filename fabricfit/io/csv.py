@@ -58,8 +58,8 @@ both files or neither.
 
 from __future__ import annotations
 
+import contextlib
 import csv
-import functools
 import json
 import pathlib
 import re
@@ -85,26 +85,46 @@ def read_text(path, label) -> str:
 
 
 def file_key(path):
-    """A file's identity and version, (resolved path, inode, size, mtime in ns), or None when it cannot be
-    stat'ed (the read then raises its own one-line error)."""
+    """A file's identity and version, (resolved path, inode, size, mtime and ctime in ns), or None when it cannot
+    be stat'ed (the read then raises its own one-line error)."""
     try:
         p = pathlib.Path(path).resolve()
         st = p.stat()
     except (OSError, RuntimeError):
         return None
-    return (str(p), st.st_ino, st.st_size, st.st_mtime_ns)
+    return (str(p), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+
+
+_MEMO: dict | None = None  # inside read_once(): file key -> what was read or parsed of it
+
+
+@contextlib.contextmanager
+def read_once():
+    """Within this block (one command: the snapshot readers scan a file for its snapshots, then read one, for
+    several contact files) each file is read, split and parsed once; outside it nothing is kept (a notebook that
+    rewrites a file reads the new one, and no large file stays in memory)."""
+    global _MEMO
+    outer, _MEMO = _MEMO, ({} if _MEMO is None else _MEMO)
+    try:
+        yield
+    finally:
+        _MEMO = outer
+
+
+def remembered(what, path, make):
+    """``make()``, or within :func:`read_once` its value for this version of the file at ``path`` (``what`` names
+    the reading: the same file may be read as lines and parsed as a table)."""
+    key = file_key(path) if _MEMO is not None else None
+    if key is None:
+        return make()
+    if (what, key) not in _MEMO:
+        _MEMO[(what, key)] = make()
+    return _MEMO[(what, key)]
 
 
 def read_lines(path, label) -> tuple[str, ...]:
-    """The lines of :func:`read_text`, read and split once per version of the file (the snapshot readers scan a
-    file for its snapshots, then read one of them, often for several contact files: each file is read once)."""
-    key = file_key(path)
-    return tuple(read_text(path, label).splitlines()) if key is None else _lines_of(key, label)
-
-
-@functools.lru_cache(maxsize=4)  # a grains file, a contacts file and their references
-def _lines_of(key, label) -> tuple[str, ...]:
-    return tuple(read_text(key[0], label).splitlines())
+    """The lines of :func:`read_text` (once per file within :func:`read_once`)."""
+    return remembered("lines", path, lambda: tuple(read_text(path, label).splitlines()))
 
 
 def decode(data: bytes, label) -> str:

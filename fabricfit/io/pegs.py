@@ -38,13 +38,12 @@ Out of scope: PeGS1's ``.mat`` files (and PeGS2's), and PeGS1's symmetrised forc
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import pathlib
 
 import numpy as np
 
-from .csv import file_key, numeric_rows, read_lines
+from .csv import numeric_rows, read_lines, remembered
 from .grains import Grains
 from .sides import SidedContacts, check_listed, merge_sides
 from .snapshots import missing_snapshot, real_argument
@@ -76,14 +75,12 @@ class AdjacencyContacts(SidedContacts):
 
 def _table(path, names):
     """(label, rows (L, len(names)), their 1-based line numbers) of a comma-separated numeric file, parsed once per
-    version of the file (read-only arrays: the frames, the positions and the adjacency readers share them)."""
-    key = file_key(path)
-    return _parsed(path, names) if key is None else _parsed_once(key, tuple(names))
+    file within :func:`~fabricfit.io.csv.read_once` (read-only arrays: the frames, the positions and the adjacency
+    readers share them)."""
+    return remembered(("pegs", tuple(names)), path, lambda: _read_only(_parsed(path, names)))
 
 
-@functools.lru_cache(maxsize=4)
-def _parsed_once(key, names):
-    out = _parsed(key[0], names)
+def _read_only(out):
     for v in out[1:]:
         v.setflags(write=False)
     return out

@@ -326,7 +326,7 @@ class Box(Scene):
                 f"box series under-resolved: n_k={resolution.n_k} modes < {int(np.ceil(need))} needed for tail "
                 f"{float(resolution.tail):.3g} (pass rtol=... or n_k={int(2 ** np.ceil(np.log2(need)))})",
                 ResolutionWarning,
-                stacklevel=5,
+                stacklevel=6,
             )
 
     def refine(self, resolution: Resolution, fabrics, x, depth, rtol: float) -> Resolution:

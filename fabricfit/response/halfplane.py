@@ -284,7 +284,7 @@ class HalfPlane(Scene):
 
     def check_resolution(self, fabric, x, depth, resolution: Resolution, method: str | None = None) -> None:
         if method == "spectral":
-            check_nodes(fabric, self._ratio(x, depth), resolution.n_k, float(resolution.tail), stacklevel=5)
+            check_nodes(fabric, self._ratio(x, depth), resolution.n_k, float(resolution.tail), stacklevel=6)
 
     def resolution_for(self, n_k: int, tail, method: str | None = None) -> Resolution:
         return Resolution(int(n_k), tail) if method == "spectral" else Resolution()

@@ -321,7 +321,7 @@ class Layer(Scene):
         return r if r.n_k >= MIN_FIT_N_K else self.resolution_for(MIN_FIT_N_K, r.tail)
 
     def check_resolution(self, fabric, x, depth, resolution: Resolution, method: str | None = None) -> None:
-        check_nodes(fabric, self._ratio(x), resolution.n_k, float(resolution.tail), stacklevel=5)
+        check_nodes(fabric, self._ratio(x), resolution.n_k, float(resolution.tail), stacklevel=6)
 
     def refine(self, resolution: Resolution, fabrics, x, depth, rtol: float) -> Resolution:
         """The finest of ``resolution`` and what the fabrics (a batch) need for ``rtol``."""

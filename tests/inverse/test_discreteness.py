@@ -65,7 +65,7 @@ def test_dataset_systematic_applies_to_layers_with_a_grain_size_only():
     thick, _, notes = dz.dataset_systematic(ff.Layer(thickness=10 * hi).to_dict(), 1.0)
     assert thick == {p: t[p][-1] for p in dz.PARAMETERS} and "extrapolated" in notes[0]
     moved = dz.dataset_systematic(ff.Layer(thickness=40.0, surface=0.3).to_dict(), 2.0)
-    assert moved[0] == s and "surface 0" in moved[2][0]
+    assert moved[0] == s and "surface 0" in moved[2][0] and "larger on packings without" in moved[2][0]
     frictionless = dz.dataset_systematic(ff.Layer(thickness=40.0, base="frictionless").to_dict(), 1.0)[0]
     assert set(frictionless) == {"force_scale"}  # the study's frictionless fits determine only the force scale
 
@@ -74,12 +74,15 @@ def test_a_joint_result_takes_each_parameters_smallest_systematic():
     thin, thick = ff.Layer(thickness=12.0).to_dict(), ff.Layer(thickness=80.0).to_dict()
     infos = [dict(scene=thin, parameters={"force_scale": "force_scale[a]"}),
              dict(scene=thick, parameters={"force_scale": "force_scale[b]"})]  # fmt: skip
-    names = ["kb1", "kb3", "r", "force_scale[a]", "force_scale[b]"]
-    s = dz.systematics(infos, [1.0, 1.0], names)["parameters"]
-    t = dz.table()["systematic"]["no-slip"]
-    assert s["kb1"] == min(t["kb1"][0], t["kb1"][3])
-    assert s["force_scale[a]"] == t["force_scale"][0] and s["force_scale[b]"] == t["force_scale"][3]
-    assert "none" in dz.systematics([dict(scene=ff.HalfPlane().to_dict())], [1.0], ["kb1"])
+    values = {"kb1": 0.1, "kb3": -0.1, "r": 0.3, "force_scale[a]": 1.0, "force_scale[b]": -250.0}
+    got = dz.systematics(infos, [1.0, 1.0], values)
+    s, t = got["parameters"], dz.table()["systematic"]["no-slip"]
+    assert s["kb1"] == min(t["kb1"][0], t["kb1"][3]) and got["notes"] == []
+    # the force scale's systematic is relative (the study's true force scale is 1): data in other units scale it
+    assert s["force_scale[a]"] == t["force_scale"][0] and s["force_scale[b]"] == 250.0 * t["force_scale"][3]
+    assert "none" in dz.systematics([dict(scene=ff.HalfPlane().to_dict())], [1.0], {"kb1": 0.1})
+    other = dz.systematics(infos[:1], [1.0], {"kb1": 0.1}, family="incompressible-orthotropic")
+    assert "indicative" in other["notes"][0]
 
 
 def test_leave_one_lattice_out_coverage_meets_the_goals():

@@ -50,7 +50,8 @@ def test_ordered_lattice_fit_recovers_the_contact_moments(name):
     assert "[[Model error: discreteness]]" in text and r.systematics["regime"] in text
     assert ff.FitResult.from_json(r.to_json()).systematics == r.systematics
     if name == "triangular_r0.5":  # the statistical error alone fails, and the report says so
-        assert abs(r.values["kb1"]) > 3 * r.errors["kb1"]
+        known, fitted, err = r.compare(data.fabric)["kb1"]
+        assert abs(fitted - known) > 3 * err
         assert any(w.startswith("discreteness:") for w in r.warnings)
 
 

@@ -430,7 +430,8 @@ def test_snapshot_and_tolerance_arguments_are_checked_alike(packing, mercury, tm
 
 def test_each_file_is_read_once_per_command_and_again_when_it_changes(packing, tmp_path, monkeypatch, capsys):
     """The snapshot readers scan a file for its snapshots and then read one, for several contact files: one read
-    of each file per command (``profiles --format mercury`` / ``pegs``); a file changed on disk is read again."""
+    of each file per command (``profiles --format mercury`` / ``pegs``); outside a command nothing is kept, so a file
+    edited in place (the same size, within the file system's clock tick) is read anew."""
     import pathlib
 
     pk, res = packing
@@ -452,7 +453,7 @@ def test_each_file_is_read_once_per_command_and_again_when_it_changes(packing, t
     assert main(["profiles", str(ppath), str(apath), *args, "--out", str(tmp_path / "p.csv")]) == 0
     assert reads == {"particle_positions.txt": 1, "Adjacency_list.txt": 1}
     before = read_positions(ppath, frame=1)
-    text = ppath.read_text().replace(f",{R},0\n", f",{2 * R},0\n")  # every radius doubled: another size
-    ppath.write_text(text)
-    assert np.allclose(read_positions(ppath, frame=1).radius, 2 * before.radius)
+    text = ppath.read_text()
+    ppath.write_text(text.replace(f",{R},0\n", f",{R + 0.1},0\n", 1))  # one radius: the same size, at once
+    assert read_positions(ppath, frame=1).radius[0] == pytest.approx(before.radius[0] + 0.1)  # outside a command
     capsys.readouterr()

@@ -88,6 +88,11 @@ def test_grad_with_respect_to_the_surface_matches_finite_differences():
         g_fd = fd_grad(lambda v: float(profile(float(v[0]), kind)), np.array([D]))
         assert abs(float(g) - g_fd[0]) <= 1e-6 * abs(g_fd[0]), (kind, float(g), g_fd)
         assert abs(float(g)) > 1e-3  # the profile does depend on it
+    # a traced surface with a sensor whose placement is checked eagerly (a disk, a gaussian): the check skips it
+    disk = lambda s: jnp.sum(ff.sigma_yy(fabric, ff.HalfPlane(surface=s, sensor_width=0.2, sensor_kernel="disk"), X, Y))  # noqa: E731
+    g = jax.grad(disk)(jnp.asarray(D))
+    g_fd = fd_grad(lambda v: float(disk(float(v[0]))), np.array([D]))
+    assert abs(float(g) - g_fd[0]) <= 1e-6 * abs(g_fd[0])
 
 
 def _fit(data, surface):
@@ -160,6 +165,10 @@ def test_bad_surfaces_and_depths_above_the_surface_are_one_line_errors():
     ff.sigma_yy(fabric, ff.HalfPlane(surface=-0.3), X, Y)  # a softer skin: every depth still below its surface
     with pytest.raises(ValueError, match="at or above the continuum's free surface") as exc:  # a dataset's points
         ff.Profiles.from_arrays(Y, X[:3], np.ones((3, 3)), 0.1, scene=ff.Layer(thickness=4.0, surface=-0.5))
+    assert "\n" not in str(exc.value)
+    data = ff.Profiles.from_arrays(Y, X[:3], np.ones((3, 3)), 0.1, scene=ff.Layer(thickness=4.0))
+    with pytest.raises(ValueError, match=r"dataset 0, point 0: .*at or above the continuum's free surface") as exc:
+        ff.fit(data, scene=ff.Layer(thickness=4.0, surface=-0.5))  # a scene given to fit() checks the points too
     assert "\n" not in str(exc.value)
 
 
