@@ -333,13 +333,18 @@ class Scene:
         """(scene, depth + surface): the equivalent scene whose free surface is the depth origin (``surface`` 0, a
         layer's or box's ``thickness`` + ``surface``: its base stays put; a box's width and load_x unchanged) and
         the depths measured from that surface (traced or not). A scene without a ``surface`` field, or one already
-        surfaced, returns itself and ``depth`` (adding 0 is exact, so the shift is applied once on every path:
-        :func:`fabricfit.stress` and the fit's points, the masks and every resolution method, :data:`SURFACED`)."""
+        surfaced, returns itself and ``depth`` (so the shift is applied once on every path: :func:`fabricfit.stress`
+        and the fit's points, the masks and every resolution method, :data:`SURFACED`); so does a concrete surface
+        0, whatever ``depth`` is (None where a method ignores it, a list, an array of any dtype)."""
         if "surface" not in self.leaves:
             return self, depth
         s = self.surface
+        if is_concrete(s) and not np.any(np.asarray(s)):
+            return self, depth
         moved = {"thickness": self.thickness + s} if "thickness" in self.leaves else {}
-        return dataclasses.replace(self, surface=0.0, **moved), depth + s
+        if depth is not None:
+            depth = (depth if isinstance(depth, (jax.Array, np.ndarray)) else np.asarray(depth, dtype=float)) + s
+        return dataclasses.replace(self, surface=0.0, **moved), depth
 
     def check_surface(self, depth, loc) -> None:
         """One-line ValueError for a depth (``loc(i)`` names point i) at or above the continuum's free surface

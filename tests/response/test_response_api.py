@@ -15,7 +15,7 @@ def test_every_public_name_has_a_docstring():
 def test_scene_pytree_roundtrip_through_jit():
     scene = ff.HalfPlane(force=2.0, angle=0.1)
     leaves, tree = jax.tree_util.tree_flatten(scene)
-    assert len(leaves) == 2
+    assert len(leaves) == 3  # force, angle and the free surface's position (the widths are None)
     back = jax.tree_util.tree_unflatten(tree, leaves)
     assert back.force == 2.0 and back.angle == 0.1
     out = jax.jit(lambda s: s.force_vector())(scene)
