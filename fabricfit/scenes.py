@@ -336,23 +336,25 @@ class Scene:
         surfaced, returns itself and ``depth`` (so the shift is applied once on every path: :func:`fabricfit.stress`
         and the fit's points, the masks and every resolution method, :data:`SURFACED`); so does a concrete surface
         0, whatever ``depth`` is (None where a method ignores it, a list, an array of any dtype)."""
-        if "surface" not in self.leaves:
+        if not self.surface_moved():
             return self, depth
         s = self.surface
-        if is_concrete(s) and not np.any(np.asarray(s)):
-            return self, depth
         moved = {"thickness": self.thickness + s} if "thickness" in self.leaves else {}
         if depth is not None:
             depth = (depth if isinstance(depth, (jax.Array, np.ndarray)) else np.asarray(depth, dtype=float)) + s
         return dataclasses.replace(self, surface=0.0, **moved), depth
 
+    def surface_moved(self) -> bool:
+        """Whether the scene has a ``surface`` leaf that is traced or not 0 (what :meth:`surfaced` shifts)."""
+        s = getattr(self, "surface", None) if "surface" in self.leaves else None
+        return s is not None and (not is_concrete(s) or bool(np.any(np.asarray(s))))
+
     def check_surface(self, depth, loc) -> None:
         """One-line ValueError for a depth (``loc(i)`` names point i) at or above the continuum's free surface
         when it is moved (``surface`` != 0): every depth + surface must be > 0."""
-        s = getattr(self, "surface", 0.0)
-        if not is_concrete(s) or not np.any(np.asarray(s)):
+        if not self.surface_moved() or not is_concrete(self.surface):
             return
-        s = float(np.min(s))  # a batch of scenes: the lowest surface
+        s = float(np.min(self.surface))  # a batch of scenes: the lowest surface
         depth = np.asarray(depth, dtype=float).reshape(-1)
         bad = depth + s <= 0
         if bad.any():
@@ -534,9 +536,10 @@ class Scene:
             or self.sensor_kernel not in ("disk", "gaussian")
         ):
             return
-        scene, below = self.surfaced(np.asarray(depth, dtype=float).reshape(-1))  # from the continuum's surface
+        depth = np.asarray(depth, dtype=float).reshape(-1)
+        scene, below = self.surfaced(depth)  # depths from the continuum's surface
         r, h = float(np.max(d)), float(np.min(np.asarray(scene.depth_limit)))
-        depth, below = np.asarray(depth, dtype=float).reshape(-1), np.asarray(below, dtype=float)
+        below = np.asarray(below, dtype=float)
         if self.sensor_kernel == "disk":
             bad = (below < r) | (below > h - r)
             if bad.any():
