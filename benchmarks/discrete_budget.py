@@ -6,7 +6,8 @@ fit - contacts and its statistical error sigma, and the probability that a noisy
 by chi^2 or by the consistency check; "flagged": that probability >= 1/2, as in docs/discreteness.md).
 
 - ``--write-table``: writes fabricfit/inverse/data/discreteness.json (``fabricfit.inverse.discreteness.build_table``
-  over every record).
+  over every record) and discreteness_differences.json (``build_differences``: the bias difference between two
+  regimes over the study's matched packings, which ranks second experiments, ``fabricfit.continuum_tests``).
 - **Leave one lattice out**: for each lattice (square45, triangular with its disordered ensemble, aniso) the table
   is built from the other two and applied to that lattice's fits; over every determined parameter of every fit:
   the coverage of |fit - contacts| <= k sqrt(sigma^2 + s^2) at k = 1, 2 among the unflagged fits (the
@@ -32,6 +33,7 @@ from _report import emit  # noqa: E402
 HERE = os.path.dirname(os.path.abspath(__file__))
 STUDY = os.path.join(HERE, "discrete_study.json")
 TABLE = os.path.join(HERE, "..", "fabricfit", "inverse", "data", "discreteness.json")
+DIFFERENCES = os.path.join(HERE, "..", "fabricfit", "inverse", "data", "discreteness_differences.json")
 SOURCE = "benchmarks/discrete_study.py (grain networks: 309 noise-free orthotropic fits)"
 
 
@@ -78,17 +80,20 @@ def cross_validated(records) -> dict:
 
 
 def main(argv=None) -> int:
-    from fabricfit.inverse.discreteness import build_table
+    from fabricfit.inverse.discreteness import build_differences, build_table
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=None)
-    ap.add_argument("--write-table", action="store_true", help="write fabricfit/inverse/data/discreteness.json")
+    ap.add_argument("--write-table", action="store_true", help="write the tables in fabricfit/inverse/data/")
     args = ap.parse_args(argv)
     with open(STUDY) as fh:
         records = json.load(fh)["records"]
     if args.write_table:
         with open(TABLE, "w") as fh:
             json.dump(build_table(records, source=SOURCE), fh, indent=1)
+            fh.write("\n")
+        with open(DIFFERENCES, "w") as fh:
+            json.dump(build_differences(records, source=SOURCE), fh, indent=1)
             fh.write("\n")
     out = {"command": "python benchmarks/discrete_budget.py --json benchmarks/discrete_budget.json",
            "table": build_table(records, source=SOURCE), "leave_one_lattice_out": cross_validated(records)}  # fmt: skip

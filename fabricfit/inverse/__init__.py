@@ -5,12 +5,15 @@ solves, passes, sharding) -> ``analysis`` (covariance, delta method, identifiabi
 (:class:`FitResult`); ``api`` holds :func:`fit` and :func:`fit_many`, ``profile`` the profile
 likelihood, ``sampling`` the posterior sampler :func:`sample` (NUTS) in the ``coordinates`` where the
 admissible set is the whole space, and ``posterior`` its :class:`Posterior`;
-``problem`` builds the model and data arrays a fit or a sampler solves.
+``problem`` builds the model and data arrays a fit or a sampler solves; ``discreteness`` the continuum's own error
+on grain packings (from the network study) and ``continuum`` the second experiments that would test it
+(:func:`continuum_tests`).
 """
 
 from .analysis import FitFailedWarning, IdentifiabilityWarning
 from .api import fit, fit_many
 from .borrowed import LBFGS, Adam, OptimistixLM, ProjectedAdam
+from .continuum import ContinuumTest, continuum_tests
 from .model import Model, build_model
 from .params import NUISANCES
 from .posterior import Posterior
@@ -24,6 +27,7 @@ __all__ = [
     "NUISANCES",
     "SOLVERS",
     "Adam",
+    "ContinuumTest",
     "FitFailedWarning",
     "FitResult",
     "IdentifiabilityWarning",
@@ -37,6 +41,7 @@ __all__ = [
     "Solver",
     "as_solver",
     "build_model",
+    "continuum_tests",
     "fit",
     "fit_many",
     "profile",

@@ -282,13 +282,14 @@ def shared_units(group) -> dict:
 def with_systematics(result, group):
     """``result`` with its discreteness systematic (:mod:`fabricfit.inverse.discreteness`) and, where one exceeds
     its statistical error, the warning that says so (after the others: the statistical diagnostics come first)."""
+    from .continuum import best_words
     from .discreteness import systematic_warning, systematics
 
     if result.status in FAILED:
         return dataclasses.replace(result, systematics={"none": "the fit found no answer"})
     grains = [getattr(d, "grain_diameter", None) for d in group]
     r = dataclasses.replace(result, systematics=systematics(result.datasets, grains, result.values, result.family))
-    w = systematic_warning(r)
+    w = systematic_warning(r, best_words(r))  # the study's best second experiment (table arithmetic, no compile)
     return dataclasses.replace(r, warnings=r.warnings + [w]) if w else r
 
 

@@ -32,6 +32,11 @@ PARAMETERS = ("kb1", "kb3", "r", "force_scale")
 #: h / d band edges, in grain diameters
 H_EDGES = (15.0, 30.0, 60.0)
 TABLE_FILE = "discreteness.json"
+#: the parameters a joint fit's consistency check compares (the family's; a force scale is each dataset's own)
+COMPARED = ("kb1", "kb3", "r")
+#: the quantile levels of |bias difference| kept per regime pair (the distribution the power is averaged over)
+LEVELS = tuple(round(0.05 + 0.1 * i, 2) for i in range(10))
+DIFFERENCES_FILE = "discreteness_differences.json"
 
 
 def h_band(thickness_over_grain: float) -> int:
@@ -66,6 +71,59 @@ def build_table(records, quantile: float = QUANTILE, source: str = "") -> dict:
     counts = {b: {p: [len(v) for v in bands] for p, bands in ps.items()} for b, ps in cells.items()}
     return dict(source=source, quantile=quantile, h_edges=list(H_EDGES), thickness_range=[min(hs), max(hs)],
                 systematic=systematic, counts=counts)  # fmt: skip
+
+
+def regime_key(base: str, band: int) -> str:
+    """The key of a (base, h/d band) regime in the difference table, e.g. ``"no-slip:2"``."""
+    return f"{base}:{int(band)}"
+
+
+def matched_differences(records):
+    """((regime A, regime B, parameter) -> [(|bias_A - bias_B|, sigma_B / sigma_A), ...]) over the study's matched
+    pairs: the same packing (lattice, r, base rotation, force angle, disorder) and depth set (depths in units of h),
+    in two different regimes (base x h/d band), both fits determining the parameter (bias = fit - contacts)."""
+
+    def same(c):
+        return c["lattice"], c["r"], c["rotation"], c["angle"], c["disordered"]
+
+    out: dict = {}
+    for a in records:
+        ra = regime_key(a["config"]["base"], h_band(a["thickness"]))
+        for b in records:
+            rb = regime_key(b["config"]["base"], h_band(b["thickness"]))
+            if ra == rb or same(a["config"]) != same(b["config"]):
+                continue
+            for name, fa in a["fits"].items():
+                fb = b["fits"].get(name)
+                for p in COMPARED if fb else ():
+                    qa, qb = fa["params"][p], fb["params"][p]
+                    if not all(q["error"] is not None and 0 < q["error"] < np.inf for q in (qa, qb)):
+                        continue
+                    d = abs((qa["fit"] - qa["truth"]) - (qb["fit"] - qb["truth"]))
+                    out.setdefault((ra, rb, p), []).append((float(d), qb["error"] / qa["error"]))
+    return out
+
+
+def build_differences(records, quantile: float = QUANTILE, source: str = "") -> dict:
+    """The bias-difference table from the study's records: regime A -> regime B -> parameter -> {``difference``: the
+    ``quantile`` of |bias_A - bias_B| over the matched pairs (:func:`matched_differences`), ``levels``: its
+    quantiles at :data:`LEVELS`, ``count``, ``error_ratio``: the median sigma_B / sigma_A}. A bias both regimes
+    share cancels from the difference: a joint fit of the two cannot see it."""
+    pairs: dict = {}
+    for (ra, rb, p), v in sorted(matched_differences(records).items()):
+        d, ratio = np.array(v).T
+        pairs.setdefault(ra, {}).setdefault(rb, {})[p] = dict(
+            difference=float(np.quantile(d, quantile)), levels=[float(x) for x in np.quantile(d, LEVELS)],
+            count=int(d.size), error_ratio=float(np.median(ratio)))  # fmt: skip
+    bases = sorted({r["config"]["base"] for r in records})
+    return dict(source=source, quantile=quantile, h_edges=list(H_EDGES), levels=list(LEVELS), bases=bases,
+                pairs=pairs)  # fmt: skip
+
+
+@functools.lru_cache(maxsize=1)
+def differences() -> dict:
+    """The bundled bias-difference table (``fabricfit/inverse/data/discreteness_differences.json``)."""
+    return json.loads(resources.files(__package__).joinpath("data", DIFFERENCES_FILE).read_text())
 
 
 @functools.lru_cache(maxsize=1)
@@ -108,7 +166,8 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
 
 
 def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
-    """A result's ``systematics`` field: {"parameters": name -> s, "regime", "notes", "source"}, or {} with only
+    """A result's ``systematics`` field: {"parameters": name -> s, "regime", "notes", "regimes" (per dataset the
+    study applies to: base, h_over_d, grain_diameter), "source"}, or {} with only
     ``{"none": reason}`` where the study does not apply to any dataset.
 
     ``infos``: the result's per-dataset records (label, scene, component, ``parameters``: own name -> the result's
@@ -117,14 +176,16 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
     family's estimate carries a note). A joint fit takes,
     for each parameter, the smallest of its datasets' systematics (the study fitted one dataset at a time: the
     joint fit's own is not known, and a joint fit of different thicknesses or bases tests the continuum)."""
-    per, reasons, regimes, notes = {}, [], [], []
+    per, reasons, regimes, notes, where = {}, [], [], [], []
     for info, d in zip(infos, grains):
-        got = dataset_systematic(info.get("scene") or {}, d, info.get("component", "sigma_yy"))
+        scene = info.get("scene") or {}
+        got = dataset_systematic(scene, d, info.get("component", "sigma_yy"))
         if got[0] is None:
             reasons.append(got[1])
             continue
         own = info.get("parameters") or {}
         regimes.append(got[1])
+        where.append(dict(base=scene["base"], h_over_d=float(scene["thickness"]) / float(d), grain_diameter=float(d)))
         notes += got[2]
         for p, s in got[0].items():
             name = own.get(p, p) if p == "force_scale" else p
@@ -136,22 +197,27 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
     if family != "orthotropic":
         notes.append(f"the study fitted the orthotropic family with r free; for {family} the estimate is indicative")
     t = table()
-    return dict(parameters=per, regime="; ".join(regimes), notes=notes,
+    return dict(parameters=per, regime="; ".join(regimes), notes=notes, regimes=where,
                 source=f"{t['source']}; the {t['quantile']:.0%} quantile of |fit - contacts|")  # fmt: skip
 
 
-def systematic_warning(result) -> str:
-    """One warning when some systematic exceeds its parameter's statistical error, else ''."""
+def systematic_warning(result, best: str = "") -> str:
+    """One warning when some systematic exceeds its parameter's statistical error, else ''. ``best``: the second
+    experiment that would test the continuum, in words (:func:`fabricfit.inverse.continuum.best_words`), or '' for
+    the generic advice."""
     s = (result.systematics or {}).get("parameters") or {}
     big = [(n, v, v / result.errors[n]) for n, v in s.items() if 0 < result.errors.get(n, 0) < v]
     if not big:
         return ""
     words = ", ".join(f"{n} {v:.2g} ({k:.2g} x its error)" for n, v, k in big)
-    test = (
-        "this joint fit's consistency check over its datasets is the test of the continuum"
-        if len(result.datasets) > 1
-        else "a joint fit with a second layer of another thickness or on the other base tests the continuum"
-    )
+    if len(result.datasets) > 1:
+        test = "this joint fit's consistency check over its datasets is the test of the continuum"
+    else:
+        test = (
+            f"the test of the continuum the study ranks first: {best} (fabricfit.inverse.continuum_tests ranks others)"
+            if best
+            else "a joint fit with a second layer of another thickness or on the other base tests the continuum"
+        )
     return (
         f"discreteness: on the network study's grain packings of this regime ({result.systematics['regime']}) the "
         f"continuum's own error is typically larger than this fit's statistical error: {words}; quote "

@@ -61,7 +61,8 @@ class FitResult:
         residuals' scatter and chi^2 tests nothing.
     systematics
         The continuum's own error on grain networks (:mod:`fabricfit.inverse.discreteness`): ``parameters``
-        (name -> systematic s), ``regime``, ``notes``, ``source``; or ``{"none": reason}`` where the network study
+        (name -> systematic s), ``regime``, ``regimes`` (per dataset: base, h_over_d, grain_diameter), ``notes``,
+        ``source``; or ``{"none": reason}`` where the network study
         does not apply (a half-plane, an unknown grain diameter). :meth:`total_errors` combines it.
     """
 
@@ -357,6 +358,10 @@ def _systematics_lines(r) -> list[str]:
         e = r.errors[n]
         ratio = f"{v / e:.2g} x its error" if 0 < e < np.inf else "its error is not finite"
         lines.append(f"    {n:14s} s = {v:.3g}   ({ratio}; total {np.hypot(e, v):.3g})")
+    from .continuum import best_words  # the study's ranking of second experiments (no compile)
+
+    best = best_words(r) if len(r.datasets or []) <= 1 else ""
+    lines += [f"    test of the continuum: {best}"] if best else []
     return lines + [f"    note: {w}" for w in s.get("notes", [])]
 
 

@@ -112,3 +112,132 @@ def test_the_warning_names_the_test_of_the_continuum_and_only_when_a_systematic_
     assert dz.systematic_warning(SimpleNamespace(**{**vars(one), "errors": {"kb1": 0.1, "kb3": 0.1}})) == ""
     assert dz.systematic_warning(SimpleNamespace(**{**vars(one), "errors": {"kb1": np.inf, "kb3": np.nan}})) == ""
     assert dz.systematic_warning(SimpleNamespace(systematics={"none": "a half-plane"}, errors={}, datasets=[])) == ""
+
+
+# ----------------------------------------------------------------------------- second experiments (issue 28, part 4)
+def test_bundled_difference_table_is_rebuilt_from_the_study():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from discrete_budget import SOURCE
+
+    assert dz.build_differences(_records(), source=SOURCE) == dz.differences()
+
+
+def test_build_differences_pairs_the_same_packing_in_two_regimes():
+    """|bias_A - bias_B| of the same packing and depth set: a bias both regimes share cancels; another packing
+    (here another lattice) is never paired."""
+    a, b = _record("no-slip", 20.0, [0.5, 0.1]), _record("no-slip", 70.0, [0.5, -0.2])
+    b["fits"]["set1"]["params"]["kb1"]["error"] = 3.0
+    other = _record("no-slip", 70.0, [9.0, 9.0], lattice="triangular")
+    for r in (a, b, other):
+        r["config"].update(r=0.5, rotation="default", angle=0.0, disordered=False)
+    t = dz.build_differences([a, b, other], quantile=1.0)
+    cell = t["pairs"]["no-slip:1"]["no-slip:3"]["kb1"]
+    assert cell["difference"] == pytest.approx(0.3) and cell["count"] == 2 and cell["error_ratio"] == 2.0
+    assert t["pairs"]["no-slip:3"]["no-slip:1"]["kb1"]["error_ratio"] == pytest.approx(2 / 3)  # median of 1, 1/3
+    assert set(t["pairs"]) == {"no-slip:1", "no-slip:3"} and "kb3" not in cell  # kb3 undetermined: not paired
+
+
+def _result(h=40.0, base="no-slip", errors=None, grain=1.0):
+    """A one-layer result as continuum_tests reads it (no fit: the ranking is table arithmetic)."""
+    from types import SimpleNamespace
+
+    scene = ff.Layer(thickness=h, base=base).to_dict()
+    errors = errors or {"kb1": 0.01, "kb3": 0.01, "r": 0.1, "force_scale": 0.003}
+    regimes = [dict(base=base, h_over_d=h / grain, grain_diameter=grain)]
+    sys_ = {"parameters": {"kb1": 0.04}, "regime": f"h = {h / grain:.3g} d on a {base} base", "regimes": regimes}
+    return SimpleNamespace(systematics=sys_, errors=errors, datasets=[dict(scene=scene)], scene=scene,
+                           consistency={"parameters": ["kb1", "kb3", "r"]})  # fmt: skip
+
+
+def test_continuum_tests_ranks_the_defaults_and_names_what_it_cannot_rank():
+    ranked = ff.inverse.continuum_tests(_result(40.0, grain=2.0))  # h = 20 d: the 15-30 band
+    hs = [c.scene.thickness for c in ranked]
+    assert sorted(hs[:3]) == [20.0, 80.0, 160.0] and hs[3] == 40.0  # h/d = 10, 40, 80 on no-slip; then frictionless
+    assert [c.power for c in ranked[:3]] == sorted((c.power for c in ranked[:3]), reverse=True)
+    assert all(0 < c.power <= 1 and c.parameter in c.z and c.pairs > 0 for c in ranked[:3])
+    best = ranked[0]
+    d, e = best.difference[best.parameter], _result().errors[best.parameter]
+    assert best.z[best.parameter] == pytest.approx(d / np.hypot(e, best.errors[best.parameter]))
+    assert "fitted jointly, would see" in best.words() and "h = " in best.words()
+    last = ranked[-1]
+    assert last.scene.base == "frictionless" and last.parameter is None and last.power == 0
+    assert "frictionless layer alone does not determine" in last.reason and "not ranked" in last.words()
+
+
+def test_continuum_tests_at_its_extremes():
+    from fabricfit.inverse.consistency import DEFAULT_ALPHA
+
+    res = _result(40.0)
+    own = ff.inverse.continuum_tests(res, [ff.Layer(thickness=45.0)])[0]  # the same band and base
+    assert own.parameter is None and set(own.z.values()) == {0.0} and own.power == pytest.approx(DEFAULT_ALPHA / 2)
+    assert "own regime" in own.reason
+    table = {**dz.differences(), "bases": ["no-slip"]}  # a study without the frictionless base
+    unknown = ff.inverse.continuum_tests(res, ff.Layer(thickness=40.0, base="frictionless"), table=table)[0]
+    assert unknown.power == 0 and "has no frictionless base" in unknown.reason
+    half = ff.inverse.continuum_tests(res, [ff.HalfPlane()])[0]
+    assert half.parameter is None and "layers only" in half.reason
+    # more precise data: more power against the same difference
+    sharp = ff.inverse.continuum_tests(_result(40.0, errors={"kb1": 1e-3, "kb3": 1e-3, "r": 1e-2}), ff.Layer(10.0))
+    assert sharp[0].power > ff.inverse.continuum_tests(res, ff.Layer(10.0))[0].power
+    with pytest.raises(ValueError, match="does not apply to this fit: a half-plane"):
+        ff.inverse.continuum_tests(type(res)(**{**vars(res), "systematics": {"none": "a half-plane"}}))
+    with pytest.raises(ValueError, match="joint fit"):
+        ff.inverse.continuum_tests(type(res)(**{**vars(res), "datasets": [{}, {}]}))
+    with pytest.raises(ValueError, match="determines none of kb1, kb3, r"):
+        ff.inverse.continuum_tests(_result(errors={"kb1": np.inf, "kb3": np.inf, "r": np.inf, "force_scale": 1e-3}))
+    with pytest.raises(ValueError, match="candidates must be scenes"):
+        ff.inverse.continuum_tests(res, [40.0])
+
+
+def test_the_ranking_holds_on_a_lattice_it_was_not_built_on():
+    """Leave one lattice out: the table built from the other lattices ranks the no-slip second layers for each band
+    of the left-out one, at that lattice's median errors; the left-out lattice's own matched packings (computed here
+    from the study's records, pair by pair with their own errors) give the check's actual power. The candidate
+    ranked first is the most powerful in >= 3/4 of the cases, and >= 3/4 of the pairwise orderings agree. (The
+    power's level does not transfer: the table does not know the lattice, docs/discreteness.md.)"""
+    from scipy.special import chdtri, chndtr
+
+    records, crit = _records(), chdtri(3, 0.01 / 2)
+    thick = {0: 12.0, 1: 24.0, 2: 48.0, 3: 80.0}  # one thickness in each h/d band
+    band = lambda r: int(np.searchsorted([15.0, 30.0, 60.0], r["thickness"], side="right"))  # noqa: E731
+    key = lambda r: (r["config"]["lattice"], r["config"]["r"], r["config"]["rotation"], r["config"]["angle"],
+                     r["config"]["disordered"])  # fmt: skip
+    top_is_best, cases, agree = 0, 0, []
+    for lat in ("aniso", "square45", "triangular"):
+        table = dz.build_differences([r for r in records if r["config"]["lattice"] != lat])
+        mine = [r for r in records if r["config"]["lattice"] == lat and r["config"]["base"] == "no-slip"]
+        for a in range(4):
+            at_a = [r for r in mine if band(r) == a]
+            errors = {p: float(np.median([f["params"][p]["error"] for r in at_a for f in r["fits"].values()]))
+                      for p in ("kb1", "kb3", "r")}  # fmt: skip
+            others = [ff.Layer(thickness=thick[b]) for b in range(4) if b != a]
+            ranked = ff.inverse.continuum_tests(_result(thick[a], errors=errors), others, table=table)
+            actual = []
+            for c in ranked:
+                b, powers = dz.h_band(c.scene.thickness), []
+                for ra in at_a:
+                    for rb in (r for r in mine if band(r) == b and key(r) == key(ra)):
+                        for name, fa in ra["fits"].items():
+                            qa, qb = fa["params"], rb["fits"][name]["params"]
+                            d = {p: (qa[p]["fit"] - qa[p]["truth"]) - (qb[p]["fit"] - qb[p]["truth"]) for p in qa}
+                            lam = max(d[p] ** 2 / (qa[p]["error"] ** 2 + qb[p]["error"] ** 2) for p in dz.COMPARED)
+                            powers.append(1 - chndtr(crit, 3, lam))
+                actual.append(np.mean(powers))
+            top_is_best += actual[0] == max(actual)
+            cases += 1
+            for i in range(len(actual)):  # ranked i before j: does the actual power agree?
+                for j in range(i + 1, len(actual)):
+                    agree.append(actual[i] >= actual[j])
+    # measured: the first is the most powerful in 9 of 12 cases, 30 of 36 orderings agree (a coin: half)
+    assert top_is_best >= 0.75 * cases and np.mean(agree) >= 0.75, (top_is_best, cases, np.mean(agree))
+
+
+def test_the_warning_names_the_best_second_experiment_when_the_study_ranks_one():
+    res = _result(40.0, errors={"kb1": 0.002, "kb3": 0.1, "r": 0.5, "force_scale": 0.003})
+    res.systematics["parameters"] = {"kb1": 0.04}
+    from fabricfit.inverse.continuum import best_words
+
+    w = dz.systematic_warning(res, best_words(res))
+    best = ff.inverse.continuum_tests(res)[0]
+    assert best.power >= 0.2 and best.words() in w and "the test of the continuum the study ranks first" in w
+    assert "a second layer of another thickness" not in w

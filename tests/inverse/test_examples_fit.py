@@ -48,6 +48,8 @@ def test_ordered_lattice_fit_recovers_the_contact_moments(name):
         assert abs(fitted - known) <= 2 * total[n], (name, n, known, fitted, err, total[n])
     text = r.report()
     assert "[[Model error: discreteness]]" in text and r.systematics["regime"] in text
+    best = ff.inverse.continuum_tests(r)[0]  # the second experiment the study ranks first, named in the report
+    assert best.scene.thickness < data.scene.thickness and f"test of the continuum: {best.words()}" in text
     assert ff.FitResult.from_json(r.to_json()).systematics == r.systematics
     if name == "triangular_r0.5":  # the statistical error alone fails, and the report says so
         known, fitted, err = r.compare(data.fabric)["kb1"]
