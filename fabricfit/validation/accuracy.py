@@ -9,6 +9,7 @@ table (``python benchmarks/extremes.py``).
 
 from __future__ import annotations
 
+import functools
 from typing import Callable, NamedTuple
 
 import jax
@@ -54,6 +55,18 @@ class Audit(NamedTuple):
     tail: float
 
 
+@functools.partial(jax.jit, static_argnames="n_k")
+def _value_and_gradient(fabric, scene, x, depth, keep, tail, n_k):
+    """sigma_yy and the gradient of its sum over ``keep`` with respect to the moments and the scene's leaves."""
+
+    def total(fab, scn):
+        s = stress(fab, scn, x, depth, n_k=n_k, tail=tail).yy
+        return jnp.sum(jnp.where(keep, s, 0.0)), s
+
+    (_, value), g = jax.value_and_grad(total, argnums=(0, 1), has_aux=True)(fabric, scene)
+    return value, g
+
+
 def _cast(tree, dtype):
     return jax.tree_util.tree_map(lambda v: None if v is None else jnp.asarray(v, dtype=dtype), tree)
 
@@ -71,21 +84,16 @@ def audit(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-6, dtype=jnp.floa
     opts = dict(n_k=n_k, tail=tail)
     f, sc = _cast(fabric, dtype), _cast(scene, dtype)
     xs, ds = jnp.asarray(x, dtype=dtype), jnp.asarray(depth, dtype=dtype)
-    value = np.asarray(stress(f, sc, xs, ds, **opts).yy, dtype=float)
     ref_r = scene.resolution(fabric, x, depth, REFERENCE_RTOL)
-    ref_opts = dict(n_k=ref_r.n_k, tail=ref_r.tail)
-    ref = np.asarray(stress(fabric, scene, x, depth, **ref_opts).yy)
+    ref = np.asarray(stress(fabric, scene, x, depth, n_k=ref_r.n_k, tail=ref_r.tail).yy)
     finite = np.isfinite(ref)  # the delta itself (x = depth = 0, point load) is inf in both
+    grad_ok = True
+    if gradient:  # the value and its gradient from one compiled program
+        value, g = _value_and_gradient(f, sc, xs, ds, jnp.asarray(finite), jnp.asarray(tail, dtype=dtype), n_k=n_k)
+        grad_ok = all(bool(jnp.all(jnp.isfinite(v))) for v in jax.tree_util.tree_leaves(g))
+    else:
+        value = stress(f, sc, xs, ds, **opts).yy
+    value = np.asarray(value, dtype=float)
     err = np.where(finite, np.abs(value - ref), 0.0).max(-1) / np.where(finite, np.abs(ref), 0.0).max(-1)
     value_ok = bool(np.all(np.isfinite(value[finite])) and np.all(np.isinf(value[~finite])))
-    grad_ok = True
-    if gradient:
-        keep = jnp.asarray(finite)
-
-        def total(fab, scn):
-            s = stress(fab, scn, xs, ds, **opts).yy
-            return jnp.sum(jnp.where(keep, s, 0.0))
-
-        g = jax.grad(total, argnums=(0, 1))(f, sc)
-        grad_ok = all(bool(jnp.all(jnp.isfinite(v))) for v in jax.tree_util.tree_leaves(g))
     return Audit(err, value_ok, grad_ok, int(n_k), float(tail))

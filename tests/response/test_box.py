@@ -139,7 +139,7 @@ def test_gradients_against_finite_differences():
         return jnp.sum(ff.sigma_yy(fab, box, X, DEPTHS, **at) ** 2)
 
     v = np.array([0.3, 0.2, -0.15, 3.0, 0.3])
-    g = np.asarray(jax.grad(f)(v))
+    g = np.asarray(jax.jit(jax.grad(f))(v))  # one program (an eager grad of a jit compiles two)
     rng = np.random.default_rng(1)
     for d in (np.eye(v.size)[3], rng.standard_normal(v.size)):  # the width alone, then every entry at once
         h = 1e-6 / np.linalg.norm(d)

@@ -167,7 +167,7 @@ def test_gradients_match_finite_differences():
 
     for f0 in (ff.Fabric.isotropic(), ff.Fabric.incompressible(kb1=0.3, kb3=(2 * 0.09 - 1 + 1e-6) / 4).rotate(0.3)):
         v0 = np.concatenate([np.asarray(f0.to_array()), [1.3, 0.2, 0.25]])
-        g = jax.grad(scalar)(jnp.asarray(v0))
+        g = jax.jit(jax.grad(scalar))(jnp.asarray(v0))  # one program (an eager grad of a jit compiles two)
         assert_grad_close(g, fd_grad(lambda v: float(scalar(jnp.asarray(v))), v0, h=1e-7), 1e-6)
 
 

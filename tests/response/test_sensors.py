@@ -97,7 +97,7 @@ def test_the_width_gradient_matches_finite_differences(kind, shape):
         scene = make(sensor_width=w, sensor_kernel=shape)
         return ff.stress(TILTED, scene, np.array([0.3, 1.5]), np.array([2.0])).yy.sum()
 
-    g = float(jax.grad(f)(w0))
+    g = float(jax.jit(jax.grad(f))(w0))  # one program (an eager grad of a jit compiles two)
     h = 1e-4
     fd = (float(f(w0 + h)) - float(f(w0 - h))) / (2 * h)
     assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-5, abs=1e-9)

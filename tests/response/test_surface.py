@@ -84,7 +84,7 @@ def test_grad_with_respect_to_the_surface_matches_finite_differences():
         return jnp.sum(ff.sigma_yy(fabric, scene, X, Y, n_k=256, tail=30.0) ** 2)
 
     for kind in ("halfplane", "layer"):
-        g = jax.grad(lambda s: profile(s, kind))(jnp.asarray(D))
+        g = jax.jit(jax.grad(lambda s: profile(s, kind)))(jnp.asarray(D))  # one program, not two
         g_fd = fd_grad(lambda v: float(profile(float(v[0]), kind)), np.array([D]))
         assert abs(float(g) - g_fd[0]) <= 1e-6 * abs(g_fd[0]), (kind, float(g), g_fd)
         assert abs(float(g)) > 1e-3  # the profile does depend on it
