@@ -3,6 +3,15 @@ import shutil
 import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures are written, never shown (notebook kernels inherit it)
+# Compiling dominates the suite. XLA's LLVM backend at -O0 without its expensive passes compiles the layer programs
+# ~25 % faster (a layer gradient test 41 -> 31 s) and runs them somewhat slower (equal wall time on the sensors'
+# runtime-heavy references, 20 % less CPU); the HLO optimisations and IEEE semantics (no fast math) are unchanged,
+# so every tolerance holds. Subprocesses and notebook kernels inherit it. FABRICFIT_TEST_XLA_DEFAULTS=1: XLA's own.
+_FAST_COMPILE = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+if not os.environ.get("FABRICFIT_TEST_XLA_DEFAULTS") and "xla_backend_optimization_level" not in os.environ.get(
+    "XLA_FLAGS", ""
+):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE).strip()
 
 import jax  # noqa: E402
 
