@@ -2,9 +2,9 @@
 
 ``model`` (what is fitted, the residuals) -> ``solvers`` (objects) -> ``batching`` (vmapped batch
 solves, passes, sharding) -> ``analysis`` (covariance, delta method, identifiability) -> ``result``
-(:class:`FitResult`); ``api`` holds :func:`fit` and :func:`fit_many`, ``profile`` the profile
-likelihood, ``sampling`` the posterior sampler :func:`sample` (NUTS) in the ``coordinates`` where the
-admissible set is the whole space, and ``posterior`` its :class:`Posterior`;
+(:class:`FitResult`, its curves drawn by the fit's own program in ``curves``); ``api`` holds :func:`fit` and
+:func:`fit_many`, ``profile`` the profile likelihood, ``sampling`` the posterior sampler :func:`sample` (NUTS) in
+the ``coordinates`` where the admissible set is the whole space, and ``posterior`` its :class:`Posterior`;
 ``problem`` builds the model and data arrays a fit or a sampler solves; ``discreteness`` the continuum's own error
 on grain packings (from the network study) and ``continuum`` the second experiments that would test it
 (:func:`continuum_tests`).

@@ -51,12 +51,13 @@ def bucket(n: int, smallest: int) -> int:
     return max(smallest, 1 << max(int(n) - 1, 0).bit_length())
 
 
-def padded(points: Points) -> Points:
-    """The points (host arrays) padded to their buckets: extra points repeat the first point, extra depths the
+def padded(points: Points, n_points: int = 0, n_depths: int = 0) -> Points:
+    """The points (host arrays) padded to their buckets, or to those of ``n_points`` points at ``n_depths`` depths
+    where larger (a fit's, for a curve drawn by its program): extra points repeat the first point, extra depths the
     deepest one (both evaluated and discarded), so any grid of a bucket reuses one compiled program."""
     depths, x, i_d = (np.asarray(a) for a in points)
     n, d = x.shape[0], depths.shape[0]
-    nb, db = bucket(n, POINT_BUCKET), bucket(d, DEPTH_BUCKET)
+    nb, db = bucket(max(n, n_points), POINT_BUCKET), bucket(max(d, n_depths), DEPTH_BUCKET)
     depths = np.concatenate([depths, np.repeat(depths[-1:], db - d)])
     x = np.concatenate([x, np.repeat(x[:1], nb - n)])
     i_d = np.concatenate([i_d, np.repeat(i_d[:1], nb - n)])
@@ -122,6 +123,18 @@ def family_map(family, free, fixed, zf):
     return dict(p=pf, dp=jax.jacfwd(physical)(zf), moments=moments(pf), G=jax.jacfwd(moments)(pf))
 
 
+def program_of(scene, route, resolution, component, nf, offset_fitted) -> tuple:
+    """Which :func:`moment_response` evaluates ``scene`` in a fit of ``nf`` free family parameters whose route is
+    ``route`` (:meth:`~fabricfit.scenes.Scene.route_for`), the offset fitted or not: (scene, resolution, route,
+    offset mode, tangent bucket, component), its arguments beside the moments, offset, directions and points. The
+    one rule of a fit's datasets (:class:`HostModel`) and of :meth:`FitResult.predict
+    <fabricfit.FitResult.predict>`, which draws with the fit's own program."""
+    scene, route, single = scene.kernel_form(route)
+    offset = "fused" if single else "separate" if offset_fitted else "none"
+    q = max(TANGENT_BUCKETS[-1], nf) if single else tangent_bucket(nf)
+    return (scene, resolution, route, offset, q, component)
+
+
 @jax.jit
 def moment_map(moments):
     """What the analysis needs of the moments m (8,), whatever the family: M (flattened), dM/dm and the
@@ -147,11 +160,8 @@ class HostModel:
             cols = model.part_vector(index, i) if is_joint(model) else index
             cols = np.rint(np.asarray(cols)).astype(int)
             entries = list(enumerate(part.layout.entries))  # how each of the dataset's entries enters
-            scene, route, single = part.scene.kernel_form(part.route)
             fitted = any(e.kind == "offset" for _, e in entries)
-            offset = "fused" if single else "separate" if fitted else "none"
-            q = max(TANGENT_BUCKETS[-1], self.nf) if single else tangent_bucket(self.nf)
-            key = (scene, part.resolution, route, offset, q, part.component)
+            key = program_of(part.scene, part.route, part.resolution, part.component, self.nf, fitted)
             self.parts.append((key, part.n_depths, g.n_points, padded(g), np.asarray(g.i_depth), cols, entries))
 
     def family_at(self, zf):

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import FIELDS
+from .curves import predicted
 from .result import FitResult, finite_json
 
 RHAT_MAX = 1.01
@@ -174,12 +175,14 @@ class Posterior:
         flat = self.values.reshape(-1, len(self.names))
         mom = self.moments.reshape(-1, len(FIELDS))
         pick = np.linspace(0, flat.shape[0] - 1, min(n, flat.shape[0])).astype(int)
-        curves = [
-            dataclasses.replace(
-                self.fit, values=dict(zip(self.names, flat[i].tolist())), moments=dict(zip(FIELDS, mom[i].tolist()))
-            ).predict(x, depths, dataset=dataset)
+        curves = [  # by the grid program: compiled once, then cheaper per draw than the fit's point program
+            predicted(
+                dataclasses.replace(self.fit, values=dict(zip(self.names, flat[i].tolist())),
+                                    moments=dict(zip(FIELDS, mom[i].tolist()))),
+                x, depths, dataset, grid=True,
+            )
             for i in pick
-        ]
+        ]  # fmt: skip
         return np.quantile(np.stack(curves), quantiles, axis=0)
 
     def report(self) -> str:

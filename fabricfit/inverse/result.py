@@ -10,8 +10,8 @@ import jax
 import numpy as np
 
 from ..fabric import FAMILIES, FIELDS, Fabric, family
-from ..response import component_of, stress
 from ..scenes import scene_from_dict
+from .curves import predicted
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,26 +110,11 @@ class FitResult:
     def predict(self, x, depths=None, dataset: int = 0):
         """The fitted model of one dataset's measured component (sigma_yy, ...; a joint fit's ``dataset``-th), shape
         (len(depths), len(x)), at the resolution the fit used: s sigma_yy(fabric, scene, x - x0, depth)
-        + b_depth. ``depths`` defaults to that dataset's fitted depths; with per-depth baselines only
-        those depths have a baseline, so no others are allowed."""
-        info = self.datasets[dataset] if self.datasets else {}
-        fitted = np.asarray(info.get("depths", self.depths), dtype=float)
-        own = info.get("parameters") or {n: n for n in self.names}  # own name -> this result's name
-        value = lambda n, default: self.values[own[n]] if n in own else default  # noqa: E731
-        du = np.asarray(fitted if depths is None else depths, dtype=float).reshape(-1)
-        base = np.zeros(du.size)
-        if "baseline[0]" in own:  # the dataset's own names: force_scale, offset, baseline[d] (params.Layout)
-            idx = [int(np.argmin(np.abs(fitted - d))) for d in du]
-            if not np.allclose(fitted[idx], du, rtol=1e-12, atol=0):
-                raise ValueError("this fit has per-depth baselines: predict only at its fitted depths")
-            base = np.array([value(f"baseline[{i}]", 0.0) for i in idx])
-        scene = scene_from_dict(info.get("scene", self.scene))
-        res = info.get("resolution", self.resolution)
-        opts = dict(n_k=int(res["n_k"]), tail=float(res["tail"]))
-        x0 = value("offset", 0.0)
-        out = stress(self.fabric, scene, np.asarray(x, dtype=float) - x0, du, **opts)
-        s = np.asarray(component_of(out, info.get("component", "sigma_yy")))
-        return value("force_scale", 1.0) * s + base[:, None]
+        + b_depth, x0 moving the load as the fit did (:meth:`~fabricfit.scenes.Scene.offset`). ``depths`` defaults to
+        that dataset's fitted depths; with per-depth baselines only those depths have a baseline, so no others are
+        allowed. Drawn by the fit's own compiled program (:mod:`fabricfit.inverse.curves`): after a fit in this
+        process, a grid of any size compiles nothing."""
+        return predicted(self, x, depths, dataset)
 
     def total_errors(self) -> dict:
         """Name -> sqrt(error^2 + s^2): the statistical error and the discreteness systematic s of

@@ -3,7 +3,7 @@
 :class:`fabricfit.scenes.Scene`).
 
 ``api`` is the entry point (:func:`stress`, :func:`sigma_yy`, the polar responses; :func:`stress_points` at a
-fit's scattered :class:`Points`); the routes
+fit's scattered :class:`Points`; ``checks`` its eager input checks); the routes
 behind it are ``potentials`` (closed form, window averages), ``halfplane`` (radial and spectral
 routes), ``layer`` (the field reflected by a base), ``fullplane`` (infinite plane) and ``rays``
 (the low-friction limit), built on ``roots`` (the Lekhnitskii factor), ``modes`` (Fourier modes)

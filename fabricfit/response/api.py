@@ -16,16 +16,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..cache import traced_once
-from ..fabric import Fabric, axis_asymmetry, check_fabric, is_admissible, is_stable
+from ..fabric import Fabric, axis_asymmetry, is_admissible, is_stable
 from ..fabric.admissible import rounding_tol
 from ..guards import is_concrete
 from ..scenes import Resolution, check_scene
 from . import fullplane, halfplane
+from .checks import ADMISSIBLE_TOL, check_array, check_fabric_eager, check_grid
 from .halfplane import HalfPlane
 from .points import Points
 from .quadrature import DEFAULT_N_K, DEFAULT_N_THETA, DEFAULT_TAIL, check_radial
-
-ADMISSIBLE_TOL = 1e-9
 
 
 class PolarResponse(NamedTuple):
@@ -52,31 +51,6 @@ def _dtype(fabric):
 
 def _valid(fabric):
     return is_admissible(fabric, rounding_tol(_dtype(fabric), ADMISSIBLE_TOL)) & is_stable(fabric)
-
-
-def _check_array(name, v, nonnegative=False):
-    if not is_concrete(v):
-        return
-    a = np.asarray(v)
-    if a.ndim > 1:
-        raise ValueError(f"{name} must be a scalar or 1-D array, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(
-            f"{name} contains NaN or inf (first bad index {int(np.flatnonzero(~np.isfinite(a.ravel()))[0])})"
-        )
-    if nonnegative and np.any(a < 0):
-        raise ValueError(f"{name} must be >= 0 (y points down into the packing), got {float(a.min())}")
-
-
-def _check_fabric_eager(fabric):
-    if not isinstance(fabric, Fabric):
-        raise TypeError(f"fabric must be a fabricfit.Fabric, got {type(fabric).__name__}")
-    if is_concrete(fabric):
-        try:
-            check_fabric(fabric, ADMISSIBLE_TOL)
-        except jax.errors.TracerArrayConversionError:  # a concrete fabric closed over by a jitted caller
-            with jax.ensure_compile_time_eval():  # (eager op by op: only where the check itself was traced)
-                check_fabric(fabric, ADMISSIBLE_TOL)
 
 
 METHODS = ("closed", "radial", "spectral", "orthotropic")
@@ -248,17 +222,7 @@ def stress(
         raise ValueError(f"method={method!r} is a point-load half-plane route; use method='closed' for widths")
     if method == "orthotropic":
         _check_orthotropic(fabric, scene)
-    _check_fabric_eager(fabric)
-    if is_concrete(fabric):
-        scene.check_fabric(fabric)
-    _check_array("x", x)
-    _check_array("depth", depth, nonnegative=True)
-    if is_concrete(depth, scene.depth_limit):
-        h = float(np.min(np.asarray(scene.depth_limit)))
-        if np.any(np.asarray(depth) > h * (1 + 1e-12)):
-            raise ValueError(f"depth must lie in [0, thickness={h:g}], got {float(np.max(depth)):g}")
-    if is_concrete(depth):
-        scene.check_sensor(np.asarray(depth, dtype=float), lambda i: "depth", method)
+    check_grid(fabric, scene, x, depth, method)
     if isinstance(n_window, bool) or not isinstance(n_window, (int, np.integer)) or not 1 <= n_window <= MAX_N_WINDOW:
         raise ValueError(f"n_window must be an integer in [1, {MAX_N_WINDOW}], got {n_window!r}")
     if method == "radial":
@@ -355,9 +319,9 @@ def halfplane_polar(fabric: Fabric, theta, force=1.0, angle=0.0, *, n_theta: int
     PolarResponse
         sigma_tt and sigma_rt are zeros.
     """
-    _check_fabric_eager(fabric)
+    check_fabric_eager(fabric)
     check_scene(HalfPlane(force, angle))
-    _check_array("theta", theta)
+    check_array("theta", theta)
     check_radial(fabric, int(n_theta))
     dt = _dtype(fabric)
     return _halfplane_polar(
@@ -390,8 +354,8 @@ def fullplane_polar(fabric: Fabric, theta, force=1.0, angle=0.0) -> PolarRespons
     -------
     PolarResponse
     """
-    _check_fabric_eager(fabric)
-    _check_array("theta", theta)
+    check_fabric_eager(fabric)
+    check_array("theta", theta)
     if is_concrete(force, angle) and not (np.isfinite(force) and np.isfinite(angle)):
         raise ValueError("force and angle must be finite")
     dt = _dtype(fabric)

@@ -262,6 +262,57 @@ def test_a_new_layer_thickness_compiles_nothing():
     assert log.names == [], log.names
 
 
+def stress_route(r, x, depths, dataset=0):
+    """What FitResult.predict drew before it used the fit's program: fabricfit.sigma_yy on the grid at the fit's
+    resolution, times the force scale, plus the baselines (the offset moves the sensors: not a box)."""
+    info = r.datasets[dataset]
+    own = info["parameters"]
+    value = lambda n, default: r.values[own[n]] if n in own else default  # noqa: E731
+    scene, res = ff.scenes.scene_from_dict(info["scene"]), info["resolution"]
+    s = ff.sigma_yy(r.fabric, scene, np.asarray(x) - value("offset", 0.0), depths, n_k=res["n_k"], tail=res["tail"])
+    fitted = list(info["depths"])
+    base = [value(f"baseline[{fitted.index(d)}]", 0.0) if "baseline[0]" in own else 0.0 for d in depths]
+    return value("force_scale", 1.0) * np.asarray(s) + np.asarray(base)[:, None]
+
+
+def test_a_fitted_curve_compiles_nothing_after_the_fit():
+    """FitResult.predict draws with the fit's own program (points in chunks of its point bucket, depths in groups of
+    its depth bucket): after a layer fit, curves of new lengths, more depths than a bucket and the command line's
+    figure compile nothing, and they equal the grid route's (fabricfit.sigma_yy) to 1e-10."""
+    from fabricfit.plot import fit_figure
+
+    x = np.linspace(-30, 30, 31)
+    data = profiles(ff.Layer(thickness=20.0, angle=0.02), depths=(3.0, 6.0, 10.0), x=x, noise=0.01)
+    r = ff.fit(data, "orthotropic", n_starts=1, consistency=False)
+    long, deep = np.linspace(-35.0, 35.0, 613), np.linspace(0.5, 19.5, 11)  # 3 chunks of 256; 2 groups of 8 depths
+    with Compiles() as log:
+        curves = [r.predict(long), r.predict(x[:7], deep), r.predict(np.float64(1.5), [4.0])]
+        fit_figure(data, r)
+    assert log.names == [], log.names
+    assert [c.shape for c in curves] == [(3, 613), (11, 7), (1,)]
+    for c, (xs, ds) in zip(curves, [(long, data.depths), (x[:7], deep), ([1.5], [4.0])]):
+        want = stress_route(r, xs, ds)
+        np.testing.assert_allclose(c.reshape(want.shape), want, rtol=0, atol=1e-10 * np.abs(want).max())
+
+
+def test_a_halfplane_curve_with_its_nuisances_is_the_fit_s_model():
+    """A joint half-plane fit with an offset and per-depth baselines: each dataset's curve by the fit's program (no
+    compile) equals the grid route's to 1e-10, and at the data points the fit's own residuals."""
+    opts = dict(nuisances=("force_scale", "offset", "baseline"), shared=("force_scale",), n_starts=2)
+    other = profiles(ff.HalfPlane(angle=0.1), depths=(1.5, 2.5), offset=-0.1, seed=4)
+    r = ff.fit([ROT, other], "rotated", fixed={"r": 0.5}, **opts)
+    xs = np.linspace(-5.0, 5.0, 300)
+    with Compiles() as log:
+        curves = [r.predict(xs, dataset=i) for i in (0, 1)] + [r.predict(X)]
+    assert [n for n in log.names if n not in ("concatenate", "reshape")] == [], log.names
+    for i, d in enumerate((ROT, other)):
+        want = stress_route(r, xs, d.depths, dataset=i)
+        np.testing.assert_allclose(curves[i], want, rtol=0, atol=1e-10 * np.abs(want).max())
+    model = curves[2].ravel()  # ROT's rows: depth-major over X
+    chi2 = float(np.sum(((model - ROT.sigma_yy) / ROT.sigma_err) ** 2))
+    np.testing.assert_allclose(chi2, r.datasets[0]["chi2"], rtol=1e-9)
+
+
 @pytest.mark.parametrize(
     "family, fixed, zf", [("orthotropic", {}, [0.3, -4.8, -8.64]), ("rotated", {"r": 0.5}, [0.2, -4.8, -1.0])]
 )
