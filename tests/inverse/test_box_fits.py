@@ -54,7 +54,7 @@ def test_the_offset_nuisance_moves_the_load_between_fixed_walls():
     r = ff.fit(data, nuisances=("force_scale", "offset"), n_starts=2, consistency=False)
     np.testing.assert_allclose(r.values["offset"], 0.1, atol=1e-6)
     np.testing.assert_allclose(r.values["kb1"], 0.15, atol=1e-5)
-    # the curve moves the load between the walls as the fit did (moving the sensors instead is off by ~1e-2)
+    # the curve moves the load between the walls as the fit did (moving the sensors instead: 5 % off, NaN past a wall)
     want = _data(truth).sigma_yy.reshape(DEPTHS.size, -1)
     np.testing.assert_allclose(r.predict(X, DEPTHS), want, rtol=0, atol=1e-5 * np.abs(want).max())
 
