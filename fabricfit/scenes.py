@@ -454,6 +454,8 @@ class Scene:
                     raise ValueError(f"{where}: {k} must be one of {', '.join(SHAPES)}, got {v!r}")
                 kw[k] = v
                 continue
+            if v is None and isinstance(defaults[k], (int, float)):  # null for a key with a numeric default
+                raise ValueError(f"{where}: {k} must be a number, got null (leave the key out for {defaults[k]:g})")
             kw[k] = finite_number(where, k, v, optional=defaults[k] is None)
             problem = "" if kw[k] is None else cls.leaf_rule(k, np.asarray(kw[k]))
             if problem:

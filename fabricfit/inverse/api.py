@@ -95,7 +95,7 @@ def fit(
         Values, errors, covariance, diagnostics; ``status`` ``"converged"``, ``"max_steps"``, ``"nonfinite"`` or
         ``"failed"`` (the last two with a :class:`FitFailedWarning` and no uncertainties).
     """
-    family = default_family(data) if family is None else family
+    family = default_family(data if scene is None else scene) if family is None else family  # a given scene decides
     (res,) = fit_datasets(
         [data],
         family,
@@ -165,7 +165,8 @@ def fit_many(
         One per item, in order.
     """
     datasets = list(datasets)
-    family = default_family(datasets[:1]) if family is None else family
+    given = options.get("scene")  # a given scene decides, as in fit()
+    family = default_family(datasets[:1] if given is None else given) if family is None else family
     defaults = {k: p.default for k, p in inspect.signature(fit).parameters.items() if p.kind is p.KEYWORD_ONLY}
     unknown = sorted(set(options) - set(defaults))
     if unknown:

@@ -88,7 +88,8 @@ class ContinuumTest:
             return f"{what}: not ranked ({self.reason or 'no measured bias difference'})"
         return (
             f"{what}, fitted jointly, would see {self.parameter}'s bias difference at ~{self.z[self.parameter]:.2g} "
-            f"sigma (the joint consistency check flags {self.power:.0%} of the study's packings of these regimes)"
+            f"sigma (the joint consistency check flags {self.power:.0%} of the study's packings of these regimes; "
+            "indicative: the study's lattices differ)"
         )
 
 
@@ -123,6 +124,8 @@ def continuum_tests(result, candidates=None, *, alpha: float = DEFAULT_ALPHA, ta
     """
     from scipy.special import chdtri, chndtr
 
+    if not (isinstance(alpha, (int, float)) and 0 < alpha < 1):
+        raise ValueError(f"continuum_tests: alpha must be a level in (0, 1), got {alpha!r}")
     sysm = getattr(result, "systematics", None) or {}
     regimes = sysm.get("regimes") or []
     if len(getattr(result, "datasets", []) or []) > 1:
@@ -147,10 +150,16 @@ def continuum_tests(result, candidates=None, *, alpha: float = DEFAULT_ALPHA, ta
         sd = scene.to_dict()
         applies, why, _ = dataset_systematic(sd, own["grain_diameter"])  # a layer on one of the study's bases
         if applies is None:
-            out.append(_unranked(scene, f"a {sd.get('type')}" if "thickness" not in sd else "this layer", why))
+            out.append(_unranked(scene, "this layer" if sd.get("type") == "layer" else f"a {sd.get('type')}", why))
             continue
         h = float(sd["thickness"]) / own["grain_diameter"]
         regime = f"h = {h:.3g} d on a {sd['base']} base"
+        lo, hi = systematic_table()["thickness_range"]
+        if not lo / TOLERANCE <= h <= hi * TOLERANCE:  # the study measured no bias there: no difference to rank
+            side = f"thinner than the study's thinnest layer ({lo:.3g} d)" if h < lo else (
+                f"thicker than the study's thickest layer ({hi:.3g} d)")  # fmt: skip
+            out.append(_unranked(scene, regime, f"{side}: the network study measured no bias there"))
+            continue
         key_b = regime_key(sd["base"], h_band(h))
         if key_b == key_a:
             z = {p: 0.0 for p in compared}

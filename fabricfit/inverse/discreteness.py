@@ -194,8 +194,12 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
                 per[name] = min(per.get(name, np.inf), s)
     if not per:
         return {"none": reasons[0] if reasons else "no parameter of this fit was measured by the network study"}
+    held = [p for p in ("kb1", "kb3", "r") if p not in values]
     if family != "orthotropic":
         notes.append(f"the study fitted the orthotropic family with r free; for {family} the estimate is indicative")
+    elif held:
+        notes.append(f"the study fitted kb1, kb3 and r free; with {', '.join(held)} held fixed the estimate is "
+                     "indicative")  # fmt: skip
     t = table()
     return dict(parameters=per, regime="; ".join(regimes), notes=notes, regimes=where,
                 source=f"{t['source']}; the {t['quantile']:.0%} quantile of |fit - contacts|")  # fmt: skip
@@ -211,12 +215,15 @@ def systematic_warning(result, best: str = "") -> str:
         return ""
     words = ", ".join(f"{n} {v:.2g} ({k:.2g} x its error)" for n, v, k in big)
     if len(result.datasets) > 1:
-        test = "this joint fit's consistency check over its datasets is the test of the continuum"
+        test = (
+            "this joint fit's consistency check over its datasets tests the continuum where their regimes' biases "
+            "differ (thick layers share theirs: fabricfit.inverse.continuum_tests ranks second layers)"
+        )
     else:
         test = (
             f"the test of the continuum the study ranks first: {best} (fabricfit.inverse.continuum_tests ranks others)"
             if best
-            else "a joint fit with a second layer of another thickness or on the other base tests the continuum"
+            else "a joint fit with a second layer of another thickness tests the continuum"
         )
     return (
         f"discreteness: on the network study's grain packings of this regime ({result.systematics['regime']}) the "

@@ -128,7 +128,7 @@ def profile(
         For a parameter that is not free, the general family, a bad ``width``, ``n_values`` or ``values``.
     """
     fixed = dict(fixed or {})
-    family = default_family(data) if family is None else family
+    family = default_family(data if scene is None else scene) if family is None else family  # a given scene decides
     fam = family_of(family)
     if name not in fam.params or name in fixed:
         raise ValueError(

@@ -336,8 +336,9 @@ def versions():
 def _systematics_lines(r) -> list[str]:
     """The report's discreteness section: each systematic, its ratio to the error, the total error."""
     s = r.systematics or {}
-    if "parameters" not in s:
-        return []
+    if "parameters" not in s:  # a layer without its grain size: say why (the case a newcomer meets first)
+        why = str(s.get("none", ""))
+        return [f"[[Model error: discreteness]] not estimated: {why}"] if "grain diameter" in why else []
     lines = [f"[[Model error: discreteness]] ({s['regime']}; {s['source']}; total = sqrt(error^2 + s^2))"]
     for n, v in s["parameters"].items():
         e = r.errors[n]

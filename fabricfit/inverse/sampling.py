@@ -137,7 +137,7 @@ def sample(
     """
     from .api import default_family, fit  # the optimum and the Laplace covariance the chains start from
 
-    family = default_family(data) if family is None else family
+    family = default_family(data if scene is None else scene) if family is None else family  # a given scene decides
 
     _check(family, prior, draws, chains, warmup, seed, max_tree_depth, coordinates, chain_method)
     if coordinates == "ridge" and not {"kb3", "r"} <= set(family_of(family).params) - set(fixed or {}):

@@ -106,7 +106,7 @@ def test_the_warning_names_the_test_of_the_continuum_and_only_when_a_systematic_
     one = SimpleNamespace(systematics=sys_, errors={"kb1": 0.002, "kb3": 0.1}, datasets=[{}])
     w = dz.systematic_warning(one)
     assert w.startswith("discreteness:") and "kb1 0.04 (20 x its error)" in w and "kb3" not in w
-    assert "a second layer of another thickness or on the other base" in w
+    assert "a second layer of another thickness tests the continuum" in w
     joint = SimpleNamespace(**{**vars(one), "datasets": [{}, {}]})
     assert "this joint fit's consistency check" in dz.systematic_warning(joint)
     assert dz.systematic_warning(SimpleNamespace(**{**vars(one), "errors": {"kb1": 0.1, "kb3": 0.1}})) == ""
@@ -187,6 +187,27 @@ def test_continuum_tests_at_its_extremes():
         ff.inverse.continuum_tests(_result(errors={"kb1": np.inf, "kb3": np.inf, "r": np.inf, "force_scale": 1e-3}))
     with pytest.raises(ValueError, match="candidates must be scenes"):
         ff.inverse.continuum_tests(res, [40.0])
+    for alpha in (0.0, 1.0, 2.0, float("nan"), "0.05"):  # a level in (0, 1), else every power is meaningless
+        with pytest.raises(ValueError, match="alpha must be a level in"):
+            ff.inverse.continuum_tests(res, alpha=alpha)
+    # a candidate outside the study's thickness range is not ranked as the nearest band's (no bias measured there)
+    lo, hi = dz.table()["thickness_range"]
+    for h, side in ((lo / 5, "thinner than"), (hi * 100, "thicker than")):
+        out = ff.inverse.continuum_tests(res, ff.Layer(thickness=h))[0]
+        assert out.parameter is None and out.power == 0 and side in out.reason, out
+    box = ff.inverse.continuum_tests(res, ff.Box(width=160.0, thickness=20.0))[0]
+    assert box.parameter is None and box.regime == "a box" and "layers only" in box.reason
+
+
+def test_a_held_study_parameter_makes_the_systematic_indicative():
+    """The study fitted kb1, kb3 and r free: with r held fixed (or another family) the systematic carries a note."""
+    info = [dict(scene=ff.Layer(thickness=40.0).to_dict(), component="sigma_yy")]
+    free = dz.systematics(info, [1.0], {"kb1": 0.1, "kb3": -0.1, "r": 0.3, "force_scale": 1.0}, "orthotropic")
+    assert free["notes"] == []
+    held = dz.systematics(info, [1.0], {"kb1": 0.1, "kb3": -0.1, "force_scale": 1.0}, "orthotropic")
+    assert any("with r held fixed" in n for n in held["notes"]) and "r" not in held["parameters"]
+    other = dz.systematics(info, [1.0], {"kb1": 0.1, "kb3": -0.1, "force_scale": 1.0}, "incompressible-orthotropic")
+    assert any("for incompressible-orthotropic the estimate is indicative" in n for n in other["notes"])
 
 
 def test_the_ranking_holds_on_a_lattice_it_was_not_built_on():

@@ -51,6 +51,10 @@ def test_ordered_lattice_fit_recovers_the_contact_moments(name):
     best = ff.inverse.continuum_tests(r)[0]  # the second experiment the study ranks first, named in the report
     assert best.scene.thickness < data.scene.thickness and f"test of the continuum: {best.words()}" in text
     assert ff.FitResult.from_json(r.to_json()).systematics == r.systematics
+    with warnings.catch_warnings():  # the same question without the grain size: the same program, and the report
+        warnings.simplefilter("ignore", ff.IdentifiabilityWarning)  # says why there is no systematic
+        bare = ff.fit(data.replace(grain_diameter=None), "orthotropic", n_starts=1, consistency=False).report()
+    assert "[[Model error: discreteness]] not estimated: the data's grain diameter is unknown" in bare
     if name == "triangular_r0.5":  # the statistical error alone fails, and the report says so
         known, fitted, err = r.compare(data.fabric)["kb1"]
         assert abs(fitted - known) > 3 * err

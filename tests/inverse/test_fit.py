@@ -91,6 +91,14 @@ def test_result_round_trips_through_json_and_reports():
     assert "parameters" not in r.systematics and r.total_errors() == r.errors and "Model error" not in text
 
 
+def test_a_given_scene_decides_the_default_family():
+    """fit(data, scene=...) fits the given scene's default family, not the data's own scene's (a layer's data
+    refitted as a half-plane get incompressible-orthotropic: half-plane sigma_yy cannot separate kb3 from r)."""
+    data = synthetic(TRUTH, ff.HalfPlane()).replace(scene=ff.Layer(thickness=50.0))  # a layer's data, far above
+    r = ff.fit(data, scene=ff.HalfPlane(), n_starts=1, consistency=False)  # its base: the half-plane's numbers
+    assert r.family == "incompressible-orthotropic" and r.scene["type"] == "halfplane"
+
+
 def test_the_jitted_solver_compiles_once_per_problem_shape():
     from fabricfit.inverse import batching
 
