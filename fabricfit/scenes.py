@@ -484,8 +484,11 @@ class Scene:
             raise ValueError(f"{where}.sensor_kernel must be one of {', '.join(SHAPES)}, got {self.sensor_kernel!r}")
         if self.sensor_kernel != "box" and self.sensor_width is None:
             raise ValueError(f"{where}: a {self.sensor_kernel} sensor needs its sensor_width")
+        optional = {f.name for f in dataclasses.fields(self) if f.default is None}  # the widths
         for name in self.leaves:
             v = getattr(self, name)
+            if isinstance(v, (str, bytes, bool, np.bool_)) or (v is None and name not in optional):
+                raise ValueError(f"{where}.{name} must be a number, got {v!r}")  # not converted later
             if v is not None and is_concrete(v):
                 a = np.asarray(v, dtype=float)
                 problem = self.leaf_rule(name, a)

@@ -143,3 +143,16 @@ def test_a_concrete_fabric_closed_over_by_a_jitted_function_is_checked_not_conve
     np.testing.assert_allclose(got, ff.sigma_yy(f, ff.Layer(thickness=1.5), x, d, n_k=64, tail=30.0), rtol=1e-12)
     got = jax.jit(lambda a: ff.sigma_yy(f, ff.HalfPlane(angle=a), x, d))(0.1)
     np.testing.assert_allclose(got, ff.sigma_yy(f, ff.HalfPlane(angle=0.1), x, d), rtol=1e-12)
+
+
+def test_a_leaf_that_is_not_a_number_is_one_line():
+    """A string, a bool or None (where the field is not an optional width) is refused by name before any arithmetic
+    (a string converted by numpy's float rule would pass the leaf rules and fail later in a ufunc)."""
+    f = ff.Fabric.isotropic()
+    for scene, name in ((ff.Layer(thickness=10.0, surface="0.3"), "surface"), (ff.Layer(thickness="10"), "thickness"),
+                        (ff.Layer(thickness=10.0, surface=None), "surface"), (ff.HalfPlane(force=True), "force"),
+                        (ff.Box(width=3.0, load_x=None), "load_x")):  # fmt: skip
+        with pytest.raises(ValueError, match=f"scene.{name} must be a number, got") as exc:
+            ff.sigma_yy(f, scene, np.array([0.0, 1.0]), np.array([1.0]))
+        assert "\n" not in str(exc.value)
+    assert np.all(np.isfinite(ff.sigma_yy(f, ff.Layer(thickness=10.0, sensor_width=None), np.array([0.5]), 1.0)))
