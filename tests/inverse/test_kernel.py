@@ -233,7 +233,9 @@ def test_the_next_halfplane_question_compiles_no_model():
         ff.fit(HP5, "orthotropic", fixed={"kb3": -0.1, "r": 0.4}, n_starts=2)  # a new free set
         ff.fit(HP, "incompressible-orthotropic", nuisances=("force_scale", "offset"), n_starts=2)  # the offset
         ff.fit(ROT, "rotated", fixed={"r": 0.5}, n_starts=2)  # another family, a force angle
-    assert set(log.names) <= {"family_map", "family_starts", "cos", "sin", "add", "subtract"}, log.names
+    # besides the family's tiny programs, the rotated family's eager scalar arithmetic of the force angle (float64[]
+    # cos, sin, add, subtract, multiply: compiled here unless an earlier test in this process compiled them)
+    assert set(log.names) <= {"family_map", "family_starts", "cos", "sin", "add", "subtract", "multiply"}, log.names
 
 
 def test_a_new_sensor_width_compiles_nothing():
