@@ -146,18 +146,28 @@ def test_row3_ctrl_c_stops_the_fit_promptly_with_one_line_and_no_file(tmp_path):
     import sys
     import time
 
-    code = "import sys; from fabricfit.cli import main; sys.exit(main(sys.argv[1:]))"
+    # the child logs its compilations: the signal is sent when the layer fit's program starts compiling (>= 10 s on
+    # any machine, a cold cache), not after a fixed sleep (the cold main job takes ~20 s: a race on a quiet machine)
+    code = (
+        "import sys, jax; jax.config.update('jax_log_compiles', True); "
+        "from fabricfit.cli import main; sys.exit(main(sys.argv[1:]))"
+    )
     args = ["fit", "--out", "r.json", "--plot", "f.png"]
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-    env["FABRICFIT_CACHE"] = "off"  # a cold compilation (a minute): the signal lands inside it
+    env["FABRICFIT_CACHE"] = "off"  # a cold compilation: the signal lands inside it
     p = subprocess.Popen([sys.executable, "-c", code, *args], cwd=tmp_path, stderr=subprocess.PIPE, text=True, env=env)
-    time.sleep(20.0)  # past the imports (slow on a loaded machine), inside the layer fit's compilation
-    assert p.poll() is None, p.stderr.read()
+    seen = []
+    for line in p.stderr:  # up to the fit program's compilation
+        seen.append(line)
+        if line.startswith("Compiling") and "moment_response" in line:
+            break
+    assert p.poll() is None, "".join(seen)
     t = time.perf_counter()
     p.send_signal(signal.SIGINT)
     err = p.communicate(timeout=120)[1]
     assert time.perf_counter() - t < 5.0  # prompt, not after the compilation
-    assert p.returncode == 130 and err.strip().splitlines() == ["fabricfit: interrupted (Ctrl-C): nothing written"]
+    own = [x for x in err.strip().splitlines() if not x.startswith(("Compiling", "Finished", "Persistent", "Not "))]
+    assert p.returncode == 130 and own == ["fabricfit: interrupted (Ctrl-C): nothing written"], err[-2000:]
     assert os.listdir(tmp_path) == []
 
 

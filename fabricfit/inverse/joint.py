@@ -179,6 +179,7 @@ def check_group(group, i: int, n: int) -> None:
     for j, d in enumerate(group):
         check_dataset(d, _where(i, j, n))
     first = group[0]
+    known = next((d.grain_diameter for d in group if d.grain_diameter is not None), None)  # None: not given
     for j, d in enumerate(group[1:], 1):
         name = f"dataset {_where(i, j, n)} ({d.name or d.source})"
         for k, e in enumerate(group[:j]):
@@ -187,10 +188,9 @@ def check_group(group, i: int, n: int) -> None:
                 raise ValueError(f"{name} is dataset {_where(i, k, n)} again: a joint fit counts each dataset once")
         if dict(d.units) != dict(first.units):
             raise ValueError(f"{name} has units {dict(d.units)}, dataset 0 {dict(first.units)}: give them one unit")
-        if d.grain_diameter != first.grain_diameter:
+        if d.grain_diameter is not None and d.grain_diameter != known:  # a missing one is unknown, not another unit
             raise ValueError(
-                f"{name} has grain diameter {d.grain_diameter}, dataset 0 {first.grain_diameter}: "
-                "lengths must be in one unit"
+                f"{name} has grain diameter {d.grain_diameter}, another dataset {known}: lengths must be in one unit"
             )
         if (d.sigma_err is None) != (first.sigma_err is None):
             raise ValueError(f"{name} differs from dataset 0 in whether it carries sigma_err")

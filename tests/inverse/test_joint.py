@@ -37,6 +37,18 @@ def test_a_joint_fit_shares_the_fabric_and_keeps_each_datasets_nuisances():
     assert back.datasets == json.loads(r.to_json())["datasets"] and back.datasets[1]["scene"]["angle"] == 0.3
 
 
+def test_grain_diameters_must_agree_where_given():
+    """Datasets of one fabric have one grain diameter: two different ones are refused (their lengths are in
+    different units), a missing one is unknown, not another unit (the joint fit runs)."""
+    a = synthetic(ff.HalfPlane(), np.array([1.0, 2.0, 3.0]), 1.2, "a").replace(grain_diameter=1.0)
+    b = synthetic(ff.HalfPlane(angle=0.3), np.array([1.5, 2.5]), 0.9, "b")
+    with pytest.raises(ValueError, match="has grain diameter 2.0, another dataset 1.0: lengths must be in one unit"):
+        ff.fit([a, b.replace(grain_diameter=2.0)], "incompressible-orthotropic", n_starts=1)
+    for pair in ([a, b], [b, a]):
+        r = ff.fit(pair, "incompressible-orthotropic", n_starts=1, consistency=False)
+        assert r.converged and abs(r.values["kb1"] - 0.2) < 1e-6
+
+
 def test_shared_force_scale_is_one_parameter_for_all():
     a = synthetic(ff.HalfPlane(), np.array([1.0, 2.0]), 1.1, "a")
     b = synthetic(ff.HalfPlane(angle=-0.2), np.array([1.5, 3.0]), 1.1, "b")
@@ -97,7 +109,7 @@ def test_a_joint_fit_determines_what_the_half_plane_alone_does_not():
         (lambda a: [], "at least one dataset"),
         (lambda a: [a, a], "again"),
         (lambda a: [a, a.replace(units={"length": "mm"}, name="b")], "units"),
-        (lambda a: [a, a.replace(grain_diameter=2.0, name="b")], "grain diameter"),
+        (lambda a: [a.replace(grain_diameter=1.0), a.replace(grain_diameter=2.0, name="b")], "grain diameter"),
         (lambda a: [a, a.replace(sigma_err=None, name="b")], "sigma_err"),
     ],
 )
