@@ -32,6 +32,8 @@ PARAMETERS = ("kb1", "kb3", "r", "force_scale")
 #: h / d band edges, in grain diameters
 H_EDGES = (15.0, 30.0, 60.0)
 TABLE_FILE = "discreteness.json"
+#: why a layer fit has no systematic when its data carry no grain diameter (the report says so)
+NO_GRAIN_SIZE = "the data's grain diameter is unknown (give the sidecar a grain_diameter)"
 #: the parameters a joint fit's consistency check compares (the family's; a force scale is each dataset's own)
 COMPARED = ("kb1", "kb3", "r")
 #: the quantile levels of |bias difference| kept per regime pair (the distribution the power is averaged over)
@@ -142,7 +144,7 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
     if scene.get("type") != "layer":
         return None, f"the network study covers layers only (this scene: {scene.get('type')})", []
     if grain_diameter is None or not np.isfinite(grain_diameter) or grain_diameter <= 0:
-        return None, "the data's grain diameter is unknown (give the sidecar a grain_diameter)", []
+        return None, NO_GRAIN_SIZE, []
     if component != "sigma_yy":
         return None, f"the network study measured sigma_yy only (these data: {component})", []
     h = float(scene["thickness"]) / float(grain_diameter)

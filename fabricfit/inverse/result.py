@@ -337,8 +337,10 @@ def _systematics_lines(r) -> list[str]:
     """The report's discreteness section: each systematic, its ratio to the error, the total error."""
     s = r.systematics or {}
     if "parameters" not in s:  # a layer without its grain size: say why (the case a newcomer meets first)
-        why = str(s.get("none", ""))
-        return [f"[[Model error: discreteness]] not estimated: {why}"] if "grain diameter" in why else []
+        from .discreteness import NO_GRAIN_SIZE
+
+        unknown = s.get("none") == NO_GRAIN_SIZE
+        return [f"[[Model error: discreteness]] not estimated: {NO_GRAIN_SIZE}"] if unknown else []
     lines = [f"[[Model error: discreteness]] ({s['regime']}; {s['source']}; total = sqrt(error^2 + s^2))"]
     for n, v in s["parameters"].items():
         e = r.errors[n]
