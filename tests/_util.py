@@ -1,5 +1,9 @@
-"""Shared test helpers: random admissible fabrics built from genuine non-negative densities."""
+"""Shared test helpers: random admissible fabrics built from genuine non-negative densities; the programs XLA
+compiles while a block runs."""
 
+import logging
+
+import jax
 import numpy as np
 
 import fabricfit as ff
@@ -53,3 +57,29 @@ def assert_grad_close(g, g_fd, rtol):
     scale = max(np.max(np.abs(g_fd)), 1e-300)
     err = np.max(np.abs(g - g_fd)) / scale
     assert err <= rtol, (err, g, g_fd)
+
+
+class Compiles(logging.Handler):
+    """The names of the programs XLA compiles while it is attached (``jax_log_compiles``)."""
+
+    def __init__(self):
+        super().__init__()
+        self.names = []
+
+    def emit(self, record):
+        msg = record.getMessage()
+        if msg.startswith("Finished XLA compilation of jit("):
+            self.names.append(msg.split("jit(")[1].split(")")[0])
+
+    def __enter__(self):
+        jax.config.update("jax_log_compiles", True)
+        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch"):
+            lg = logging.getLogger(name)
+            lg.addHandler(self)
+            lg.setLevel(logging.WARNING)
+        return self
+
+    def __exit__(self, *exc):
+        jax.config.update("jax_log_compiles", False)
+        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch"):
+            logging.getLogger(name).removeHandler(self)

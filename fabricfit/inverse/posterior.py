@@ -2,7 +2,7 @@
 
 Summaries per quantity: mean, standard deviation, median, central intervals (68 %, 95 %), highest-density
 intervals (the shortest interval holding that fraction of the draws), R-hat (rank-normalised split R-hat)
-and bulk and tail effective sample sizes (blackjax.diagnostics). The report flags R-hat > 1.01, an ESS
+and bulk and tail effective sample sizes (:mod:`fabricfit.inverse.convergence`). The report flags R-hat > 1.01, an ESS
 below 400 and divergent transitions.
 """
 
@@ -11,11 +11,10 @@ from __future__ import annotations
 import dataclasses
 import json
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..fabric import FIELDS
+from .convergence import diagnostics
 from .curves import predicted
 from .result import FitResult, finite_json
 
@@ -45,14 +44,6 @@ def moment_names(names, values, moments) -> list[str]:
     return out
 
 
-@jax.jit
-def diagnostics(X):
-    """(R-hat, bulk ESS, tail ESS) of every quantity of X (quantities, chains, draws): one compiled program."""
-    from blackjax.diagnostics import ess_bulk, ess_tail, rhat
-
-    return jax.vmap(lambda x: jnp.stack([rhat(x), ess_bulk(x), ess_tail(x)]))(X)
-
-
 def summarise(X: np.ndarray, held=None) -> list[dict]:
     """Summaries of every quantity's draws X (quantities, chains, draws). ``held`` marks quantities the family
     holds fixed (a moment that never varies): R-hat 1 and the number of draws as ESS. For the others a
@@ -60,7 +51,7 @@ def summarise(X: np.ndarray, held=None) -> list[dict]:
     Q, C, D = X.shape
     flat = X.reshape(Q, -1)
     held = np.zeros(Q, bool) if held is None else np.asarray(held, bool)
-    diag = np.asarray(diagnostics(jnp.asarray(X))) if D >= 4 else np.full((Q, 3), np.nan)
+    diag = diagnostics(X) if D >= 4 else np.full((Q, 3), np.nan)
     diag = np.where(held[:, None], [1.0, C * D, C * D], np.where(np.isfinite(diag), diag, np.nan))
     q = np.quantile(flat, [0.025, 0.16, 0.5, 0.84, 0.975], axis=1)
     sd = flat.std(axis=1, ddof=1) if C * D > 1 else np.zeros(Q)

@@ -59,16 +59,31 @@ COORDINATES = ("auto", "box", "ridge")
 QUADRATURE_TOL = 1e-3  # noise sd: the sampler's coarser layer quadrature moves each residual by this much at most
 
 
+DERIVED_CHUNK = 256  # draws per call of the derived quantities' program: any number of draws, one program
+
+
 @jax.jit
-def _derived(model, W, ridge):
-    """Physical vectors, the eight moments and the entries of M of every draw (chains, draws, k)."""
+def _derived_chunk(model, W, ridge):
+    """Physical vectors, the eight moments and the entries of M of every row of W (DERIVED_CHUNK, k)."""
 
     def one(w):
         p = physical_of(model, w, ridge)
         f = model.fabric(p)
         return p, f.to_array(), stiffness(f).reshape(-1)
 
-    return jax.vmap(jax.vmap(one))(W)
+    return jax.vmap(one)(W)
+
+
+def _derived(model, W, ridge):
+    """:func:`_derived_chunk` of every draw W (chains, draws, k), in chunks (the last one padded with its last
+    draw): NumPy arrays (chains, draws, ...)."""
+    flat = np.asarray(W).reshape(-1, W.shape[-1])
+    n = flat.shape[0]
+    padded = np.concatenate([flat, np.repeat(flat[-1:], -n % DERIVED_CHUNK, axis=0)])
+    parts = [
+        _derived_chunk(model, padded[i : i + DERIVED_CHUNK], ridge) for i in range(0, padded.shape[0], DERIVED_CHUNK)
+    ]
+    return tuple(np.concatenate([np.asarray(q[j]) for q in parts])[:n].reshape(W.shape[:2] + (-1,)) for j in range(3))
 
 
 def sample(
@@ -200,7 +215,7 @@ def sample(
     )  # fmt: skip
     W, logp, divergent, n_steps = (np.asarray(a) for a in out)
     seconds = dict(fit=t_chains - t_start, chains=time.perf_counter() - t_chains)  # chains: with a first compile
-    P, moments, M = (np.asarray(a) for a in _derived(model, jnp.asarray(W), ridge))
+    P, moments, M = _derived(model, W, ridge)
     P, window = _canonical(model, P, best.values)
     return Posterior.from_draws(
         names=list(model.names),

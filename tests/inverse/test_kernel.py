@@ -3,11 +3,10 @@
 Checked against independent paths: the compiled, vmapped solve (the same algorithm traced whole), JAX's own
 forward derivatives of the stress, and XLA's compile log for the questions a user asks after a first fit."""
 
-import logging
-
 import jax
 import numpy as np
 import pytest
+from _util import Compiles
 
 import fabricfit as ff
 from fabricfit.fabric import Fabric
@@ -185,32 +184,6 @@ def test_host_solver_at_its_extremes():
     # every family parameter fixed: the force scale alone (the leave-one-out check has no family block to compare)
     only = ff.fit(clean, "incompressible-orthotropic", fixed={"kb1": 0.2, "kb3": -0.1}, n_starts=1)
     assert only.converged and list(only.names) == ["force_scale"] and abs(only.values["force_scale"] - 1.0) < 1e-10
-
-
-class Compiles(logging.Handler):
-    """The names of the programs XLA compiles while it is attached (``jax_log_compiles``)."""
-
-    def __init__(self):
-        super().__init__()
-        self.names = []
-
-    def emit(self, record):
-        msg = record.getMessage()
-        if msg.startswith("Finished XLA compilation of jit("):
-            self.names.append(msg.split("jit(")[1].split(")")[0])
-
-    def __enter__(self):
-        jax.config.update("jax_log_compiles", True)
-        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch"):
-            lg = logging.getLogger(name)
-            lg.addHandler(self)
-            lg.setLevel(logging.WARNING)
-        return self
-
-    def __exit__(self, *exc):
-        jax.config.update("jax_log_compiles", False)
-        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch"):
-            logging.getLogger(name).removeHandler(self)
 
 
 def test_the_next_halfplane_question_compiles_no_model():

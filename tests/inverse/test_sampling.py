@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from _util import Compiles
 
 import fabricfit as ff
 
@@ -141,7 +142,7 @@ def test_sequential_vectorized_and_parallel_chains_take_the_same_steps():
     import jax
     import jax.numpy as jnp
 
-    from fabricfit.inverse import coordinates, sampling
+    from fabricfit.inverse import chains, coordinates, sampling
     from fabricfit.inverse.problem import prepare
 
     cpu = "parallel" if sampling.cpu_cores() > 1 else "sequential"
@@ -163,6 +164,12 @@ def test_sequential_vectorized_and_parallel_chains_take_the_same_steps():
         np.testing.assert_allclose(np.asarray(step_s[k]), np.asarray(step_v[k]), rtol=1e-7)
     (pos_1, _, _, _), _ = run(W0[2:], keys[2:], "sequential")
     np.testing.assert_allclose(np.asarray(pos_1[0]), np.asarray(pos_s[2]), rtol=0, atol=1e-8)
+    # the draws run in blocks of one program: a longer run's first draws are these (step i's key is the same)
+    (pos_long, _, _, _), _ = sampling.run_chains(
+        *data, W0, 1e-4 * jnp.eye(w.size), keys, None, warmup=15, draws=6 + 2 * chains.BLOCK, log_prior=None,
+        max_tree_depth=10, chain_method="sequential",
+    )  # fmt: skip
+    np.testing.assert_array_equal(np.asarray(pos_long)[:, :6], np.asarray(pos_s))
     W4, keys4 = jnp.concatenate([W0, W0[:1] + 0.01]), jax.random.split(jax.random.key(1), 4)  # 4: groups on 2 cores
     (pos_p, _, _, n_p), step_p = sampling.run_parallel(
         *data, W4, 1e-4 * jnp.eye(w.size), keys4, None, warmup=15, draws=6, log_prior=None, max_tree_depth=10
@@ -172,6 +179,30 @@ def test_sequential_vectorized_and_parallel_chains_take_the_same_steps():
     np.testing.assert_array_equal(np.asarray(n_p), np.asarray(n_q))
     for k in ("step_size", "warmup_steps"):
         np.testing.assert_allclose(np.asarray(step_p[k]), np.asarray(step_q[k]), rtol=1e-7)
+
+
+def test_another_number_of_draws_warmup_steps_or_seed_compiles_nothing():
+    """The chains run as blocks of one compiled program whose plan (Stan's schedule, adapting or drawing, padding)
+    is data, the derived quantities in fixed chunks, the diagnostics in NumPy: after one sample of a model, another
+    with other draws, warmup steps, seed and chain count of the same parity compiles no program at all."""
+    data = dataset(0.2, -0.1, seed=21)
+    first = ff.inverse.sample(data, "incompressible-orthotropic", draws=40, warmup=30, chains=2, seed=0)
+    with Compiles() as log:
+        again = ff.inverse.sample(data, "incompressible-orthotropic", draws=75, warmup=140, chains=2, seed=5)
+    assert log.names == [], log.names
+    assert again.values.shape == (2, 75, 3) and first.values.shape == (2, 40, 3)
+    assert np.all(np.isfinite(again.values)) and abs(again.summary["kb1"]["mean"] - 0.2) < 5 * again.fit.errors["kb1"]
+
+
+def test_stan_schedule_is_blackjaxs_build_schedule():
+    """The warmup's schedule, built in NumPy (no compilation per warmup length), equals blackjax's build_schedule
+    (stage and slow-window ends) for every length from 1 to 400 and at longer ones."""
+    from blackjax.adaptation.window_adaptation import build_schedule
+
+    from fabricfit.inverse import chains
+
+    for n in [*range(1, 401), 500, 777, 1000, 1999, 5000]:
+        np.testing.assert_array_equal(chains.stan_schedule(n), np.asarray(build_schedule(n)).astype(int), err_msg=n)
 
 
 def test_a_layer_is_sampled_at_the_fewest_wavenumber_nodes_that_keep_each_residual_within_tolerance():
