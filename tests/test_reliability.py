@@ -177,9 +177,30 @@ def test_a_misfit_far_beyond_the_errors_is_a_warning():
     data = ff.Profiles.from_arrays(DEPTHS, X, s, 1e-3 * s.max(), scene=ff.HalfPlane())
     r = ff.fit(data, n_starts=1, consistency=False)
     assert r.reduced_chi2 > 10
-    assert any("does not describe these data within their errors" in w for w in r.warnings)
+    misfit = [w for w in r.warnings if "does not describe these data within their errors" in w]
+    # the half-plane's settings to check: its moved surface among them, no thickness or base (it has none)
+    assert misfit and "surface [" in misfit[0] and "thickness" not in misfit[0] and "base" not in misfit[0]
     good = ff.fit(_profiles(noise=0.002, err=0.002), n_starts=1, consistency=False)
     assert not any("within their errors" in w for w in good.warnings)
+
+
+@pytest.mark.parametrize(
+    "scenes, named, absent",
+    [
+        ([ff.HalfPlane()], ["force angle", "surface [", "widths"], ["thickness", "base"]),
+        ([ff.Layer(thickness=3.0)], ["thickness", "base", "force angle", "surface ["], ["load position"]),
+        ([ff.Box(width=8.0, thickness=3.0)], ["width,", "thickness", "base", "load position", "surface ["], []),
+        ([ff.HalfPlane(), ff.Layer(thickness=3.0)], ["thickness", "base", "surface ["], []),  # a joint fit's
+    ],
+)
+def test_a_misfits_advice_names_the_scenes_settings_surface_included(scenes, named, absent):
+    """A chi^2 far beyond the errors asks to check the scene: the settings of the fit's scenes, their ``surface``
+    (the continuum's free surface above the depth origin, docs/scenes.md) among them."""
+    for agree, status in ((True, "converged"), (False, "failed")):
+        got, warnings = fit_status("converged", 1e5, 100, True, agree, scenes)
+        advice = next(w for w in warnings if "does not describe these data" in w)
+        assert got == status and all(n in advice for n in named) and not any(a in advice for a in absent), advice
+        assert "depth origin" in advice[advice.index("surface [") :]
 
 
 def test_chi2_tail_and_its_prefilter():

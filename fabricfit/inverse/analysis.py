@@ -217,13 +217,31 @@ def may_be_misfit(chi2: float, dof: int) -> bool:
     return 0.5 * math.erfc(z / math.sqrt(2.0)) < 1e-4
 
 
-def fit_status(result: str, chi2: float, dof: int, has_err: bool, starts_agree: bool) -> tuple[str, list[str]]:
+#: a scene field -> its words in a misfit's advice (:func:`scene_settings`), in the advice's order
+SETTINGS = {
+    "thickness": "thickness", "base": "base", "width": "width", "load_x": "load position", "angle": "force angle",
+    "load_width": "load and sensor widths", "sensor_width": "load and sensor widths",
+    "surface": "surface [the free surface's height above the depth origin: ~0.3 grain diameters for a top row "
+               "bonded along it]",
+}  # fmt: skip
+
+
+def scene_settings(scenes=()) -> str:
+    """The settings of ``scenes`` (a fit's scenes) a misfit's advice asks to check, in words: the :data:`SETTINGS`
+    among their fields (a half-plane has no thickness or base; every kind has a ``surface``); all of them for
+    none."""
+    keys = {k for sc in scenes for k in sc.keys} if scenes else set(SETTINGS)
+    return ", ".join(dict.fromkeys(w for k, w in SETTINGS.items() if k in keys))
+
+
+def fit_status(result: str, chi2: float, dof: int, has_err: bool, starts_agree: bool,
+               scenes=()) -> tuple[str, list[str]]:  # fmt: skip
     """(status, warnings) of a fit from its best start's solver result (a :class:`~fabricfit.inverse.solvers.
     RESULTS` name) and its diagnostics: ``"nonfinite"`` when no start reached finite residuals (the values are the
     start: no answer), ``"failed"`` when the starts disagree and chi^2 is far beyond the measured errors (no start
     found the data's minimum: the model, the scene or the data are wrong), else the solver's ``"converged"``,
     ``"max_steps"`` or ``"stalled"``; a chi^2 far beyond the measured errors (upper-tail p < MISFIT_P) is a
-    warning in itself."""
+    warning in itself, naming the settings of the fit's ``scenes`` to check (:func:`scene_settings`)."""
     if not np.isfinite(chi2) or result == "nonfinite":
         return "nonfinite", [
             "the fit failed: no start gave finite residuals (chi^2 = inf): the values are the start point, not an "
@@ -235,7 +253,7 @@ def fit_status(result: str, chi2: float, dof: int, has_err: bool, starts_agree: 
     if misfit:
         out.append(
             f"chi^2/dof = {chi2 / dof:.4g} over {dof} degrees of freedom (p ~ {p:.1g}): the model does not describe "
-            "these data within their errors; check the scene (thickness, base, force angle, widths), the sign "
+            f"these data within their errors; check the scene ({scene_settings(scenes)}), the sign "
             "convention (compression positive) and the uncertainties; the errors reported assume the model holds"
         )
     if misfit and not starts_agree:

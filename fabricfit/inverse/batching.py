@@ -234,7 +234,8 @@ def fit_batch(
     agree = np.all(np.isfinite(chis), axis=1) & np.all(close, axis=(1, 2))
     converged, steps = at_best["converged"], at_best["steps"]
     codes = [RESULTS(int(c)).name for c in at_best["result"]]
-    statuses = [fit_status(codes[b], r["chi2"], r["dof"], has_err, bool(agree[b])) for b, r in enumerate(results)]
+    sc = [part.scene for part in parts]  # the advice on a misfit names their settings
+    statuses = [fit_status(codes[b], r["chi2"], r["dof"], has_err, bool(agree[b]), sc) for b, r in enumerate(results)]
     checks = [{} for _ in range(B)]
     n_groups = len(point_groups(model, points)[1])
     if consistency and n_groups >= 2:  # the check compares groups: one depth (or dataset) has nothing to compare
