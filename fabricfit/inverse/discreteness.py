@@ -14,7 +14,10 @@ Leave-one-lattice-out (``benchmarks/discrete_budget.py``: the table built withou
 total error covers the network fits that neither chi^2 nor the consistency check flags as docs/discreteness.md
 states. The table (``data/discreteness.json``) is built from the study's JSON by :func:`build_table`; a test
 rebuilds it. It applies to layers only (the study's scenes), needs the data's grain diameter (the sidecar's
-``grain_diameter``), and measured sigma_yy.
+``grain_diameter``), and measured sigma_yy. A layer within a factor :data:`OUTSIDE_FACTOR` (2) of the study's thickness
+range in grain diameters (its thinnest and its thickest layer) but outside it takes its nearest band's systematic
+with a note; one further out (e.g. h = 4e-5 d: a grain diameter in the wrong unit) gets none, ``{"none": reason}``
+with :data:`OUTSIDE_STUDY` in the reason, since the study says nothing about that regime.
 """
 
 from __future__ import annotations
@@ -39,6 +42,18 @@ COMPARED = ("kb1", "kb3", "r")
 #: the quantile levels of |bias difference| kept per regime pair (the distribution the power is averaged over)
 LEVELS = tuple(round(0.05 + 0.1 * i, 2) for i in range(10))
 DIFFERENCES_FILE = "discreteness_differences.json"
+#: a layer more than this factor thinner than the study's thinnest layer, or thicker than its thickest (in grain
+#: diameters, the table's ``thickness_range``), has no systematic: the regime is not the study's; within it a layer
+#: outside the range takes its nearest band's with a note
+OUTSIDE_FACTOR = 2.0
+#: the words of every reason given for a thickness beyond :data:`OUTSIDE_FACTOR` (the report shows that reason)
+OUTSIDE_STUDY = "outside the network study's regime"
+#: the words of a report or warning on a fit's statistical errors and on a posterior's standard deviations
+KINDS = {
+    "fit": dict(error="error", symbol="error", errors="this fit's statistical error", quote="FitResult.total_errors()"),
+    "posterior": dict(error="posterior sd", symbol="sd", errors="the posterior's standard deviation",
+                      quote="Posterior.total_errors()"),
+}  # fmt: skip
 
 
 def h_band(thickness_over_grain: float) -> int:
@@ -136,7 +151,7 @@ def table() -> dict:
 
 def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy"):
     """(parameter -> s_p, regime words, notes) of one dataset, or (None, reason, []) where the study does not
-    apply.
+    apply (a thickness beyond :data:`OUTSIDE_FACTOR` of the study's range among them: see the module docstring).
 
     ``scene``: the dataset's scene as a dict (``Scene.to_dict``); ``grain_diameter``: its length unit's grain size
     (None: unknown)."""
@@ -148,12 +163,19 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
     if component != "sigma_yy":
         return None, f"the network study measured sigma_yy only (these data: {component})", []
     h = float(scene["thickness"]) / float(grain_diameter)
+    lo, hi = t["thickness_range"]
+    if not lo / OUTSIDE_FACTOR <= h <= hi * OUTSIDE_FACTOR:  # NaN too: no band to take
+        side = f"thinner than its thinnest layer ({lo:.3g} d)" if h < lo else (
+            f"thicker than its thickest layer ({hi:.3g} d)")  # fmt: skip
+        return None, (
+            f"h = {h:.3g} d is {OUTSIDE_STUDY} (its layers span {lo:.3g}-{hi:.3g} grain diameters; this one is more "
+            f"than a factor {OUTSIDE_FACTOR:g} {side}): check the grain diameter's unit and the thickness"
+        ), []  # fmt: skip
     rows = t["systematic"].get(scene.get("base"))
     if rows is None:
         return None, f"the network study has no {scene.get('base')} base", []
     band = h_band(h)
     out = {p: v[band] for p, v in rows.items() if v[band] is not None}
-    lo, hi = t["thickness_range"]
     notes = []
     if scene.get("surface", 0.0):  # the study's fits put the surface at the top row
         notes.append(
@@ -184,6 +206,7 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
         got = dataset_systematic(scene, d, info.get("component", "sigma_yy"))
         if got[0] is None:
             reasons.append(got[1])
+            notes += [f"dataset {info.get('label')} has none: {got[1]}"] if OUTSIDE_STUDY in got[1] else []
             continue
         own = info.get("parameters") or {}
         regimes.append(got[1])
@@ -194,7 +217,8 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
             if name in values:
                 s = s * abs(float(values[name])) if p == "force_scale" else s
                 per[name] = min(per.get(name, np.inf), s)
-    if not per:
+    if not per:  # a thickness outside the study's regime is the reason to give first (a grain size's wrong unit)
+        reasons.sort(key=lambda why: OUTSIDE_STUDY not in why)
         return {"none": reasons[0] if reasons else "no parameter of this fit was measured by the network study"}
     held = [p for p in ("kb1", "kb3", "r") if p not in values]
     if family != "orthotropic":
@@ -207,15 +231,24 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
                 source=f"{t['source']}; the {t['quantile']:.0%} quantile of |fit - contacts|")  # fmt: skip
 
 
-def systematic_warning(result, best: str = "") -> str:
+def total_errors(errors: dict, systematics: dict) -> dict:
+    """Name -> sqrt(error^2 + s^2) of every name in ``errors`` (a fit's errors, a posterior's sds) with the
+    systematic s of ``systematics`` (a result's field: the error alone where it has none)."""
+    s = (systematics or {}).get("parameters") or {}
+    return {n: float(np.hypot(e, s.get(n, 0.0))) for n, e in errors.items()}
+
+
+def systematic_warning(result, best: str = "", kind: str = "fit") -> str:
     """One warning when some systematic exceeds its parameter's statistical error, else ''. ``best``: the second
     experiment that would test the continuum, in words (:func:`fabricfit.inverse.continuum.best_words`), or '' for
-    the generic advice."""
+    the generic advice; ``kind``: ``"fit"`` (``result.errors`` are a fit's errors) or ``"posterior"`` (a posterior's
+    standard deviations: :meth:`Posterior.report <fabricfit.inverse.posterior.Posterior.report>`)."""
+    w = KINDS[kind]
     s = (result.systematics or {}).get("parameters") or {}
     big = [(n, v, v / result.errors[n]) for n, v in s.items() if 0 < result.errors.get(n, 0) < v]
     if not big:
         return ""
-    words = ", ".join(f"{n} {v:.2g} ({k:.2g} x its error)" for n, v, k in big)
+    words = ", ".join(f"{n} {v:.2g} ({k:.2g} x its {w['error']})" for n, v, k in big)
     if len(result.datasets) > 1:
         test = (
             "this joint fit's consistency check over its datasets tests the continuum where their regimes' biases "
@@ -229,6 +262,31 @@ def systematic_warning(result, best: str = "") -> str:
         )
     return (
         f"discreteness: on the network study's grain packings of this regime ({result.systematics['regime']}) the "
-        f"continuum's own error is typically larger than this fit's statistical error: {words}; quote "
-        f"FitResult.total_errors(); {test} (docs/discreteness.md)"
+        f"continuum's own error is typically larger than {w['errors']}: {words}; quote "
+        f"{w['quote']}; {test} (docs/discreteness.md)"
     )
+
+
+def report_lines(result, rank=None, kind: str = "fit") -> list[str]:
+    """The ``[[Model error: discreteness]]`` section of :meth:`FitResult.report
+    <fabricfit.inverse.result.FitResult.report>` and :meth:`Posterior.report
+    <fabricfit.inverse.posterior.Posterior.report>`: each systematic s, its ratio to ``result.errors`` (a fit's
+    errors, or with ``kind="posterior"`` the posterior's sds), the total; the second experiment the study ranks
+    first (``rank``: result -> its words, :func:`fabricfit.inverse.continuum.best_words`, passed in since that
+    module imports this one; None: not named); the notes. Where there is no systematic, one "not estimated" line
+    with the reason when the data lack a grain diameter or lie outside the study's regime, else nothing (a
+    half-plane of continuum data)."""
+    w = KINDS[kind]
+    s = result.systematics or {}
+    if "parameters" not in s:  # a layer without its grain size, or far outside the study: say why
+        why = s.get("none") or ""
+        shown = why == NO_GRAIN_SIZE or OUTSIDE_STUDY in why
+        return [f"[[Model error: discreteness]] not estimated: {why}"] if shown else []
+    lines = [f"[[Model error: discreteness]] ({s['regime']}; {s['source']}; total = sqrt({w['symbol']}^2 + s^2))"]
+    for n, v in s["parameters"].items():
+        e = result.errors[n]
+        ratio = f"{v / e:.2g} x its {w['error']}" if 0 < e < np.inf else f"its {w['error']} is not finite and positive"
+        lines.append(f"    {n:14s} s = {v:.3g}   ({ratio}; total {np.hypot(e, v):.3g})")
+    best = rank(result) if rank is not None and len(result.datasets or []) <= 1 else ""  # a joint fit: its own check
+    lines += [f"    test of the continuum: {best}"] if best else []
+    return lines + [f"    note: {n}" for n in s.get("notes", [])]

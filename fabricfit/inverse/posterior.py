@@ -3,7 +3,9 @@
 Summaries per quantity: mean, standard deviation, median, central intervals (68 %, 95 %), highest-density
 intervals (the shortest interval holding that fraction of the draws), R-hat (rank-normalised split R-hat)
 and bulk and tail effective sample sizes (blackjax.diagnostics). The report flags R-hat > 1.01, an ESS
-below 400 and divergent transitions.
+below 400 and divergent transitions. A layer fit's discreteness systematic (:mod:`fabricfit.inverse.discreteness`,
+carried by the fit the chains started from) is set against the posterior's standard deviations as the fit's
+report sets it against its errors, by the same code: :meth:`Posterior.total_errors` and the report's section.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 
 from ..fabric import FIELDS
 from .curves import predicted
+from .discreteness import report_lines, systematic_warning, total_errors
 from .result import FitResult, finite_json
 
 RHAT_MAX = 1.01
@@ -116,7 +119,8 @@ class Posterior:
     summary : dict
         Quantity name (parameters, moments, M entries) -> :func:`summarise` (mean, sd, R-hat, ESS, ...).
     warnings : list of str
-        R-hat above its bound, a low effective sample size, divergent transitions.
+        R-hat above its bound, a low effective sample size, divergent transitions, and the discreteness warning
+        where a systematic of the fit exceeds its parameter's posterior sd.
     """
 
     family: str
@@ -155,7 +159,24 @@ class Posterior:
         n_div = int(np.sum(kw["divergent"]))
         if n_div:
             warnings.append(f"{n_div} divergent transitions: the posterior has regions NUTS cannot integrate")
-        return cls(**kw, summary=summary, warnings=warnings)
+        post = cls(**kw, summary=summary, warnings=warnings)
+        view = post.discreteness_view()
+        if systematic_warning(view, kind="posterior"):  # a systematic beyond its sd: name the test of the continuum
+            from .continuum import best_words  # the study's ranking of second experiments at the sds (no compile)
+
+            best = best_words(view) if len(view.datasets or []) <= 1 else ""
+            post.warnings.append(systematic_warning(view, best, kind="posterior"))
+        return post
+
+    def discreteness_view(self) -> FitResult:
+        """The fit the chains started from with each free parameter's posterior sd as its error: what the
+        discreteness section, warning and ranking of second experiments read (:mod:`fabricfit.inverse.discreteness`)."""
+        return dataclasses.replace(self.fit, errors={n: self.summary[n]["sd"] for n in self.names})
+
+    def total_errors(self) -> dict:
+        """Name -> sqrt(sd^2 + s^2) of every free parameter: the posterior sd and the discreteness systematic s of
+        the fit's ``systematics`` combined (the sd alone where there is none), as :meth:`FitResult.total_errors`."""
+        return total_errors({n: self.summary[n]["sd"] for n in self.names}, self.fit.systematics)
 
     def draws(self, name: str) -> np.ndarray:
         """Every draw of a parameter, a moment or an entry ``M[i][j]``, flat (chains x draws)."""
@@ -221,13 +242,18 @@ class Posterior:
         lines.append("[[Moments]]  mean +/- sd")
         keys = moment_names(self.names, self.values, self.moments)
         lines += [f"    {n:<18} = {self.summary[n]['mean']:.5g} +/- {self.summary[n]['sd']:.2g}" for n in keys]
+        from .continuum import best_words  # the study's ranking of second experiments (no compile)
+
+        lines += report_lines(self.discreteness_view(), best_words, kind="posterior")  # FitResult.report's, at the sds
         if self.warnings:
             lines.append("[[Warnings]]")
             lines += [f"    {w}" for w in self.warnings]
         return "\n".join(lines)
 
     def to_json(self) -> str:
-        """Standard JSON: settings, summaries, warnings, the fit, and the parameter draws (chains x draws)."""
+        """Standard JSON: settings, summaries, warnings, the fit (:meth:`FitResult.to_json`'s, which
+        :meth:`FitResult.from_json` reads), the parameter draws (chains x draws), and the fit's discreteness
+        ``systematics`` with the ``total_errors`` (:meth:`total_errors`: sqrt(sd^2 + s^2))."""
         out = dict(
             family=self.family,
             names=self.names,
@@ -237,6 +263,8 @@ class Posterior:
             divergences=int(np.sum(self.divergent)),
             draws={n: self.values[..., i].tolist() for i, n in enumerate(self.names)},
             fit=json.loads(self.fit.to_json()),
+            systematics=self.fit.systematics,
+            total_errors=self.total_errors(),
         )
         return json.dumps(finite_json(out), indent=1)
 

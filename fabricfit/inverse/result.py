@@ -12,6 +12,7 @@ import numpy as np
 from ..fabric import FAMILIES, FIELDS, Fabric, family
 from ..scenes import scene_from_dict
 from .curves import predicted
+from .discreteness import report_lines, total_errors
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,8 +120,7 @@ class FitResult:
     def total_errors(self) -> dict:
         """Name -> sqrt(error^2 + s^2): the statistical error and the discreteness systematic s of
         :attr:`systematics` combined (the error alone where there is none)."""
-        s = (self.systematics or {}).get("parameters") or {}
-        return {n: float(np.hypot(e, s.get(n, 0.0))) for n, e in self.errors.items()}
+        return total_errors(self.errors, self.systematics)
 
     def compare(self, fabric: Fabric) -> dict:
         """The fit against a known fabric (e.g. the moments measured from a packing's contacts):
@@ -249,7 +249,9 @@ class FitResult:
             )
             for lab, T, k, pv in zip(c["labels"], c["statistic"], c["dof"], c["p_values"]):
                 lines.append(f"    {c['groups']} {lab:>10s}: T = {T:8.3g}  dof {k}  p = {pv:.3g}")
-        lines += _systematics_lines(self)
+        from .continuum import best_words  # the study's ranking of second experiments (no compile)
+
+        lines += report_lines(self, best_words)  # [[Model error: discreteness]] (shared with Posterior.report)
         if self.undetermined:
             lines.append("[[Not determined by these data]]")
             lines += [f"    {u}" for u in self.undetermined]
@@ -331,26 +333,6 @@ def versions():
         except PackageNotFoundError:  # pragma: no cover - not installed
             pass
     return out
-
-
-def _systematics_lines(r) -> list[str]:
-    """The report's discreteness section: each systematic, its ratio to the error, the total error."""
-    s = r.systematics or {}
-    if "parameters" not in s:  # a layer without its grain size: say why (the case a newcomer meets first)
-        from .discreteness import NO_GRAIN_SIZE
-
-        unknown = s.get("none") == NO_GRAIN_SIZE
-        return [f"[[Model error: discreteness]] not estimated: {NO_GRAIN_SIZE}"] if unknown else []
-    lines = [f"[[Model error: discreteness]] ({s['regime']}; {s['source']}; total = sqrt(error^2 + s^2))"]
-    for n, v in s["parameters"].items():
-        e = r.errors[n]
-        ratio = f"{v / e:.2g} x its error" if 0 < e < np.inf else "its error is not finite"
-        lines.append(f"    {n:14s} s = {v:.3g}   ({ratio}; total {np.hypot(e, v):.3g})")
-    from .continuum import best_words  # the study's ranking of second experiments (no compile)
-
-    best = best_words(r) if len(r.datasets or []) <= 1 else ""
-    lines += [f"    test of the continuum: {best}"] if best else []
-    return lines + [f"    note: {w}" for w in s.get("notes", [])]
 
 
 def _scene_words(d) -> str:

@@ -4,15 +4,20 @@ lookup at the extremes, its place in FitResult and the report, and its coverage 
 without one: tests/inverse/test_fit.py).
 """
 
+import dataclasses
 import json
 import pathlib
+import re
 import sys
+import warnings
 
 import numpy as np
 import pytest
 
 import fabricfit as ff
+from fabricfit.fabric import FIELDS
 from fabricfit.inverse import discreteness as dz
+from fabricfit.inverse.continuum import best_words
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 STUDY = ROOT / "benchmarks" / "discrete_study.json"
@@ -60,14 +65,47 @@ def test_dataset_systematic_applies_to_layers_with_a_grain_size_only():
     assert dz.dataset_systematic(layer, float("nan"))[0] is None
     assert "sigma_yy only" in dz.dataset_systematic(layer, 1.0, "sigma_xx")[1]
     lo, hi = dz.table()["thickness_range"]
-    thin, _, notes = dz.dataset_systematic(ff.Layer(thickness=lo / 2).to_dict(), 1.0)
+    thin, _, notes = dz.dataset_systematic(ff.Layer(thickness=lo / 1.5).to_dict(), 1.0)
     assert thin == {p: t[p][0] for p in dz.PARAMETERS} and "lower estimate" in notes[0]
-    thick, _, notes = dz.dataset_systematic(ff.Layer(thickness=10 * hi).to_dict(), 1.0)
+    thick, _, notes = dz.dataset_systematic(ff.Layer(thickness=1.5 * hi).to_dict(), 1.0)
     assert thick == {p: t[p][-1] for p in dz.PARAMETERS} and "extrapolated" in notes[0]
     moved = dz.dataset_systematic(ff.Layer(thickness=40.0, surface=0.3).to_dict(), 2.0)
     assert moved[0] == s and "surface 0" in moved[2][0] and "larger on packings without" in moved[2][0]
     frictionless = dz.dataset_systematic(ff.Layer(thickness=40.0, base="frictionless").to_dict(), 1.0)[0]
     assert set(frictionless) == {"force_scale"}  # the study's frictionless fits determine only the force scale
+
+
+@pytest.mark.parametrize("factor", [1.05, 1.9, 2.1, 10.0, 1e4])
+@pytest.mark.parametrize("side", ["thin", "thick"])
+def test_a_thickness_beyond_twice_the_studys_range_has_no_systematic(side, factor):
+    """The rule (docs/discreteness.md): outside the study's range of layer thicknesses [lo, hi] (grain diameters)
+    but within a factor 2 of it, the nearest band's systematic with a note; further out none, with the reason
+    naming the study's range."""
+    lo, hi = dz.table()["thickness_range"]
+    h = lo / factor if side == "thin" else hi * factor
+    grain = 0.25  # the rule is in grain diameters, not in the data's length unit
+    s, why, notes = dz.dataset_systematic(ff.Layer(thickness=h * grain).to_dict(), grain)
+    t = dz.table()["systematic"]["no-slip"]
+    if factor <= 2:
+        assert s == {p: t[p][0 if side == "thin" else -1] for p in dz.PARAMETERS}
+        assert ("lower estimate" if side == "thin" else "extrapolated") in notes[0]
+    else:
+        assert s is None and notes == [] and dz.OUTSIDE_STUDY in why
+        assert f"{lo:.3g}-{hi:.3g} grain diameters" in why and ("thinner" if side == "thin" else "thicker") in why
+        whole = dz.systematics([dict(scene=ff.Layer(thickness=h * grain).to_dict())], [grain], {"kb1": 0.1})
+        assert whole == {"none": why}
+
+
+def test_a_joint_fit_with_one_dataset_outside_the_study_takes_the_others_systematic():
+    inside, outside = ff.Layer(thickness=40.0).to_dict(), ff.Layer(thickness=40.0).to_dict()
+    infos = [dict(label="a", scene=inside), dict(label="b", scene=outside)]
+    got = dz.systematics(infos, [1.0, 1e6], {"kb1": 0.1, "kb3": -0.1, "r": 0.3})  # b: h = 4e-5 d
+    assert got["parameters"]["kb1"] == dz.table()["systematic"]["no-slip"]["kb1"][2]  # a's 30-60 band
+    assert len(got["regimes"]) == 1 and any(n.startswith("dataset b has none") and dz.OUTSIDE_STUDY in n
+                                            for n in got["notes"])  # fmt: skip
+    # neither applies: the reason given is the regime's, not the half-plane's
+    half = dict(label="c", scene=ff.HalfPlane().to_dict())
+    assert dz.OUTSIDE_STUDY in dz.systematics([half, infos[1]], [1.0, 1e6], {"kb1": 0.1})["none"]
 
 
 def test_a_joint_result_takes_each_parameters_smallest_systematic():
@@ -256,9 +294,100 @@ def test_the_ranking_holds_on_a_lattice_it_was_not_built_on():
 def test_the_warning_names_the_best_second_experiment_when_the_study_ranks_one():
     res = _result(40.0, errors={"kb1": 0.002, "kb3": 0.1, "r": 0.5, "force_scale": 0.003})
     res.systematics["parameters"] = {"kb1": 0.04}
-    from fabricfit.inverse.continuum import best_words
-
     w = dz.systematic_warning(res, best_words(res))
     best = ff.inverse.continuum_tests(res)[0]
     assert best.power >= 0.2 and best.words() in w and "the test of the continuum the study ranks first" in w
     assert "a second layer of another thickness" not in w
+
+
+# ----------------------------------------------------------------------------- a real layer fit and its posterior
+@pytest.fixture(scope="module")
+def layer():
+    """The bundled main job (square45_r0.1: h = 39.6 d, grain diameter 1, no-slip) and its fit."""
+    data = ff.load_example("square45_r0.1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
+        return data, ff.fit(data, "orthotropic", n_starts=1, consistency=False)
+
+
+@pytest.mark.parametrize("grain", [1e6, 39.6e-6])  # h = 4e-5 d and h = 1e6 d: a grain diameter in the wrong unit
+def test_an_absurd_grain_size_gives_no_systematic_and_the_report_says_why(layer, grain):
+    data, _ = layer
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
+        r = ff.fit(data.replace(grain_diameter=grain), "orthotropic", n_starts=1, consistency=False)
+    why = r.systematics["none"]
+    assert set(r.systematics) == {"none"} and dz.OUTSIDE_STUDY in why
+    assert why.startswith(f"h = {data.scene.thickness / grain:.3g} d")
+    assert f"[[Model error: discreteness]] not estimated: {why}" in r.report()
+    assert r.total_errors() == r.errors and not any(w.startswith("discreteness:") for w in r.warnings)
+
+
+def _posterior(fit, sd, chains=4, draws=250, seed=0):
+    """A Posterior of synthetic draws about the fit's values whose sample sd is exactly ``sd`` (name -> sd)."""
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((chains * draws, len(fit.names)))
+    z = (z - z.mean(0)) / z.std(0, ddof=1)
+    values = np.array([fit.values[n] for n in fit.names]) + z * np.array([sd[n] for n in fit.names])
+    values = values.reshape(chains, draws, -1)
+    moments = np.broadcast_to([fit.moments[n] for n in FIELDS], (chains, draws, 8)).copy()
+    for n in ("kb1", "kb3"):  # the orthotropic family's kb1, kb3 are the moments themselves
+        moments[..., list(FIELDS).index(n)] = values[..., fit.names.index(n)]
+    stiffness = np.broadcast_to(np.ravel(fit.stiffness), (chains, draws, 9)).copy()
+    return ff.inverse.Posterior.from_draws(
+        family=fit.family, names=list(fit.names), values=values, moments=moments, stiffness=stiffness,
+        log_density=np.zeros((chains, draws)), divergent=np.zeros((chains, draws), bool),
+        integration_steps=np.full((chains, draws), 7), step_size=np.full(chains, 0.3), fit=fit,
+        settings=dict(draws=draws, chains=chains, warmup=0, seed=seed, prior="uniform", user_log_prior=False),
+    )  # fmt: skip
+
+
+def test_the_posterior_report_sets_the_systematic_against_the_posterior_sd(layer):
+    data, fit = layer
+    t = dz.table()["systematic"]["no-slip"]
+    s = fit.systematics["parameters"]  # h = 39.6 d: the study's 30-60 band (the force scale's is relative)
+    assert {n: s[n] for n in ("kb1", "kb3", "r")} == {n: t[n][2] for n in ("kb1", "kb3", "r")}
+    assert s["force_scale"] == pytest.approx(t["force_scale"][2] * abs(fit.values["force_scale"]))
+    sd = {n: 10 * s.get(n, 1.0) for n in fit.names}
+    sd["kb1"] = s["kb1"] / 4  # the only systematic beyond its posterior sd
+    post = _posterior(fit, sd)
+    assert all(post.summary[n]["sd"] == pytest.approx(sd[n]) for n in fit.names)
+    text = post.report()
+    head = next(ln for ln in text.splitlines() if ln.startswith("[[Model error: discreteness]]"))
+    assert fit.systematics["regime"] in head and "total = sqrt(sd^2 + s^2)" in head
+    for n, v in s.items():
+        line = next(ln for ln in text.splitlines() if ln.strip().startswith(f"{n} ") and " s = " in ln)
+        got = re.search(r"s = (\S+)\s+\((\S+) x its posterior sd; total (\S+)\)", line)
+        assert got, line
+        assert float(got[1]) == pytest.approx(v, rel=5e-3) and float(got[2]) == pytest.approx(v / sd[n], rel=0.05)
+        assert float(got[3]) == pytest.approx(np.hypot(sd[n], v), rel=5e-3)
+        assert post.total_errors()[n] == pytest.approx(np.hypot(sd[n], v), rel=1e-9)
+    warned = [w for w in post.warnings if w.startswith("discreteness:")]
+    assert len(warned) == 1 and "kb1" in warned[0] and "4 x its posterior sd" in warned[0]
+    assert "kb3" not in warned[0] and "Posterior.total_errors()" in warned[0] and warned[0] in text
+    best = ff.inverse.continuum_tests(post.discreteness_view())[0]  # ranked at the posterior's sds
+    if best.power >= 0.2:
+        assert f"test of the continuum: {best.words()}" in text and best.words() in warned[0]
+    # the same section as the fit's report would give at these errors: one function, not a copy
+    fit_section = dz.report_lines(dataclasses.replace(fit, errors=sd), best_words)
+    post_section = dz.report_lines(post.discreteness_view(), best_words, kind="posterior")
+    assert [ln.replace("error", "posterior sd") for ln in fit_section[1:]] == post_section[1:]
+    # wide posteriors: no warning
+    wide = _posterior(fit, {n: 10 * s.get(n, 1.0) for n in fit.names})
+    assert not any(w.startswith("discreteness:") for w in wide.warnings)
+    out = json.loads(post.to_json())
+    assert out["systematics"] == fit.systematics
+    assert out["total_errors"] == pytest.approx({n: float(np.hypot(sd[n], s.get(n, 0.0))) for n in fit.names})
+    assert ff.FitResult.from_json(json.dumps(out["fit"])).systematics == fit.systematics
+
+
+def test_a_posterior_without_a_systematic_says_why(layer):
+    data, _ = layer
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ff.IdentifiabilityWarning)
+        bare = ff.fit(data.replace(grain_diameter=None), "orthotropic", n_starts=1, consistency=False)
+    post = _posterior(bare, {n: 0.1 * max(bare.errors[n], 1e-6) for n in bare.names})
+    assert f"[[Model error: discreteness]] not estimated: {dz.NO_GRAIN_SIZE}" in post.report()
+    assert post.total_errors() == {n: post.summary[n]["sd"] for n in post.names}
+    assert not any(w.startswith("discreteness:") for w in post.warnings)
+    assert json.loads(post.to_json())["systematics"] == {"none": dz.NO_GRAIN_SIZE}
