@@ -10,6 +10,7 @@ public parts (dual averaging, Welford mass-matrix adaptation, ``build_schedule``
 
 from __future__ import annotations
 
+import collections
 import functools
 import os
 import threading
@@ -19,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache import _CONFIG, _MEMOS, _is_weak
 from .coordinates import physical_of
 from .model import weighted_residual
 
@@ -50,7 +52,7 @@ class ChainState(NamedTuple):
     step_size: jax.Array
 
 
-def _adaptation():
+def window_adaptation():
     """blackjax's window adaptation, dense mass matrix, as (init, update, final) of a :class:`ChainState`'s
     adaptation fields: in a fast window the step size alone (dual averaging), in a slow one the mass matrix's
     Welford sums too, at a slow window's end the new inverse mass matrix and the dual averaging restarted at
@@ -78,14 +80,14 @@ def _adaptation():
     return init, update, da_final
 
 
-def _chain_block(logdensity, max_tree_depth, state, first, w0, inv_mass, key, plan):
+def chain_block(logdensity, max_tree_depth, state, first, w0, inv_mass, key, plan):
     """BLOCK steps of one chain from ``state`` (or, when ``first``, from the start w0 with the adaptation's
     initial state). ``plan`` (BLOCK, 5) int: the step's index, Stan schedule stage, slow window's end, adapting
     (warmup) or drawing, active or padding. Returns the state and each step's position, log density,
     divergence and tree size."""
     import blackjax  # imported when a sampler is traced, not with fabricfit
 
-    init, update, final = _adaptation()
+    init, update, final = window_adaptation()
     kernel = blackjax.nuts.build_kernel()
     start = ChainState(blackjax.nuts.init(w0, logdensity), *init(w0, inv_mass))
     state = jax.tree.map(lambda a, b: jnp.where(first, a, b), start, state)
@@ -110,14 +112,14 @@ BLOCK_STATIC = ("log_prior", "max_tree_depth", "chain_method")
 
 def _block(model, points, target, weights, noise2, units, ridge, states, first, w0, inv_mass, keys, plan, *,
            log_prior, max_tree_depth, chain_method):  # fmt: skip
-    """:func:`_chain_block` for every chain (rows of w0, keys, states): ``chain_method`` "vectorized" steps the
+    """:func:`chain_block` for every chain (rows of w0, keys, states): ``chain_method`` "vectorized" steps the
     chains together (jax.vmap: every step waits for the deepest tree among them), "sequential" one after another
     (jax.lax.map: the cost is the sum of the trees)."""
     logdensity = functools.partial(
         log_density, model=model, points=points, target=target, weights=weights, noise2=noise2, units=units,
         log_prior=log_prior, ridge=ridge,
     )  # fmt: skip
-    chain = functools.partial(_chain_block, logdensity, max_tree_depth, first=first, inv_mass=inv_mass, plan=plan)
+    chain = functools.partial(chain_block, logdensity, max_tree_depth, first=first, inv_mass=inv_mass, plan=plan)
     if chain_method == "sequential":
         return jax.lax.map(lambda a: chain(state=a[0], w0=a[1], key=a[2]), (states, w0, keys))
     return jax.vmap(lambda s, w, k: chain(state=s, w0=w, key=k))(states, w0, keys)
@@ -163,14 +165,23 @@ def plan_of(warmup: int, draws: int) -> np.ndarray:
 
 
 def _empty_state(w0, inv_mass):
-    """A placeholder :class:`ChainState` per chain of the right shapes (replaced at the first block)."""
-    init, _, _ = _adaptation()
+    """A placeholder :class:`ChainState` per chain of the right shapes (replaced at the first block); a one-line
+    error for an inverse mass matrix that is not (k, k) (the dense adaptation's)."""
+    k = np.shape(w0)[-1]
+    if np.shape(inv_mass) != (k, k):
+        raise ValueError(f"inv_mass must be a ({k}, {k}) matrix (dense adaptation), got shape {np.shape(inv_mass)}")
+    shapes = _state_shapes(tuple(np.shape(w0)), str(jnp.result_type(w0)), bool(jax.config.jax_enable_x64))
+    return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+
+
+@functools.lru_cache(maxsize=64)
+def _state_shapes(shape, dtype, x64):
+    """The shapes of a :class:`ChainState` per chain for starts of ``shape`` (chains, k) (traced once per shape)."""
     import blackjax
 
-    shapes = jax.eval_shape(
-        lambda w: jax.vmap(lambda u: ChainState(blackjax.nuts.init(u, lambda v: -0.5 * jnp.sum(v * v)),
-                                                *init(u, inv_mass)))(w), w0)  # fmt: skip
-    return jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
+    init, _, _ = window_adaptation()
+    chain = lambda u: ChainState(blackjax.nuts.init(u, lambda v: -0.5 * jnp.sum(v * v)), *init(u, None))  # noqa: E731
+    return jax.eval_shape(jax.vmap(chain), jax.ShapeDtypeStruct(shape, dtype))
 
 
 def _run_blocks(program, args, w0, inv_mass, keys, warmup, draws):
@@ -221,23 +232,8 @@ def run_parallel(model, points, target, weights, noise2, units, w0, inv_mass, ke
     w0, keys = jnp.asarray(w0), jnp.asarray(keys)
     if groups == 1:
         return run_chains(*args, w0, inv_mass, keys, warmup=warmup, draws=draws, chain_method="sequential", **static)
-    plan0, part = plan_of(1, 0)[0], lambda a, i: a[i::groups]  # noqa: E731
-    compiled = [
-        _group_runner(i)
-        .lower(
-            *args,
-            _empty_state(part(w0, i), inv_mass),
-            np.bool_(True),
-            part(w0, i),
-            inv_mass,
-            part(keys, i),
-            plan0,
-            chain_method="sequential",
-            **static,
-        )
-        .compile()
-        for i in range(groups)
-    ]  # fmt: skip  (one after another: the second comes from the compilation cache)
+    part = lambda a, i: a[i::groups]  # noqa: E731
+    compiled = _compiled_groups(groups, args, w0, inv_mass, keys, static)
     results, errors = [None] * groups, []
 
     def work(i):
@@ -255,6 +251,36 @@ def run_parallel(model, points, target, weights, noise2, units, w0, inv_mass, ke
         raise errors[0]
     # chain c ran in group c % groups, as entry c // groups: interleave the groups back into chain order
     return jax.tree.map(lambda *a: np.stack(a, 1).reshape((n,) + a[0].shape[1:]), *results)
+
+
+_COMPILED: collections.OrderedDict = collections.OrderedDict()
+KEPT_PROBLEMS = 4  # the parallel groups' executables kept per process, for this many problems (least recent goes)
+_LOCK = threading.Lock()
+_MEMOS.append(_COMPILED)  # cache.forget() drops them too
+
+
+def _compiled_groups(groups, args, w0, inv_mass, keys, static):
+    """Each group's executable of :func:`_block` for these arguments' structure, shapes, dtypes and weak types and
+    the JAX settings that change a program, compiled once per process (one group after another: the second comes
+    from the compilation cache) and kept for the :data:`KEPT_PROBLEMS` problems used last."""
+    part = lambda a, i: a[i::groups]  # noqa: E731
+    leaves, tree = jax.tree.flatten((args, w0, inv_mass, keys))
+    avals = tuple((np.shape(v), str(jnp.result_type(v)), _is_weak(v)) for v in leaves)
+    key = (groups, tree, avals, tuple(sorted(static.items())), tuple(getattr(jax.config, c) for c in _CONFIG))
+    with _LOCK:
+        if key in _COMPILED:
+            _COMPILED.move_to_end(key)
+            return _COMPILED[key]
+        plan0 = plan_of(1, 0)[0]
+        out = [
+            _group_runner(i).lower(*args, _empty_state(part(w0, i), inv_mass), np.bool_(True), part(w0, i), inv_mass,
+                                   part(keys, i), plan0, chain_method="sequential", **static).compile()
+            for i in range(groups)
+        ]  # fmt: skip
+        _COMPILED[key] = out
+        while len(_COMPILED) > KEPT_PROBLEMS:
+            _COMPILED.popitem(last=False)
+        return out
 
 
 @functools.lru_cache(maxsize=None)

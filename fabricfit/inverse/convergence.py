@@ -22,7 +22,11 @@ TAIL_PROB = 0.9
 
 
 def _split(x: np.ndarray) -> np.ndarray:
-    """(Q, C, N) -> (Q, 2C, N // 2): each chain's halves as two chains (an odd last draw dropped)."""
+    """(Q, C, N) -> (Q, 2C, N // 2): each chain's halves as two chains (an odd last draw dropped); N >= 4."""
+    if x.ndim != 3 or x.shape[2] < 4:
+        raise ValueError(
+            f"the diagnostics need draws (quantities, chains, draws) with >= 4 draws a chain, got {x.shape}"
+        )
     half = x.shape[2] // 2
     return np.concatenate([x[:, :, :half], x[:, :, half : 2 * half]], axis=1)
 
@@ -57,6 +61,8 @@ def ess(x: np.ndarray) -> np.ndarray:
     """Effective sample size of (Q, C, N) draws (Geyer's initial monotone sequence, as Stan): (Q,). 0 for a
     quantity that never moves, NaN for one with a NaN."""
     x = np.asarray(x, float)
+    if x.ndim != 3 or x.shape[2] < 2:
+        raise ValueError(f"ess needs draws (quantities, chains, draws) with >= 2 draws a chain, got {x.shape}")
     Q, C, N = x.shape
     varies = np.any(x != x[:, :, :1], axis=(1, 2))
     mean = x.mean(axis=2, keepdims=True)
@@ -101,7 +107,8 @@ def ess_bulk(x: np.ndarray) -> np.ndarray:
 
 def ess_tail(x: np.ndarray, prob: float = TAIL_PROB) -> np.ndarray:
     """The smaller ESS of the indicators of the (1 - prob)/2 and (1 + prob)/2 quantiles' tails of the split chains of
-    (Q, C, N) draws: (Q,)."""
+    (Q, C, N) draws: (Q,). (With an infinite draw beside a quantile NumPy's interpolation gives NaN where
+    blackjax's gives inf: a quantity with infinite draws has no meaningful tail ESS either way.)"""
     s = _split(np.asarray(x, float))
     flat = s.reshape(s.shape[0], -1)
     lo, hi = (np.quantile(flat, q, axis=1)[:, None, None] for q in ((1 - prob) / 2, (1 + prob) / 2))

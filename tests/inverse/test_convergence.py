@@ -45,3 +45,10 @@ def test_extremes():
     iid = convergence.diagnostics(rng.standard_normal((20, 4, 500)))
     assert np.all(np.abs(iid[:, 0] - 1) < 0.01) and 1500 < np.median(iid[:, 1]) < 2500
     np.testing.assert_allclose(convergence.diagnostics(X)[1:3], blackjax_diagnostics(X)[1:3], rtol=1e-10)
+
+
+def test_too_few_draws_is_a_one_line_error():
+    with pytest.raises(ValueError, match=">= 4 draws a chain"):
+        convergence.rhat(np.zeros((1, 2, 3)))
+    with pytest.raises(ValueError, match=">= 2 draws a chain"):
+        convergence.ess(np.zeros((1, 2, 1)))
