@@ -9,7 +9,8 @@ by chi^2 or by the consistency check; "flagged": that probability >= 1/2, as in 
   over every record) and discreteness_differences.json (``build_differences``: the bias difference between two
   regimes over the study's matched packings, which ranks second experiments, ``fabricfit.continuum_tests``).
 - **Leave one lattice out**: for each lattice (square45, triangular with its disordered ensemble, aniso) the table
-  is built from the other two and applied to that lattice's fits; over every determined parameter of every fit:
+  is built from the other two and applied to that lattice's fits (its base, h/d band and depth class's cell, as a
+  result looks it up: ``fabricfit.inverse.discreteness.lookup``); over every determined parameter of every fit:
   the coverage of |fit - contacts| <= k sqrt(sigma^2 + s^2) at k = 1, 2 among the unflagged fits (the
   statistical error alone beside it), the fits off by more than 3 total errors without a flag, the share of
   fits flagged, and the share flagged of the honest fits (every parameter within one total error). The lattice
@@ -43,19 +44,20 @@ def flagged(f) -> bool:
 
 def cross_validated(records) -> dict:
     """Leave-one-lattice-out coverage of the total error (see the module docstring)."""
-    from fabricfit.inverse.discreteness import PARAMETERS, build_table, h_band
+    from fabricfit.inverse.discreteness import PARAMETERS, build_table, depth_class, h_band, lookup
 
     rows, fit_ids = [], []
     for lat in sorted({r["config"]["lattice"] for r in records}):
-        tab = build_table([r for r in records if r["config"]["lattice"] != lat])["systematic"]
+        tab = build_table([r for r in records if r["config"]["lattice"] != lat])
         for rec in (r for r in records if r["config"]["lattice"] == lat):
             band, base = h_band(rec["thickness"]), rec["config"]["base"]
             for f in rec["fits"].values():
                 fid = len(fit_ids)
                 fit_ids.append(flagged(f))
+                s_of = lookup(tab, base, band, depth_class(min(f["depths"]) / rec["thickness"]))  # as a result's
                 for p in PARAMETERS:
                     q = f["params"][p]
-                    s = (tab.get(base, {}).get(p) or [None] * 4)[band]
+                    s = s_of.get(p)
                     if q["error"] is None or s is None:
                         continue
                     d = q["fit"] - q["truth"]

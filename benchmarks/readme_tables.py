@@ -566,16 +566,18 @@ def discrete_budget_table(data: dict) -> str:
     lines = [
         f"`{data['command']}`: the systematic s = the {100 * t['quantile']:.0f} % quantile of \\|fit − contacts\\| "
         f"(study fits per cell in brackets; the study's layers span h = {t['thickness_range'][0]:.3g}–"
-        f"{t['thickness_range'][1]:.3g} d):",
+        f"{t['thickness_range'][1]:.3g} d), by the data's depths: *upper* where the shallowest depth is above "
+        f"{t['deep_from']:g} h (the study's shallow and spread sets), *deep* where every depth is at or below it:",
         "",
-        "| base | parameter | " + " | ".join(bands) + " |",
-        "|---|---|" + "---:|" * len(bands),
+        "| base | parameter | depths | " + " | ".join(bands) + " |",
+        "|---|---|---|" + "---:|" * len(bands),
     ]
     for base, ps in t["systematic"].items():
-        for p, v in ps.items():
-            n = t["counts"][base][p]
-            cells = " | ".join("—" if s is None else f"{s:.2g} ({k})" for s, k in zip(v, n))
-            lines.append(f"| {base} | {sym[p]} | {cells} |")
+        for p in ps:
+            for cls, by in t["by_depths"].items():
+                v, n = by[base][p], t["depth_counts"][cls][base][p]
+                cells = " | ".join("—" if s is None else f"{s:.2g} ({k})" for s, k in zip(v, n))
+                lines.append(f"| {base} | {sym[p]} | {cls} | {cells} |")
     lines += [
         "",
         "Leave one lattice out (the table built from the other lattices, applied to this one's fits); "

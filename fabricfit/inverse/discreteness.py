@@ -34,6 +34,13 @@ QUANTILE = 0.68
 PARAMETERS = ("kb1", "kb3", "r", "force_scale")
 #: h / d band edges, in grain diameters
 H_EDGES = (15.0, 30.0, 60.0)
+#: a dataset whose shallowest depth is at least this fraction of the thickness is "deep" (the study's deep depth set,
+#: 0.5-0.85 h), else "upper" (its shallow and spread sets, from 0.1 h): the study's biases are 2-10 x smaller on deep
+#: depths alone (the docs' table)
+DEEP_FROM = 0.45
+DEPTH_CLASSES = ("upper", "deep")
+#: the fewest study fits a (depth class, base, band) cell needs; a smaller one takes the band's pooled value
+MIN_CELL = 8
 TABLE_FILE = "discreteness.json"
 #: why a layer fit has no systematic when its data carry no grain diameter (the report says so)
 NO_GRAIN_SIZE = "the data's grain diameter is unknown (give the sidecar a grain_diameter)"
@@ -61,33 +68,63 @@ def h_band(thickness_over_grain: float) -> int:
     return int(np.searchsorted(H_EDGES, thickness_over_grain, side="right"))
 
 
+def depth_class(shallowest_over_h: float) -> str:
+    """``"deep"`` when the shallowest depth is at least :data:`DEEP_FROM` of the thickness, else ``"upper"``."""
+    return "deep" if shallowest_over_h >= DEEP_FROM else "upper"
+
+
 def study_fits(records):
-    """(lattice, base, h/d, parameter, fit - contacts) of every determined parameter of the study's fits
-    (``records`` of benchmarks/discrete_study.json; a disordered ensemble counts as its lattice)."""
+    """(lattice, base, h/d, parameter, fit - contacts, depth class) of every determined parameter of the study's
+    fits (``records`` of benchmarks/discrete_study.json; a disordered ensemble counts as its lattice)."""
     for rec in records:
         c = rec["config"]
         for f in rec["fits"].values():
+            cls = depth_class(min(f["depths"]) / float(rec["thickness"]))  # both in grain diameters
             for p in PARAMETERS:
                 q = f["params"][p]
                 if q["error"] is not None and np.isfinite(q["error"]):
-                    yield c["lattice"], c["base"], float(rec["thickness"]), p, float(q["fit"] - q["truth"])
+                    yield c["lattice"], c["base"], float(rec["thickness"]), p, float(q["fit"] - q["truth"]), cls
 
 
 def build_table(records, quantile: float = QUANTILE, source: str = "") -> dict:
     """The systematic table from the study's records: base -> parameter -> per h/d band the ``quantile`` of
-    |fit - contacts| (None where the study has no determined fit), with the counts and the thickness range."""
+    |fit - contacts| (None where the study has no determined fit), with the counts and the thickness range;
+    ``by_depths`` and ``depth_counts``: the same per depth class (:func:`depth_class`) first."""
+    empty = lambda: [[] for _ in range(len(H_EDGES) + 1)]  # noqa: E731
     cells: dict = {}
+    by: dict = {c: {} for c in DEPTH_CLASSES}
     hs = []
-    for _, base, h, p, delta in study_fits(records):
-        cells.setdefault(base, {}).setdefault(p, [[] for _ in range(len(H_EDGES) + 1)])[h_band(h)].append(abs(delta))
+    for _, base, h, p, delta, cls in study_fits(records):
+        cells.setdefault(base, {}).setdefault(p, empty())[h_band(h)].append(abs(delta))
+        by[cls].setdefault(base, {}).setdefault(p, empty())[h_band(h)].append(abs(delta))
         hs.append(h)
-    systematic = {
-        b: {p: [float(np.quantile(v, quantile)) if v else None for v in bands] for p, bands in ps.items()}
-        for b, ps in cells.items()
-    }
-    counts = {b: {p: [len(v) for v in bands] for p, bands in ps.items()} for b, ps in cells.items()}
+
+    def quantiles(cs):
+        return {b: {p: [float(np.quantile(v, quantile)) if v else None for v in bands] for p, bands in ps.items()}
+                for b, ps in cs.items()}  # fmt: skip
+
+    def counts(cs):
+        return {b: {p: [len(v) for v in bands] for p, bands in ps.items()} for b, ps in cs.items()}
+
     return dict(source=source, quantile=quantile, h_edges=list(H_EDGES), thickness_range=[min(hs), max(hs)],
-                systematic=systematic, counts=counts)  # fmt: skip
+                systematic=quantiles(cells), counts=counts(cells), deep_from=DEEP_FROM,
+                by_depths={c: quantiles(v) for c, v in by.items()},
+                depth_counts={c: counts(v) for c, v in by.items()})  # fmt: skip
+
+
+def lookup(t: dict, base: str, band: int, cls: str | None) -> dict:
+    """Parameter -> s of a table ``t`` (:func:`build_table`) for a base, h/d band and depth class (None: the band's
+    pooled value): the class's cell where it holds at least :data:`MIN_CELL` study fits, else the pooled one."""
+    pooled = t["systematic"].get(base) or {}
+    own = (t.get("by_depths") or {}).get(cls, {}).get(base, {}) if cls else {}
+    n = (t.get("depth_counts") or {}).get(cls, {}).get(base, {}) if cls else {}
+    out = {}
+    for p, v in pooled.items():
+        cell = own.get(p, [None] * len(v))[band] if (n.get(p) or [0] * len(v))[band] >= MIN_CELL else None
+        value = cell if cell is not None else v[band]
+        if value is not None:
+            out[p] = value
+    return out
 
 
 def regime_key(base: str, band: int) -> str:
@@ -149,12 +186,13 @@ def table() -> dict:
     return json.loads(resources.files(__package__).joinpath("data", TABLE_FILE).read_text())
 
 
-def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy"):
+def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy", depths=None):
     """(parameter -> s_p, regime words, notes) of one dataset, or (None, reason, []) where the study does not
     apply (a thickness beyond :data:`OUTSIDE_FACTOR` of the study's range among them: see the module docstring).
 
     ``scene``: the dataset's scene as a dict (``Scene.to_dict``); ``grain_diameter``: its length unit's grain size
-    (None: unknown)."""
+    (None: unknown); ``depths``: the data's depths (the depth class's cell, :func:`lookup`; None: the band's pooled
+    value)."""
     t = table()
     if scene.get("type") != "layer":
         return None, f"the network study covers layers only (this scene: {scene.get('type')})", []
@@ -171,11 +209,10 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
             f"h = {h:.3g} d is {OUTSIDE_STUDY} (its layers span {lo:.3g}-{hi:.3g} grain diameters; this one is more "
             f"than a factor {OUTSIDE_FACTOR:g} {side}): check the grain diameter's unit and the thickness"
         ), []  # fmt: skip
-    rows = t["systematic"].get(scene.get("base"))
-    if rows is None:
+    if scene.get("base") not in t["systematic"]:
         return None, f"the network study has no {scene.get('base')} base", []
-    band = h_band(h)
-    out = {p: v[band] for p, v in rows.items() if v[band] is not None}
+    cls = depth_class(min(depths) / float(scene["thickness"])) if depths is not None and len(depths) else None
+    out = lookup(t, scene["base"], h_band(h), cls)
     notes = []
     if scene.get("surface", 0.0):  # the study's fits put the surface at the top row
         notes.append(
@@ -186,7 +223,8 @@ def dataset_systematic(scene: dict, grain_diameter, component: str = "sigma_yy")
         notes.append(f"thinner than the study's thinnest layer ({lo:.3g} d): a lower estimate")
     elif h > hi:
         notes.append(f"thicker than the study's thickest layer ({hi:.3g} d): extrapolated from its thickest band")
-    return out, f"h = {h:.3g} d on a {scene['base']} base", notes
+    where = "" if cls is None else f", depths from {min(depths) / float(scene['thickness']):.2g} h ({cls})"
+    return out, f"h = {h:.3g} d on a {scene['base']} base{where}", notes
 
 
 def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
@@ -203,7 +241,7 @@ def systematics(infos, grains, values, family: str = "orthotropic") -> dict:
     per, reasons, regimes, notes, where = {}, [], [], [], []
     for info, d in zip(infos, grains):
         scene = info.get("scene") or {}
-        got = dataset_systematic(scene, d, info.get("component", "sigma_yy"))
+        got = dataset_systematic(scene, d, info.get("component", "sigma_yy"), info.get("depths"))
         if got[0] is None:
             reasons.append(got[1])
             notes += [f"dataset {info.get('label')} has none: {got[1]}"] if OUTSIDE_STUDY in got[1] else []

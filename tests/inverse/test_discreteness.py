@@ -36,11 +36,37 @@ def test_bundled_table_is_rebuilt_from_the_study():
     assert dz.build_table(_records(), source=SOURCE) == dz.table()
 
 
-def _record(base, thickness, deltas, p="kb1", lattice="square45"):
+def _record(base, thickness, deltas, p="kb1", lattice="square45", shallowest=0.1):
     fits = {f"set{i}": {"params": {q: ({"fit": d, "error": 1.0, "truth": 0.0} if q == p else
-                                       {"fit": 0.0, "error": None, "truth": 0.0}) for q in dz.PARAMETERS}}
+                                       {"fit": 0.0, "error": None, "truth": 0.0}) for q in dz.PARAMETERS},
+                        "depths": [shallowest * thickness, 0.9 * thickness]}
             for i, d in enumerate(deltas)}  # fmt: skip
     return {"config": {"lattice": lattice, "base": base}, "thickness": thickness, "fits": fits}
+
+
+def test_the_systematic_is_the_depth_classs_quantile_where_the_study_has_enough_fits():
+    """By depth class: on the committed study, a no-slip cell's deep value is the 68 % quantile of |fit - contacts|
+    over the fits whose shallowest depth is at least DEEP_FROM h, computed here from the records; a dataset's depths
+    choose it (deep depths a smaller kb1 systematic than shallow ones, in every band); a cell with fewer than
+    MIN_CELL fits takes the band's pooled value."""
+    recs, t = _records(), dz.table()
+    for band in range(4):
+        deep = [abs(f["params"]["kb1"]["fit"] - f["params"]["kb1"]["truth"]) for r in recs for f in r["fits"].values()
+                if r["config"]["base"] == "no-slip" and dz.h_band(r["thickness"]) == band
+                and min(f["depths"]) >= dz.DEEP_FROM * r["thickness"]]  # fmt: skip
+        assert len(deep) >= dz.MIN_CELL
+        assert dz.lookup(t, "no-slip", band, "deep")["kb1"] == pytest.approx(np.quantile(deep, dz.QUANTILE), rel=1e-12)
+        assert dz.lookup(t, "no-slip", band, "deep")["kb1"] < dz.lookup(t, "no-slip", band, "upper")["kb1"]
+    layer = ff.Layer(thickness=40.0, base="no-slip").to_dict()
+    s_deep, words, _ = dz.dataset_systematic(layer, 1.0, depths=[20.0, 30.0])
+    s_up, up_words, _ = dz.dataset_systematic(layer, 1.0, depths=[4.0, 30.0])
+    assert s_deep == dz.lookup(t, "no-slip", 2, "deep") and s_up == dz.lookup(t, "no-slip", 2, "upper")
+    assert "(deep)" in words and "(upper)" in up_words
+    assert dz.dataset_systematic(layer, 1.0)[0] == {p: v[2] for p, v in t["systematic"]["no-slip"].items() if v[2]}
+    few = dz.build_table([_record("no-slip", 20.0, [0.1] * 20), _record("no-slip", 20.0, [0.5] * 3, shallowest=0.6)])
+    assert few["depth_counts"]["deep"]["no-slip"]["kb1"][1] == 3 < dz.MIN_CELL
+    assert dz.lookup(few, "no-slip", 1, "deep")["kb1"] == few["systematic"]["no-slip"]["kb1"][1]
+    assert dz.lookup(few, "no-slip", 1, "upper")["kb1"] == pytest.approx(0.1)
 
 
 def test_build_table_takes_the_quantile_of_the_absolute_bias_per_band():
@@ -344,7 +370,7 @@ def _posterior(fit, sd, chains=4, draws=250, seed=0):
 
 def test_the_posterior_report_sets_the_systematic_against_the_posterior_sd(layer):
     data, fit = layer
-    t = dz.table()["systematic"]["no-slip"]
+    t = dz.table()["by_depths"]["upper"]["no-slip"]  # depths from 0.125 h: the upper class
     s = fit.systematics["parameters"]  # h = 39.6 d: the study's 30-60 band (the force scale's is relative)
     assert {n: s[n] for n in ("kb1", "kb3", "r")} == {n: t[n][2] for n in ("kb1", "kb3", "r")}
     assert s["force_scale"] == pytest.approx(t["force_scale"][2] * abs(fit.values["force_scale"]))
