@@ -231,7 +231,8 @@ def run_parallel(model, points, target, weights, noise2, units, w0, inv_mass, ke
     args = (model, points, target, weights, noise2, units, ridge)
     w0, keys = jnp.asarray(w0), jnp.asarray(keys)
     if groups == 1:
-        return run_chains(*args, w0, inv_mass, keys, warmup=warmup, draws=draws, chain_method="sequential", **static)
+        return run_chains(model, points, target, weights, noise2, units, w0, inv_mass, keys, ridge, warmup=warmup,
+                          draws=draws, chain_method="sequential", **static)  # fmt: skip
     part = lambda a, i: a[i::groups]  # noqa: E731
     compiled = _compiled_groups(groups, args, w0, inv_mass, keys, static)
     results, errors = [None] * groups, []
