@@ -270,3 +270,13 @@ def test_parameter_names_are_never_parsed_back():
                     if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and "[" in arg.value:
                         bad.append(f"{rel}:{node.lineno}: .{node.func.attr}({arg.value!r})")
     assert not bad, "\n".join(bad)
+
+
+def test_import_fabricfit_leaves_the_heavy_libraries_unloaded():
+    """`import fabricfit` is what every command and notebook pays first (goal <= 1 s): the plotting, sampling,
+    statistics and optimisation libraries load where they are used (scipy.stats and scipy.fft alone cost ~1 s)."""
+    heavy = ("matplotlib", "blackjax", "scipy.stats", "scipy.fft", "scipy.linalg", "scipy.optimize", "arviz",
+             "optimistix", "optax", "pandas")  # fmt: skip
+    code = f"import sys, fabricfit; print(','.join(m for m in {heavy!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "", f"import fabricfit loads {out}"

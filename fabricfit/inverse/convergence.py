@@ -14,9 +14,6 @@ number of draws, these cost milliseconds.
 from __future__ import annotations
 
 import numpy as np
-from scipy.fft import next_fast_len
-from scipy.special import ndtri
-from scipy.stats import rankdata
 
 TAIL_PROB = 0.9
 
@@ -33,6 +30,9 @@ def _split(x: np.ndarray) -> np.ndarray:
 
 def _rank_normalised(x: np.ndarray) -> np.ndarray:
     """z-scores of the average ranks over every chain's draws, per quantity; NaN for a quantity with a NaN."""
+    from scipy.special import ndtri  # here: scipy.stats and scipy.fft cost ~1 s of `import fabricfit`
+    from scipy.stats import rankdata
+
     Q, C, N = x.shape
     flat = x.reshape(Q, C * N)
     ranks = rankdata(flat, method="average", axis=1, nan_policy="propagate")
@@ -63,6 +63,8 @@ def ess(x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, float)
     if x.ndim != 3 or x.shape[2] < 2:
         raise ValueError(f"ess needs draws (quantities, chains, draws) with >= 2 draws a chain, got {x.shape}")
+    from scipy.fft import next_fast_len
+
     Q, C, N = x.shape
     varies = np.any(x != x[:, :, :1], axis=(1, 2))
     mean = x.mean(axis=2, keepdims=True)
