@@ -119,6 +119,21 @@ def _own_types(tree) -> tuple | None:
     return tuple(out)
 
 
+def remember(memo: dict) -> dict:
+    """Register a module's own dict of compiled programs so that :func:`forget` empties it too; returns it."""
+    _MEMOS.append(memo)
+    return memo
+
+
+#: the JAX settings that change a compiled program (part of every stored program's key)
+SETTINGS = _CONFIG
+
+
+def is_weak(v) -> bool:
+    """Whether a leaf is weakly typed as jax.jit sees it (:func:`_is_weak`): part of a compiled program's key."""
+    return _is_weak(v)
+
+
 def _is_weak(v) -> bool:
     """Whether a leaf is weakly typed as jax.jit sees it: a Python scalar, or a weakly typed JAX array."""
     return type(v) in (bool, int, float, complex) or bool(getattr(v, "weak_type", False))

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..cache import _CONFIG, _MEMOS, _is_weak
+from ..cache import SETTINGS, is_weak, remember
 from .coordinates import physical_of
 from .model import weighted_residual
 
@@ -254,10 +254,9 @@ def run_parallel(model, points, target, weights, noise2, units, w0, inv_mass, ke
     return jax.tree.map(lambda *a: np.stack(a, 1).reshape((n,) + a[0].shape[1:]), *results)
 
 
-_COMPILED: collections.OrderedDict = collections.OrderedDict()
+_COMPILED: collections.OrderedDict = remember(collections.OrderedDict())  # cache.forget() drops them too
 KEPT_PROBLEMS = 4  # the parallel groups' executables kept per process, for this many problems (least recent goes)
 _LOCK = threading.Lock()
-_MEMOS.append(_COMPILED)  # cache.forget() drops them too
 
 
 def _compiled_groups(groups, args, w0, inv_mass, keys, static):
@@ -266,8 +265,8 @@ def _compiled_groups(groups, args, w0, inv_mass, keys, static):
     from the compilation cache) and kept for the :data:`KEPT_PROBLEMS` problems used last."""
     part = lambda a, i: a[i::groups]  # noqa: E731
     leaves, tree = jax.tree.flatten((args, w0, inv_mass, keys))
-    avals = tuple((np.shape(v), str(jnp.result_type(v)), _is_weak(v)) for v in leaves)
-    key = (groups, tree, avals, tuple(sorted(static.items())), tuple(getattr(jax.config, c) for c in _CONFIG))
+    avals = tuple((np.shape(v), str(jnp.result_type(v)), is_weak(v)) for v in leaves)
+    key = (groups, tree, avals, tuple(sorted(static.items())), tuple(getattr(jax.config, c) for c in SETTINGS))
     with _LOCK:
         if key in _COMPILED:
             _COMPILED.move_to_end(key)
