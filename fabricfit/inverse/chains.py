@@ -188,7 +188,7 @@ def _run_blocks(program, args, w0, inv_mass, keys, warmup, draws):
     """Every block of the plan through ``program`` (a compiled :func:`_block`); the outputs cut to the draws."""
     plan = plan_of(warmup, draws)
     states = _empty_state(w0, inv_mass)
-    outs, warm_steps, step_size = [], np.zeros(len(keys), dtype=np.int64), None
+    outs, warm_steps = [], np.zeros(len(keys), dtype=np.int64)
     for b, p in enumerate(plan):
         states, out = program(*args, states, np.bool_(b == 0), w0, inv_mass, keys, p)
         out = [np.asarray(a) for a in out]
