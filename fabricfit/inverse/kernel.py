@@ -104,6 +104,15 @@ def moment_response(scene, resolution, moments, x0, directions, points, route, o
     return value, J, dx
 
 
+def _family_moments(family, free, fixed, pf):
+    """The moments m(p_f) at physical free values and G = dm/dp_f."""
+
+    def moments(u):
+        return family.fabric({**fixed, **{n: u[i] for i, n in enumerate(free)}}).to_array()
+
+    return moments(pf), jax.jacfwd(moments)(pf)
+
+
 @functools.partial(jax.jit, static_argnames=("family", "free"))
 def family_map(family, free, fixed, zf):
     """The family's part of the chain rule at unconstrained free values ``zf`` (nf,): the physical values p_f,
@@ -116,11 +125,16 @@ def family_map(family, free, fixed, zf):
         out = family.to_physical(z, fixed)
         return jnp.stack([out[n] for n in free]) if free else jnp.zeros(0, u.dtype)
 
-    def moments(pf):
-        return family.fabric({**fixed, **{n: pf[i] for i, n in enumerate(free)}}).to_array()
-
     pf = physical(zf)
-    return dict(p=pf, dp=jax.jacfwd(physical)(zf), moments=moments(pf), G=jax.jacfwd(moments)(pf))
+    m, G = _family_moments(family, free, fixed, pf)
+    return dict(p=pf, dp=jax.jacfwd(physical)(zf), moments=m, G=G)
+
+
+@functools.partial(jax.jit, static_argnames=("family", "free"))
+def family_moments(family, free, fixed, pf):
+    """:func:`family_map` at physical free values ``pf`` (no bijection): the moments m(p_f) and G = dm/dp_f."""
+    m, G = _family_moments(family, free, fixed, pf)
+    return dict(moments=m, G=G)
 
 
 def program_of(scene, route, resolution, component, nf, offset_fitted) -> tuple:
@@ -177,6 +191,20 @@ class HostModel:
         z = np.asarray(z, float)
         fam = self.family_at(z[: self.nf])
         p = np.concatenate([fam["p"], z[self.nf :]])
+        r, Jp = self._residual(p, fam)
+        Jz = Jp.copy()
+        Jz[:, : self.nf] = Jp[:, : self.nf] @ fam["dp"]
+        return p, r, Jp, Jz, fam
+
+    def at_physical(self, p):
+        """(r, J_p) at the physical vector p (the sampler's coordinates map onto p: :mod:`~fabricfit.inverse.start`);
+        the family's moments and G = dm/dp_f from :func:`family_moments`, the responses from the same programs."""
+        p = np.asarray(p, float)
+        fam = family_moments(self.family, self.free, self.fixed, p[: self.nf])
+        return self._residual(p, {k: np.asarray(v) for k, v in fam.items()})
+
+    def _residual(self, p, fam):
+        """The weighted residuals and J_p at p, the family's moments and G given."""
         m = fam["moments"]
         preds, jacs = [], []
         for (scene, resolution, route, offset, q, component), n_depths, n, pts, i_depth, cols, entries in self.parts:
@@ -206,17 +234,29 @@ class HostModel:
             preds.append(s * yy + base[i_depth])
             jacs.append(J)
         w = self.weights
-        r = (np.concatenate(preds) - self.target) * w
-        Jp = np.concatenate(jacs) * w[:, None]
-        Jz = Jp.copy()
-        Jz[:, : self.nf] = Jp[:, : self.nf] @ fam["dp"]
-        return p, r, Jp, Jz, fam
+        return (np.concatenate(preds) - self.target) * w, np.concatenate(jacs) * w[:, None]
 
 
-def levenberg_marquardt(hm: HostModel, z0, solver: LevenbergMarquardt):
+JOIN = 1e-7  # a later start within this of an earlier start's optimum (relative, every signature entry) has joined it
+
+
+def joined(fam, p, nf, reference) -> bool:
+    """Whether an accepted point's signature (moments, nuisances) lies within ``JOIN`` (1 + |s|) of ``reference``,
+    an earlier start's converged optimum: the start has entered that optimum's basin, where LM can only converge to
+    it again (the fit's agreement test between starts is 1e-4, a thousand times coarser)."""
+    if reference is None:
+        return False
+    sig = np.concatenate([fam["moments"], p[nf:]])
+    return bool(np.all(np.abs(sig - reference) <= JOIN * (1 + np.abs(reference))))
+
+
+def levenberg_marquardt(hm: HostModel, z0, solver: LevenbergMarquardt, reference=None):
     """:class:`~fabricfit.inverse.solvers.LevenbergMarquardt` for one start on the host (see its docstring:
     Nielsen's damping, the QR step capped at MAX_STEP in the family coordinates, the Cauchy tests in z
-    and in p). Returns the final state's dict (z, p, r, Jp, chi, i, result, fam)."""
+    and in p). With ``reference`` (an earlier start's converged signature), the start stops, converged, at the first
+    accepted point that has :func:`joined` it: the tail of iterations that would polish the same optimum again (a
+    third of a layer fit's evaluations) is skipped. Returns the final state's dict (z, p, r, Jp, chi, i, result,
+    fam)."""
     n, nf = z0.shape[0], hm.nf
     eps, tiny = np.finfo(float).eps, np.finfo(float).tiny
     c = dict(z=np.asarray(z0, float), p=np.zeros(n), r=None, Jp=None, Jz=None, chi=np.inf, mu=1.0, nu=2.0,
@@ -254,6 +294,9 @@ def levenberg_marquardt(hm: HostModel, z0, solver: LevenbergMarquardt):
             chi_before = c["chi"]
             if accept:
                 c.update(z=zt, p=pt, r=rt, Jp=Jpt, Jz=Jzt, chi=chit, fam=fam)
+                if joined(fam, pt, nf, reference):
+                    c.update(i=c["i"] + 1, done=True, result=int(RESULTS.converged))
+                    break
             shrink = max(1 / 3, 1 - (2 * rho - 1) ** 3) if (not first and rho > 0) else 1.0
             mu = c["mu"] * shrink if accept else c["mu"] * c["nu"]
             if first and c["Jz"] is not None:
@@ -287,9 +330,9 @@ def solve(model, z, points, target, weights, solver, n_starts=0) -> dict:
         nuis = np.asarray(model.neutral_vector())[len(model.free) :]
         z = np.concatenate([zf, np.broadcast_to(nuis, (zf.shape[0], nuis.size))], axis=1)[None]
     z = np.asarray(z, float)
-    rows = []
+    rows, reference, best = [], None, np.inf
     for z0 in z[0]:
-        c = levenberg_marquardt(hm, z0, solver)
+        c = levenberg_marquardt(hm, z0, solver, reference)
         if c["fam"] is None:  # not one finite evaluation: the start's own values
             p, r, Jp, fam = _nan_state(hm, z0)
         else:
@@ -305,6 +348,8 @@ def solve(model, z, points, target, weights, solver, n_starts=0) -> dict:
             signature=np.concatenate([fam["moments"], nuis]), moments=fam["moments"], G=G, M=fam["M"], GM=GM,
             margin=fam["margin"],
         ))  # fmt: skip
+        if rows[-1]["converged"] and c["chi"] < best:  # the best converged optimum so far: later starts may join it
+            reference, best = rows[-1]["signature"], c["chi"]
     return {k: np.stack([np.asarray(row[k]) for row in rows])[None] for k in rows[0]}
 
 

@@ -34,10 +34,14 @@ def compiled(monkeypatch, fn):
         return fn()
 
 
-def same_fit(a, b, rtol=1e-9):
+def same_fit(a, b, rtol=1e-9, sigmas=1e-6):
+    """Values to ``rtol`` or ``sigmas`` of their error: on the host a later start stops where it joins an earlier
+    one's optimum (:func:`kernel.joined`), so of two starts polished to the solver's tolerance a different one may
+    be reported; errors to 1e-6, chi^2 to 1e-9."""
     assert a.status == b.status == "converged" and list(a.names) == list(b.names)
     for n in a.names:
-        assert abs(a.values[n] - b.values[n]) <= rtol * max(1.0, abs(b.values[n])), (n, a.values[n], b.values[n])
+        tol = rtol * max(1.0, abs(b.values[n])) + sigmas * b.errors[n]
+        assert abs(a.values[n] - b.values[n]) <= tol, (n, a.values[n], b.values[n])
         assert abs(a.errors[n] - b.errors[n]) <= 1e-6 * abs(b.errors[n]) + 1e-14, (n, a.errors[n], b.errors[n])
     assert abs(a.chi2 - b.chi2) <= 1e-9 * b.chi2
     assert a.starts_agree == b.starts_agree
@@ -162,6 +166,70 @@ def test_halfplane_kernel_form():
     for scene in (ff.HalfPlane(load_width=a), ff.HalfPlane(sensor_width=a)):
         got = np.asarray(ff.sigma_yy(ff.Fabric.isotropic(), scene, xs, ds))
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
+class Counted:
+    """``HostModel.evaluate`` counted."""
+
+    def __init__(self, monkeypatch):
+        self.n, evaluate = 0, kernel.HostModel.evaluate
+
+        def counted(hm, z):
+            self.n += 1
+            return evaluate(hm, z)
+
+        monkeypatch.setattr(kernel.HostModel, "evaluate", counted)
+
+
+@pytest.mark.parametrize("family", ["incompressible-orthotropic", "orthotropic"])
+def test_a_later_start_stops_where_it_joins_an_earlier_optimum(monkeypatch, family):
+    """Four starts on the half-plane (on the bundled layer the join saves a third of the evaluations).
+    incompressible-orthotropic: every start ends at one optimum, and with the join the later ones skip the
+    iterations that polish it again (fewer evaluations); orthotropic: the starts end in two minima, and a start in
+    the other basin is not stopped (the starts still disagree). Either way the answer is the one every start
+    polished to the end gives (JOIN = 0: no start ever joins), to 1e-6 of its error."""
+    calls = Counted(monkeypatch)
+    joined = ff.fit(HP, family, n_starts=4)
+    n_joined = calls.n
+    monkeypatch.setattr(kernel, "JOIN", 0.0)
+    calls.n = 0
+    full = ff.fit(HP, family, n_starts=4)
+    assert joined.starts_agree == full.starts_agree == (family == "incompressible-orthotropic")
+    assert n_joined + 4 * joined.starts_agree <= calls.n, (n_joined, calls.n)
+    if joined.starts_agree:
+        same_fit(joined, full)
+    else:  # a direction the data cannot see: infinite errors; the same optimum
+        assert all(abs(joined.values[n] - full.values[n]) <= 1e-9 for n in full.names) and joined.chi2 == full.chi2
+
+
+def test_joined_at_its_edges():
+    """No reference: never joined; every signature entry within JOIN (1 + |s|): joined; one entry just outside, or
+    a NaN: not."""
+    fam, p, ref = {"moments": np.full(8, 0.2)}, np.array([0.1, 0.2, 1.0, 0.05]), np.r_[np.full(8, 0.2), 1.0, 0.05]
+    assert not kernel.joined(fam, p, 2, None)
+    assert kernel.joined(fam, p, 2, ref) and kernel.joined(fam, p, 2, ref * (1 + 0.5 * kernel.JOIN))
+    off = ref.copy()
+    off[-1] += 2 * kernel.JOIN * (1 + abs(ref[-1]))
+    assert not kernel.joined(fam, p, 2, off)
+    off[-1] = np.nan
+    assert not kernel.joined(fam, p, 2, off)
+
+
+def test_a_start_in_another_basin_is_not_stopped():
+    """A reference far from the start's own optimum changes nothing: the same iterations, the same point."""
+    from fabricfit.inverse.model import build_model, family_starts
+    from fabricfit.inverse.solvers import LevenbergMarquardt
+
+    model = build_model(HP, "orthotropic", nuisances=("force_scale",))
+    hm, solver = kernel.HostModel(model, HP.points(), HP.sigma_yy, HP.weights()), LevenbergMarquardt()
+    z0 = np.r_[np.asarray(family_starts(model.family, tuple(model.free), model.fixed, 1))[0], 1.0]
+    alone = kernel.levenberg_marquardt(hm, z0, solver)
+    far = np.concatenate([alone["fam"]["moments"], alone["p"][hm.nf :]]) + 0.3
+    beside = kernel.levenberg_marquardt(hm, z0, solver, reference=far)
+    assert alone["result"] == int(kernel.RESULTS.converged)
+    assert beside["i"] == alone["i"] and np.array_equal(beside["z"], alone["z"])
+    near = kernel.levenberg_marquardt(hm, z0, solver, reference=far - 0.3)
+    assert near["i"] < alone["i"] and near["result"] == alone["result"]
 
 
 def test_buckets_at_their_edges():
