@@ -3,7 +3,7 @@
 Side by side in one run (benchmarks/_timing.side_by_side, interleaved calls, medians), at the fit's start
 (the neutral fabric) in box coordinates:
 1. forward mode (the fitter's Jacobian: one tangent per parameter, ``model.residual_physical``) against
-   reverse mode (what ``inverse.sampling.log_density`` takes, ``model.weighted_residual``), at the fit's
+   reverse mode (what ``inverse.chains.log_density`` takes, ``model.weighted_residual``), at the fit's
    wavenumber nodes and at the sampling resolution's (64 here);
 2. the compile seconds of each gradient (``jax.jit(...).lower(...).compile()``, persistent cache off).
 

@@ -30,15 +30,22 @@ TARGET_ACCEPTANCE = 0.8  # blackjax's window adaptation's default
 INITIAL_STEP_SIZE = 1.0
 
 
-def log_density(w, model, points, target, weights, noise2, units, log_prior, ridge=None):
-    """log pi(phi(w) | data) + log |det dphi/dw|: the likelihood, the family's prior in p (uniform:
-    :meth:`~fabricfit.fabric.Family.log_prior`) carried into w by the Jacobian, and ``log_prior``."""
+def prior_terms(w, model, units, log_prior, ridge=None):
+    """(p, the prior's part of the log density at w): log |det dphi/dw|, the family's prior in p (uniform:
+    :meth:`~fabricfit.fabric.Family.log_prior`) and ``log_prior`` (no model evaluation)."""
     J, p = jax.jacfwd(lambda u: (physical_of(model, u, ridge),) * 2, has_aux=True)(w)
-    r = weighted_residual(p, model, points, target, weights)  # differentiated in reverse mode (sampler_gradient.py)
     family_values = {**model.fixed, **dict(zip(model.free, p))}
-    out = -0.5 * jnp.sum(r * r) / noise2 + jnp.linalg.slogdet(J)[1] + model.family.log_prior(family_values)
+    out = jnp.linalg.slogdet(J)[1] + model.family.log_prior(family_values)
     if log_prior is not None:
         out = out + log_prior(dict(zip(model.names, p * units)))  # units: the data's scale on force_scale, baselines
+    return p, out
+
+
+def log_density(w, model, points, target, weights, noise2, units, log_prior, ridge=None):
+    """log pi(phi(w) | data) + log |det dphi/dw|: the likelihood and :func:`prior_terms`, carried into w."""
+    p, prior = prior_terms(w, model, units, log_prior, ridge)
+    r = weighted_residual(p, model, points, target, weights)  # differentiated in reverse mode (sampler_gradient.py)
+    out = -0.5 * jnp.sum(r * r) / noise2 + prior
     return jnp.where(jnp.isfinite(out), out, -jnp.inf)
 
 

@@ -110,11 +110,13 @@ def prior_precision(model, ridge=None) -> np.ndarray:
 
 
 def chebyshev(x, n: int):
-    """T_0(x) ... T_{n-1}(x) (last axis), by the recurrence T_{j+1} = 2 x T_j - T_{j-1}: smooth for every x."""
-    T = [jnp.ones_like(x), x]
+    """T_0(x) ... T_{n-1}(x) (last axis), by the recurrence T_{j+1} = 2 x T_j - T_{j-1}: smooth for every x (NumPy
+    for NumPy input, else JAX)."""
+    xp = np if isinstance(x, (np.ndarray, float)) else jnp
+    T = [xp.ones_like(x), x]
     for _ in range(n - 2):
         T.append(2.0 * x * T[-1] - T[-2])
-    return jnp.stack(T[:n], axis=-1)
+    return xp.stack(T[:n], axis=-1)
 
 
 @jax.tree_util.register_dataclass
@@ -235,7 +237,7 @@ def ridge_start(model, ridge, values, w):
     return w
 
 
-def follow_valley(model, residual, noise2, ridge, w):
+def follow_valley(model, evaluate, noise2, ridge, w):
     """The ridge bent along the data's valley, and the start ``w`` (unbent ridge coordinates) in the bent ones.
 
     At the Chebyshev nodes t_n = (1 + cos(pi (2n + 1) / 2N)) / 2 (N = VALLEY_NODES) the other coordinates are
@@ -245,37 +247,60 @@ def follow_valley(model, residual, noise2, ridge, w):
     bounded where they do not. A node whose minimum lies more than VALLEY_OFF above the lowest node's (where the
     valley ends against a face, say, and LM wanders off to another branch: no posterior mass there) takes the
     point of the nearest node in the valley, so it does not bend the curve where the mass is. The start keeps
-    its place off the valley, with |logit t| <= RIDGE_START."""
+    its place off the valley, with |logit t| <= RIDGE_START. ``evaluate(p)`` gives the weighted residuals and
+    their Jacobian at the physical vector p (NumPy: the fit's own program, :meth:`HostModel.at_physical
+    <fabricfit.inverse.kernel.HostModel.at_physical>`), so the steps run on the host and compile nothing of the
+    model (the jitted valley, a vmapped scan of the model's Jacobian, compiled ~50 s on a layer)."""
     _, ir = ridge_slots(model)
-    k = w.size
-    free = jnp.ones(k).at[ir].set(0.0)  # t is held at its node
-    x = jnp.cos(jnp.pi * (2.0 * jnp.arange(VALLEY_NODES) + 1.0) / (2.0 * VALLEY_NODES))
+    w = np.asarray(w, dtype=float)
+    free = np.ones(w.size)
+    free[ir] = 0.0  # t is held at its node
+    x = np.cos(np.pi * (2.0 * np.arange(VALLEY_NODES) + 1.0) / (2.0 * VALLEY_NODES))
     unbent = dataclasses.replace(ridge, bend=None)
+    scale, pull = 1.0 / np.sqrt(noise2), np.sqrt(VALLEY_PRECISION)
 
-    def stacked(u):
-        r = residual(physical_of(model, u, unbent)) / jnp.sqrt(noise2)
-        return jnp.concatenate([r, jnp.sqrt(VALLEY_PRECISION) * (u - w) * free])
+    def stacked(u):  # the node's residuals and their Jacobian (NaN where u is not finite)
+        if not np.all(np.isfinite(u)):
+            return np.full(1, np.nan), None
+        p, dp = (np.asarray(a) for a in coordinate_map(model, jnp.asarray(u), unbent))
+        r, Jp = evaluate(p)
+        J = np.concatenate([scale * Jp @ dp, pull * np.diag(free)])
+        return np.concatenate([r * scale, pull * (u - w) * free]), J
 
     def descend(wt):  # -> the node's point and its objective
-        def step(carry, _):
-            u, mu = carry
-            J, r = jax.jacfwd(lambda v: (stacked(v),) * 2, has_aux=True)(u)
+        u = w.copy()
+        u[ir] = wt
+        mu, (r, J) = 1e-3, stacked(u)
+        for _ in range(VALLEY_STEPS):
             J = J * free
             H = J.T @ J
-            A = H + mu * jnp.diag(jnp.diag(H)) + jnp.diag(1.0 - free)
-            trial = u - jnp.linalg.solve(A, J.T @ r) * free
-            better = jnp.sum(stacked(trial) ** 2) < jnp.sum(r**2)
-            return (jnp.where(better, trial, u), jnp.where(better, mu / 3.0, mu * 4.0)), None
-
-        (u, _), _ = jax.lax.scan(step, (w.at[ir].set(wt), jnp.asarray(1e-3)), None, length=VALLEY_STEPS)
-        return u, jnp.sum(stacked(u) ** 2)
+            with np.errstate(all="ignore"):
+                try:
+                    trial = u - np.linalg.solve(H + mu * np.diag(np.diag(H)) + np.diag(1.0 - free), J.T @ r) * free
+                except np.linalg.LinAlgError:
+                    trial = np.full_like(u, np.nan)
+                rt, Jt = stacked(trial)
+                better = bool(np.sum(rt**2) < np.sum(r**2))  # NaN: not better
+            u, r, J, mu = (trial, rt, Jt, mu / 3.0) if better else (u, r, J, mu * 4.0)
+        return u, float(np.sum(r**2))
 
     t = 0.5 * (1.0 + x)
-    valley, level = jax.vmap(descend)(jnp.log(t) - jnp.log1p(-t))  # (nodes, k), (nodes,)
-    inside = level <= jnp.nanmin(level) + VALLEY_OFF  # NaN: outside
-    gap = jnp.where(inside[None, :], jnp.abs(x[:, None] - x[None, :]), jnp.inf)
-    valley = valley[jnp.argmin(gap, axis=1)]  # each node's nearest node in the valley (itself when inside)
-    bend = jnp.linalg.solve(chebyshev(x, VALLEY_NODES), valley * free)
-    bent = dataclasses.replace(ridge, bend=bend)
-    u = w - bent.shift(w[ir])
-    return bent, u.at[ir].set(jnp.clip(u[ir], -RIDGE_START, RIDGE_START))
+    nodes = [descend(v) for v in np.log(t) - np.log1p(-t)]
+    valley, level = np.stack([u for u, _ in nodes]), np.array([v for _, v in nodes])  # (nodes, k), (nodes,)
+    lowest = np.min(level[np.isfinite(level)], initial=np.inf)
+    inside = level <= lowest + VALLEY_OFF  # NaN: outside
+    gap = np.where(inside[None, :], np.abs(x[:, None] - x[None, :]), np.inf)
+    valley = valley[np.argmin(gap, axis=1)]  # each node's nearest node in the valley (itself when inside)
+    bend = np.linalg.solve(np.asarray(chebyshev(x, VALLEY_NODES)), valley * free)
+    bent = dataclasses.replace(ridge, bend=jnp.asarray(bend))
+    t_w = 1.0 / (1.0 + np.exp(-w[ir]))
+    u = w - np.asarray(chebyshev(2.0 * t_w - 1.0, VALLEY_NODES)) @ bend  # w - c(t): the shear's inverse at w
+    u[ir] = np.clip(u[ir], -RIDGE_START, RIDGE_START)
+    return bent, u
+
+
+@jax.jit
+def coordinate_map(model, w, ridge=None):
+    """(p, dp/dw): :func:`physical_of` and its Jacobian (forward mode; the family and the layout only, no model)."""
+    J, p = jax.jacfwd(lambda u: (physical_of(model, u, ridge),) * 2, has_aux=True)(w)
+    return p, J

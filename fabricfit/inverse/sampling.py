@@ -35,9 +35,10 @@ from ..fabric import family as family_of
 from ..fabric import stiffness
 from ..fabric.families import phi_period
 from ..guards import check_memory
-from .chains import CHAIN_METHODS, cpu_cores, log_density, run_chains, run_parallel
+from .chains import CHAIN_METHODS, cpu_cores, prior_terms, run_chains, run_parallel
 from .coordinates import (
     EDGE,
+    coordinate_map,
     follow_valley,
     from_solver,
     physical_of,
@@ -47,7 +48,8 @@ from .coordinates import (
     ridge_start,
 )
 from .joint import parts_of, with_parts
-from .model import residual_physical, weighted_residual
+from .kernel import HostModel
+from .model import weighted_residual
 from .params import DEFAULT_NUISANCES
 from .posterior import Posterior
 from .problem import prepare, scale_factors
@@ -187,10 +189,7 @@ def sample(
         w_opt = ridge_start(model, ridge, best.values, w_opt)
     points, target, weights = pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0])
     units = jnp.asarray(scaled)
-    ridge, w_opt, start, J = _at_start(
-        model, points, target, weights, noise2, units, jnp.asarray(w_opt), ridge, log_prior=log_prior
-    )
-    w_opt = np.asarray(w_opt)
+    ridge, w_opt, start, J = start_point(model, points, target, weights, noise2, units, w_opt, ridge, log_prior)
     if not np.isfinite(float(start)):
         raise ValueError(
             "the posterior density is -inf at the fit's optimum (a parameter fixed on the admissible boundary, say "
@@ -249,15 +248,23 @@ def sample(
     )
 
 
-@functools.partial(jax.jit, static_argnames="log_prior")
-def _at_start(model, points, target, weights, noise2, units, w, ridge, log_prior):
+def start_point(model, points, target, weights, noise2, units, w, ridge, log_prior):
     """The ridge bent along the data's valley and the start in its coordinates (coordinates.follow_valley; box
-    coordinates: as they are), the log density at the start and J_w = d r / d w there (one compiled program)."""
-    residual = functools.partial(residual_physical, model=model, points=points, target=target, weights=weights)
+    coordinates: as they are), the log density at the start and J_w = d r / d w there, on the host over the fit's
+    own programs (:meth:`HostModel.at_physical <fabricfit.inverse.kernel.HostModel.at_physical>` for the residuals
+    and J_p, the coordinate map's Jacobian and the prior terms as small programs): after a fit nothing of the
+    model compiles (a jitted start, the valley's scan of the model's Jacobian, compiled 50 s on a layer)."""
+    hm = HostModel(model, points, np.asarray(target), np.asarray(weights))
     if ridge is not None:
-        ridge, w = follow_valley(model, residual, noise2, ridge, w)
-    J = jax.jacfwd(lambda u: residual(physical_of(model, u, ridge)))(w)
-    return ridge, w, log_density(w, model, points, target, weights, noise2, units, log_prior, ridge), J
+        ridge, w = follow_valley(model, hm.at_physical, noise2, ridge, w)
+    w = jnp.asarray(w, float)
+    p, dp = (np.asarray(a) for a in coordinate_map(model, w, ridge))
+    r, Jp = hm.at_physical(p)
+    start = -0.5 * float(r @ r) / noise2 + float(_prior_at(w, model, units, log_prior, ridge)[1])
+    return ridge, np.asarray(w), start if np.isfinite(start) else -np.inf, Jp @ dp
+
+
+_prior_at = jax.jit(prior_terms, static_argnames="log_prior")
 
 
 def sampling_resolution(model, points, target, weights, noise2, W, ridge, tol):
@@ -271,12 +278,14 @@ def sampling_resolution(model, points, target, weights, noise2, W, ridge, tol):
     options = [m.scene.coarser(m.resolution) for m in parts]  # each scene's own candidates, fewest nodes first
     if tol <= 0 or not any(options):
         return model, 0.0
-    ref = np.asarray(_probe_residuals(model, points, target, weights, W, ridge))
+    hm = HostModel(model, points, np.asarray(target), np.asarray(weights))  # the fit's program: nothing compiles
+    ref = np.stack([hm.at_physical(np.asarray(coordinate_map(model, w, ridge)[0]))[0] for w in jnp.asarray(W)])
     for step in range(max(len(o) for o in options)):
         trial = with_parts(
             model, [dataclasses.replace(m, resolution=o[step]) if step < len(o) else m for m, o in zip(parts, options)]
         )
-        err = float(np.max(np.abs(np.asarray(_probe_residuals(trial, points, target, weights, W, ridge)) - ref)))
+        rows = [_probe_residual(trial, points, target, weights, w, ridge) for w in jnp.asarray(W)]
+        err = float(np.max(np.abs(np.stack([np.asarray(r) for r in rows]) - ref)))
         err /= float(np.sqrt(noise2))
         if err <= tol:
             return trial, err
@@ -284,9 +293,10 @@ def sampling_resolution(model, points, target, weights, noise2, W, ridge, tol):
 
 
 @jax.jit
-def _probe_residuals(model, points, target, weights, W, ridge):
-    """The weighted residuals at each row of W (one program per model resolution)."""
-    return jax.vmap(lambda w: weighted_residual(physical_of(model, w, ridge), model, points, target, weights))(W)
+def _probe_residual(model, points, target, weights, w, ridge):
+    """The weighted residuals at w (one program per model resolution, called per probe: a vmapped one compiled
+    2.4x longer, 10 s against 4.2 s on the bundled layer at 32 nodes, to save 20 ms of running)."""
+    return weighted_residual(physical_of(model, w, ridge), model, points, target, weights)
 
 
 def _canonical(model, P, center):

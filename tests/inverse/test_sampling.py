@@ -358,7 +358,7 @@ def test_log_density_gradient_of_the_general_and_rotated_families_equals_finite_
     import jax
     import jax.numpy as jnp
 
-    from fabricfit.inverse import coordinates, sampling
+    from fabricfit.inverse import chains, coordinates
     from fabricfit.inverse.problem import prepare
 
     pb = prepare([dataset(0.2, -0.1, seed=13)], family, fixed=None, nuisances=("force_scale",))
@@ -366,7 +366,7 @@ def test_log_density_gradient_of_the_general_and_rotated_families_equals_finite_
     z = coordinates.to_solver(pb.model, w)
     np.testing.assert_allclose(coordinates.from_solver(pb.model, np.asarray(z)), np.asarray(w), atol=1e-12)
     args = (pb.model, pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
-    f = jax.jit(lambda u: sampling.log_density(u, *args))
+    f = jax.jit(lambda u: chains.log_density(u, *args))
     g = np.asarray(jax.jit(jax.grad(f))(w))
     h = 1e-6
     fd = np.array([(float(f(w + h * e)) - float(f(w - h * e))) / (2 * h) for e in np.eye(w.size)])
@@ -412,7 +412,7 @@ def test_log_density_gradient_equals_finite_differences_at_degenerate_points(fam
     import jax
     import jax.numpy as jnp
 
-    from fabricfit.inverse import coordinates, sampling
+    from fabricfit.inverse import chains, coordinates
     from fabricfit.inverse.problem import prepare
 
     kb1, kb3, r = truth
@@ -434,7 +434,7 @@ def test_log_density_gradient_equals_finite_differences_at_degenerate_points(fam
         np.testing.assert_allclose(np.asarray(coordinates.physical_of(pb.model, jnp.asarray(w), ridge)), p, atol=1e-12)
     w = jnp.asarray(w)
     args = (pb.model, pb.points, jnp.asarray(pb.targets[0]), jnp.asarray(pb.weights[0]), 1.0, jnp.ones(w.size), None)
-    f = lambda u: sampling.log_density(u, *args, ridge)  # noqa: E731
+    f = lambda u: chains.log_density(u, *args, ridge)  # noqa: E731
     g = np.asarray(jax.grad(f)(w))
     h = 1e-6
     fd = np.array([(float(f(w + h * e)) - float(f(w - h * e))) / (2 * h) for e in np.eye(w.size)])
@@ -531,7 +531,13 @@ def test_bent_ridge_coordinates_follow_a_curved_valley_and_change_no_density(wal
     values = {"kb1": 0.3, "kb3": f(0.05), "r": 0.05, "force_scale": 1.1}
     p0 = jnp.asarray([values[n] for n in model.names])
     w = C.ridge_start(model, ridge, values, C.from_solver(model, np.asarray(model.unconstrained(p0))))
-    bent, u0 = jax.jit(lambda w: C.follow_valley(model, residual, 1.0, ridge, w))(jnp.asarray(w))
+
+    def evaluate(p):  # the host's (r, J_p), as HostModel.at_physical gives them
+        p = jnp.asarray(p)
+        return np.asarray(residual(p)), np.asarray(jax.jacfwd(residual)(p))
+
+    bent, u0 = C.follow_valley(model, evaluate, 1.0, ridge, w)
+    u0 = jnp.asarray(u0)
     np.testing.assert_allclose(np.asarray(C.physical_of(model, u0, bent)), p0, rtol=1e-9)
     ir = model.free.index("r")
     along = jnp.zeros((81, 4)).at[:, ir].set(jnp.linspace(-6, 6, 81))
