@@ -18,6 +18,26 @@ def _headless() -> None:
     matplotlib.use("Agg")
 
 
+def _plotting_ahead(args) -> None:
+    """With ``--plot``, import matplotlib (Agg) and the plot module in a background thread while the data are read
+    and fitted: the import (~0.6-1 s) overlaps the fit's XLA work, which releases the GIL. A failed import is left
+    for the figure's own import to report."""
+    if not getattr(args, "plot", None):
+        return
+    import threading
+
+    def load():
+        try:
+            _headless()
+            import matplotlib.pyplot  # noqa: F401
+
+            from ..plot import fit_figure  # noqa: F401
+        except Exception:  # noqa: BLE001 - reported where the figure is drawn
+            pass
+
+    threading.Thread(target=load, name="fabricfit-plot-import", daemon=True).start()
+
+
 def figure1(args) -> int:
     from ..io import atomic_path
 
@@ -201,6 +221,7 @@ def sample(args) -> int:
     outputs = checked_outputs(args)
     from ..inverse.api import default_family
 
+    _plotting_ahead(args)
     datasets, data = _datasets_from_args(args)
     nuisances = tuple(n for n in (args.nuisance or DEFAULT_NUISANCES) if n != "none")
     family_name = args.family if args.family is not None else default_family(data)  # fit's rule
@@ -232,6 +253,7 @@ def fit(args) -> int:
     from ..inverse.api import default_family
 
     outputs = checked_outputs(args)  # before the work: nothing is computed for an output that cannot be written
+    _plotting_ahead(args)
     datasets, data = _datasets_from_args(args)
     nuisances = tuple(n for n in (args.nuisance or DEFAULT_NUISANCES) if n != "none")
     family_name = args.family if args.family is not None else default_family(data)  # the one rule of fit()
