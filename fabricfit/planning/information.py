@@ -25,13 +25,20 @@ from ..response import Points
 TABLE_SIZE = 48  # depths in the exchange table (about; the evenly spaced design is always on it)
 
 
-def weighted_jacobian(model, p0, x, depths, noise):
-    """J_j / sigma_err (n, m, k): the weighted Jacobian of the profile at every depth y_j at the prior p0."""
+def weighted_jacobian(model, p0, x, depths, noise, own=()):
+    """J_j / sigma_err (n, m, k): the weighted Jacobian of the profile at every depth y_j at the prior p0. With
+    ``own`` (the indices of the per-depth nuisances, the baselines, in place order) every depth's own nuisance is
+    put in slot ``own[0]``: a table of candidate depths, whose entries :func:`slotted` moves to the place each
+    depth takes in a design (the model has one such nuisance per place, not per table depth)."""
     n, m = depths.shape[0], x.shape[0]
     at = Points(depths, jnp.tile(x, n), jnp.repeat(jnp.arange(n), m))  # every sensor at every depth
     f = lambda p: (model.predict(p, at),) * 2  # noqa: E731
     J, sigma = jax.jacfwd(f, has_aux=True)(p0)
-    return (J / jnp.sqrt((noise[0] * sigma) ** 2 + noise[1] ** 2)[:, None]).reshape(n, m, -1)
+    weight = 1.0 / jnp.sqrt((noise[0] * sigma) ** 2 + noise[1] ** 2)
+    Jw = J * weight[:, None]
+    if own:  # d model / d (the depth's own baseline) = 1 at its points
+        Jw = Jw.at[:, jnp.asarray(own)].set(0.0).at[:, own[0]].set(weight)
+    return Jw.reshape(n, m, -1)
 
 
 def depth_information(model, p0, x, depths, noise):
@@ -104,33 +111,58 @@ def table_grid(lo, hi, n) -> tuple[np.ndarray, np.ndarray]:
     return np.linspace(lo, hi, q * (n - 1) + 1), np.arange(n) * q
 
 
-@jax.jit
-def information_table(models, p0, X, Y, noise):
-    """F_j at every depth of Y (candidates, depths) for every candidate of a group (models stacked)."""
-    Jw = jax.vmap(lambda m, x, y: weighted_jacobian(m, p0, x, y, noise))(models, X, Y)
+@functools.partial(jax.jit, static_argnames="own")
+def information_table(models, p0, X, Y, noise, own=()):
+    """F_j at every depth of Y (candidates, depths) for every candidate of a group (models stacked), a depth's own
+    nuisance (a baseline) in slot ``own[0]`` (:func:`slotted`)."""
+    Jw = jax.vmap(lambda m, x, y: weighted_jacobian(m, p0, x, y, noise, own))(models, X, Y)
     return jnp.einsum("cjmk,cjml->cjkl", Jw, Jw)
 
 
-def exchange(table, grid, n, spacing, sel, F0, starts) -> tuple[np.ndarray, float]:
+def slotted(table, own) -> list[np.ndarray] | None:
+    """Per place i of a design, the table (G, k, k) with each depth's own nuisance moved from slot own[0] to own[i]:
+    ``own`` lists, per place, the parameter index of that place's own nuisance (the baselines; empty: none, and
+    every place sees the table as it is). A design's information is F0 + sum_i slotted(table)[i][idx_i]."""
+    n = len(own) if own else 0
+    if not n:
+        return None
+    out = []
+    for i in range(n):
+        perm = np.arange(table.shape[-1])
+        perm[own[0]], perm[own[i]] = own[i], own[0]
+        out.append(table[:, perm][:, :, perm])
+    return out
+
+
+def information_of(table, idx, F0, own=()) -> np.ndarray:
+    """F0 + the information of the table's depths ``idx`` (in design order: place i's own nuisance in slot i)."""
+    tables = slotted(table, own)
+    return F0 + (table[list(idx)].sum(0) if tables is None else sum(tables[i][j] for i, j in enumerate(idx)))
+
+
+def exchange(table, grid, n, spacing, sel, F0, starts, own=()) -> tuple[np.ndarray, float]:
     """Coordinate exchange on the table (G, k, k): from each start (indices), replace one depth at a time by
     the best grid depth at least ``spacing`` from the others, until no replacement raises the criterion.
-    Returns the best indices (sorted) and their criterion."""
+    ``own``: per place, its own nuisance's index (:func:`slotted`). Returns the best indices (sorted) and their
+    criterion."""
+    tables = slotted(table, own) or [table] * n
     best, best_v = None, -np.inf
     for idx in starts:
         idx = list(idx)
-        value = float(log_det_numpy(F0 + table[idx].sum(0), sel))
+        value = float(log_det_numpy(information_of(table, idx, F0, own), sel))
         for _ in range(50):
             moved = False
             for j in range(n):
                 others = idx[:j] + idx[j + 1 :]
                 ok = np.all(np.abs(grid[:, None] - grid[others][None, :]) >= spacing - 1e-9, axis=1)
-                vals = np.where(ok, log_det_numpy(F0 + table[others].sum(0) + table, sel), -np.inf)
+                rest = F0 + sum(tables[i][c] for i, c in enumerate(idx) if i != j)
+                vals = np.where(ok, log_det_numpy(rest + tables[j], sel), -np.inf)
                 c = int(np.argmax(vals))
                 if vals[c] > value + 1e-10:
                     idx[j], value, moved = c, float(vals[c]), True
             if not moved:
                 break
-        if value > best_v:
+        if value > best_v:  # sorted: the places (and their own nuisances) in depth order; the criterion is the same
             best, best_v = sorted(idx), value
     return np.asarray(best if best is not None else starts[0]), best_v
 

@@ -30,6 +30,7 @@ from .information import (
     coordinates_of,
     exchange,
     exchange_starts,
+    information_of,
     information_table,
     log_det_numpy,
     table_grid,
@@ -242,6 +243,7 @@ def design(
             f"parameters must be distinct names among {', '.join(names)}, got {', '.join(parameters) or 'none'}"
         )
     sel = tuple(names.index(p) for p in parameters)
+    own = [names.index(f"baseline[{j}]") for j in range(n)] if "baseline[0]" in names else []  # per-depth nuisances
     F0 = _given_information(given, probe, len(names))
     p0 = jnp.asarray([values[k] for k in probe.free] + list(np.asarray(probe.neutral_vector())[len(probe.free) :]))
     noise_j, F0_j, rng = jnp.asarray(noise, dtype=float), jnp.asarray(F0), np.random.default_rng(seed)
@@ -253,11 +255,14 @@ def design(
         X = jnp.asarray(np.stack([r["x"] for r in group]))
         lo_g, hi_g = (jnp.asarray([r[k] for r in group]) for k in ("lo", "hi"))
         tables = [table_grid(r["lo"], r["hi"], n) for r in group]
-        T = np.asarray(information_table(stacked, p0, X, jnp.asarray(np.stack([g for g, _ in tables])), noise_j))
+        T = np.asarray(information_table(stacked, p0, X, jnp.asarray(np.stack([g for g, _ in tables])), noise_j,
+                                       own=tuple(own)))  # fmt: skip
         u0 = []
         for r, (g, naive), tab in zip(group, tables, T):
-            idx, _ = exchange(tab, g, n, min_spacing, sel, F0, exchange_starts(g, naive, min_spacing, starts, rng))
-            r.update(naive=g[naive], F_naive=F0 + tab[naive].sum(0), exchanged=g[idx], F_exchanged=F0 + tab[idx].sum(0))
+            got = exchange(tab, g, n, min_spacing, sel, F0, exchange_starts(g, naive, min_spacing, starts, rng), own)
+            idx = got[0]
+            r.update(naive=g[naive], F_naive=information_of(tab, naive, F0, own), exchanged=g[idx],
+                     F_exchanged=information_of(tab, idx, F0, own))  # fmt: skip
             u0.append(coordinates_of(g[idx], r["lo"], r["hi"], min_spacing))
         Y, _, F = ascend(stacked, p0, X, lo_g, hi_g, min_spacing, noise_j, F0_j, jnp.asarray(np.stack(u0)), steps,
                          sel=sel, learning_rate=learning_rate)  # fmt: skip
