@@ -197,8 +197,9 @@ class HostModel:
         return p, r, Jp, Jz, fam
 
     def at_physical(self, p):
-        """(r, J_p) at the physical vector p (the sampler's coordinates map onto p: :mod:`~fabricfit.inverse.start`);
-        the family's moments and G = dm/dp_f from :func:`family_moments`, the responses from the same programs."""
+        """(r, J_p) at the physical vector p (the sampler's start maps its coordinates onto p:
+        ``sampling.start_point``); the family's moments and G = dm/dp_f from :func:`family_moments`, the responses
+        from the same programs."""
         p = np.asarray(p, float)
         fam = family_moments(self.family, self.free, self.fixed, p[: self.nf])
         return self._residual(p, {k: np.asarray(v) for k, v in fam.items()})

@@ -146,24 +146,34 @@ def exchange(table, grid, n, spacing, sel, F0, starts, own=()) -> tuple[np.ndarr
     ``own``: per place, its own nuisance's index (:func:`slotted`). Returns the best indices (sorted) and their
     criterion."""
     tables = slotted(table, own) or [table] * n
+    ordered = any(i in own for i in sel)  # a chosen baseline belongs to a place in depth order: score sorted designs
+
+    def moves(idx, j):  # the criterion of every grid depth in place j, the others kept
+        if ordered:
+            others = idx[:j] + idx[j + 1 :]
+            return np.array([log_det_numpy(information_of(table, sorted(others + [c]), F0, own), sel)
+                             for c in range(table.shape[0])])  # fmt: skip
+        rest = F0 + sum(tables[i][c] for i, c in enumerate(idx) if i != j)
+        return log_det_numpy(rest + tables[j], sel)
+
     best, best_v = None, -np.inf
     for idx in starts:
-        idx = list(idx)
+        idx = sorted(idx) if ordered else list(idx)
         value = float(log_det_numpy(information_of(table, idx, F0, own), sel))
         for _ in range(50):
             moved = False
             for j in range(n):
                 others = idx[:j] + idx[j + 1 :]
                 ok = np.all(np.abs(grid[:, None] - grid[others][None, :]) >= spacing - 1e-9, axis=1)
-                rest = F0 + sum(tables[i][c] for i, c in enumerate(idx) if i != j)
-                vals = np.where(ok, log_det_numpy(rest + tables[j], sel), -np.inf)
+                vals = np.where(ok, moves(idx, j), -np.inf)
                 c = int(np.argmax(vals))
                 if vals[c] > value + 1e-10:
                     idx[j], value, moved = c, float(vals[c]), True
+                    idx = sorted(idx) if ordered else idx
             if not moved:
                 break
-        if value > best_v:  # sorted: the places (and their own nuisances) in depth order; the criterion is the same
-            best, best_v = sorted(idx), value
+        if value > best_v:  # sorted: the places (their own nuisances) in depth order; an unchosen baseline's place
+            best, best_v = sorted(idx), value  # does not change the criterion, a chosen one's was scored sorted
     return np.asarray(best if best is not None else starts[0]), best_v
 
 

@@ -50,3 +50,29 @@ def test_slotted_moves_only_the_own_nuisance():
     np.testing.assert_allclose(F[[3, 4, 5], [3, 4, 5]], 1 + T[[1, 0, 4], 3, 3])
     assert slotted(T, []) is None
     np.testing.assert_array_equal(information_of(T, [1, 2], np.zeros((6, 6))), T[1] + T[2])
+
+
+def test_a_chosen_baseline_is_scored_in_depth_order(monkeypatch):
+    """parameters= naming a baseline: the model gives baseline[i] to the i-th shallowest depth, so the exchange
+    scores designs with their places sorted, and finds the best triple of its table (brute force over every
+    triple of table depths far enough apart), whose value it reports."""
+    import itertools
+
+    from fabricfit.planning import information, plan
+
+    seen = []
+
+    def recorded(table, grid, n, spacing, sel, F0, starts, own=()):
+        out = information.exchange(table, grid, n, spacing, sel, F0, starts, own)
+        seen.append((table, grid, n, spacing, sel, F0, own, out))
+        return out
+
+    monkeypatch.setattr(plan, "exchange", recorded)
+    ff.design({"kb1": 0.2, "kb3": -0.1}, SCENE, n=3, x=X, depth_range=(2.0, 30.0), nuisances=NUISANCES,
+              parameters=("kb1", "baseline[2]"), steps=1)  # fmt: skip
+    ((table, grid, n, spacing, sel, F0, own, (idx, value)),) = seen
+    score = lambda c: float(information.log_det_numpy(information.information_of(table, c, F0, own), sel))  # noqa: E731
+    triples = [list(c) for c in itertools.combinations(range(grid.size), n)]
+    triples = [c for c in triples if np.min(np.diff(grid[c])) >= spacing - 1e-9]
+    assert value == pytest.approx(score(list(idx)), abs=1e-12)
+    assert value >= max(score(c) for c in triples) - 1e-9
