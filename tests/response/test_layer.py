@@ -209,14 +209,14 @@ def test_the_transfer_solver_runs_on_every_node_that_needs_it_and_nowhere_else_m
     from fabricfit.response.roots import slowest_decay
 
     fabs = fabrics() + [ff.Fabric.with_ratio(0.002, kb0=1.0, kb1=0.1, kb3=-0.2)]
+    decays = [tuple(float(v) for v in slowest_decay(ff.fabric.compliance(f))) for f in fabs]  # once a fabric
     for n_k in (256, 1024, 3073, 4096):
         x = gauss_legendre01(n_k)[0]
         assert layer.transfer_nodes(n_k, layer.tail_tier(7.9)) == x.size
         for tail in (8.0, 20.0, 32.0, 40.0):
             n = layer.transfer_nodes(n_k, layer.tail_tier(tail))
             assert n < x.size / 2
-            for f in fabs:
-                beta, _, pmax = (float(v) for v in slowest_decay(ff.fabric.compliance(f)))
+            for f, (beta, _, pmax) in zip(fabs, decays):
                 for h in (1.0, 49.0, 1e-3):
                     k = (tail / beta) * x / h
                     small = k * h * pmax < 1.0
