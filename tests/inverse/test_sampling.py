@@ -58,9 +58,12 @@ def test_every_draw_is_admissible_when_the_truth_sits_on_the_boundary():
 
 
 def flat_data(seed=9):
-    """Data whose errors are so large that the likelihood is flat: the posterior is the prior."""
+    """Data whose errors are so large that the likelihood is flat: the posterior is the prior. Ten of the points
+    (two depths, five sensors) are as flat as all 164, and the sampler's program, compiled for each test's family
+    and coordinates, compiles faster over fewer points."""
     d = dataset(0.2, -0.1, seed=seed)
-    return d.replace(sigma_err=np.full(d.n_points, 1e6))
+    keep = np.isin(d.depth, DEPTHS[:2]) & np.isin(d.x, X[::10])
+    return ff.Profiles.from_arrays(d.depth[keep], d.x[keep], d.sigma_yy[keep], np.full(keep.sum(), 1e6), scene=d.scene)
 
 
 def test_with_flat_data_the_draws_are_the_uniform_admissible_prior():
