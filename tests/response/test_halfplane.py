@@ -63,7 +63,9 @@ def test_vertical_force_balance_at_every_depth(method):
         angle = 0.0 if i % 2 == 0 else 0.4
         for depth in (0.3, 1.0, 7.0):
             if method == "spectral":  # the Fourier route is only resolved for |x|/y below ~20 at n_k = 512
-                x = np.linspace(-20, 20, 8001) * depth
+                # 2001 points (spacing y/50, the field's width is ~y): both routes on the same nodes, so the sums
+                # compare the routes point by point as 8001 did, at a quarter of the n_k = 2048 synthesis
+                x = np.linspace(-20, 20, 2001) * depth
                 s = np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=angle), x, depth, method=method, n_k=2048))
                 rad = np.asarray(ff.sigma_yy(f, ff.HalfPlane(angle=angle), x, depth))
                 # the same truncated integral for both routes: compare them, the radial one is balanced below
