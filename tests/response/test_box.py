@@ -78,20 +78,25 @@ def test_on_the_walls_no_shear_no_displacement_and_the_force_is_carried(fabric, 
     W, angle = 2.5, 0.35
     box = ff.Box(width=W, thickness=H, base=base, load_x=0.4, angle=angle)
     depth = DEPTHS
-    at = _at(box)
-    walls = ff.stress(fabric, box, np.array([-W / 2, W / 2]), depth, **at)
-    np.testing.assert_allclose(np.asarray(walls.xy), 0.0, atol=1e-10)
     x, w = _gl(-W / 2, W / 2, 24, 20)
-    s = ff.stress(fabric, box, x, depth, **at)
-    eps = np.asarray(strain_from_stress(fabric, jnp.stack([-s.xx, -s.yy, -s.xy], -1)))  # tension-positive stress
+    sides = [_gl(0.0, y, 24, 4) for y in depth]  # the nodes down each wall to each depth
+    # one grid, one compiled program (three shapes compiled three): across the width and on both walls, at the
+    # depths and down the walls
+    every = ff.stress(
+        fabric, box, np.r_[x, -W / 2, W / 2], np.concatenate([depth, *(yy for yy, _ in sides)]), **_at(box)
+    )
+    every = {c: np.asarray(getattr(every, c)) for c in ("xx", "yy", "xy")}
+    np.testing.assert_allclose(every["xy"][: depth.size, -2:], 0.0, atol=1e-10)  # the walls at the depths
+    s = {c: v[: depth.size, :-2] for c, v in every.items()}
+    eps = np.asarray(strain_from_stress(fabric, jnp.stack([-s["xx"], -s["yy"], -s["xy"]], -1)))  # tension-positive
     np.testing.assert_allclose(eps[..., 0] @ w, 0.0, atol=1e-9 * np.abs(eps[..., 0]).max())
-    np.testing.assert_allclose(np.asarray(s.yy) @ w, np.cos(angle), rtol=1e-9)
-    for y in depth:
-        yy, wy = _gl(0.0, y, 24, 4)
-        side = ff.stress(fabric, box, np.array([-W / 2, W / 2]), yy, **at).xx
-        push = (np.asarray(side)[:, 1] - np.asarray(side)[:, 0]) @ wy
-        shear = np.asarray(s.xy)[list(depth).index(y)] @ w
-        np.testing.assert_allclose(shear + push, np.sin(angle), rtol=1e-8)
+    np.testing.assert_allclose(s["yy"] @ w, np.cos(angle), rtol=1e-9)
+    start = depth.size
+    for j, (yy, wy) in enumerate(sides):
+        side = every["xx"][start : start + yy.size, -2:]
+        start += yy.size
+        push = (side[:, 1] - side[:, 0]) @ wy
+        np.testing.assert_allclose(s["xy"][j] @ w + push, np.sin(angle), rtol=1e-8)
 
 
 def test_a_centred_vertical_load_gives_a_symmetric_field():
