@@ -90,7 +90,7 @@ def test_grad_with_respect_to_the_surface_matches_finite_differences():
         assert abs(float(g)) > 1e-3  # the profile does depend on it
     # a traced surface with a sensor whose placement is checked eagerly (a disk, a gaussian): the check skips it
     disk = lambda s: jnp.sum(ff.sigma_yy(fabric, ff.HalfPlane(surface=s, sensor_width=0.2, sensor_kernel="disk"), X, Y))  # noqa: E731
-    g = jax.grad(disk)(jnp.asarray(D))
+    g = jax.jit(jax.grad(disk))(jnp.asarray(D))  # one program, not two (the surface traced all the same)
     g_fd = fd_grad(lambda v: float(disk(float(v[0]))), np.array([D]))
     assert abs(float(g) - g_fd[0]) <= 1e-6 * abs(g_fd[0])
 
