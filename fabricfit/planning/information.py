@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..inverse.result import FitResult
 from ..response import Points
 
 TABLE_SIZE = 48  # depths in the exchange table (about; the evenly spaced design is always on it)
@@ -221,3 +222,29 @@ def ascend(models, p0, X, lo, hi, spacing, noise, F0, u0, steps, *, sel, learnin
         return depth_coordinates(best_v, a, b, spacing), best, best_F
 
     return jax.vmap(one)(models, X, lo, hi, u0)
+
+
+def given_information(given, model, k) -> np.ndarray:
+    """The family-parameter information of a fit already made, as a (k, k) block in this model's vector (zero
+    for the nuisances, which belong to the new experiment): the inverse of the given fit's family covariance
+    (its own nuisances marginalised), restricted to this design's free parameters (those it fixes are known)."""
+    F0 = np.zeros((k, k))
+    if given is None:
+        return F0
+    if not isinstance(given, FitResult):
+        raise ValueError(f"given must be a FitResult, got {type(given).__name__}")
+    if given.family != model.family.name:
+        raise ValueError(f"given: a fit of the {given.family} family; the design is of {model.family.name}")
+    fam_idx = [i for i, n in enumerate(given.names) if n in model.family.params]
+    fam_names = [given.names[i] for i in fam_idx]
+    missing = [n for n in model.free if n not in fam_names]
+    if missing:
+        raise ValueError(f"given: that fit held {', '.join(missing)} fixed; the design needs its information")
+    C = np.asarray(given.covariance, dtype=float)[np.ix_(fam_idx, fam_idx)]
+    if not np.all(np.isfinite(C)):
+        raise ValueError("given: that fit's covariance is not finite (an undetermined direction); fix a parameter")
+    info = np.linalg.pinv(C, rcond=1e-12, hermitian=True)
+    idx = [fam_names.index(n) for n in model.free]
+    nf = len(model.free)
+    F0[:nf, :nf] = info[np.ix_(idx, idx)]
+    return F0

@@ -30,6 +30,7 @@ from .information import (
     coordinates_of,
     exchange,
     exchange_starts,
+    given_information,
     information_of,
     information_table,
     log_det_numpy,
@@ -244,7 +245,7 @@ def design(
         )
     sel = tuple(names.index(p) for p in parameters)
     own = [names.index(f"baseline[{j}]") for j in range(n)] if "baseline[0]" in names else []  # per-depth nuisances
-    F0 = _given_information(given, probe, len(names))
+    F0 = given_information(given, probe, len(names))
     p0 = jnp.asarray([values[k] for k in probe.free] + list(np.asarray(probe.neutral_vector())[len(probe.free) :]))
     noise_j, F0_j, rng = jnp.asarray(noise, dtype=float), jnp.asarray(F0), np.random.default_rng(seed)
     for group in groups.values():
@@ -376,29 +377,3 @@ def _check_numbers(n, depth_range, min_spacing, noise, starts, steps):
         if not isinstance(v, (int, np.integer)) or v < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
     return int(n), lo, hi, float(min_spacing)
-
-
-def _given_information(given, model, k) -> np.ndarray:
-    """The family-parameter information of a fit already made, as a (k, k) block in this model's vector (zero
-    for the nuisances, which belong to the new experiment): the inverse of the given fit's family covariance
-    (its own nuisances marginalised), restricted to this design's free parameters (those it fixes are known)."""
-    F0 = np.zeros((k, k))
-    if given is None:
-        return F0
-    if not isinstance(given, FitResult):
-        raise ValueError(f"given must be a FitResult, got {type(given).__name__}")
-    if given.family != model.family.name:
-        raise ValueError(f"given: a fit of the {given.family} family; the design is of {model.family.name}")
-    fam_idx = [i for i, n in enumerate(given.names) if n in model.family.params]
-    fam_names = [given.names[i] for i in fam_idx]
-    missing = [n for n in model.free if n not in fam_names]
-    if missing:
-        raise ValueError(f"given: that fit held {', '.join(missing)} fixed; the design needs its information")
-    C = np.asarray(given.covariance, dtype=float)[np.ix_(fam_idx, fam_idx)]
-    if not np.all(np.isfinite(C)):
-        raise ValueError("given: that fit's covariance is not finite (an undetermined direction); fix a parameter")
-    info = np.linalg.pinv(C, rcond=1e-12, hermitian=True)
-    idx = [fam_names.index(n) for n in model.free]
-    nf = len(model.free)
-    F0[:nf, :nf] = info[np.ix_(idx, idx)]
-    return F0
