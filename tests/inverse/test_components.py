@@ -66,7 +66,8 @@ def test_a_joint_fit_of_two_components_and_the_files(tmp_path):
     single = ff.fit(yy, "incompressible-orthotropic", consistency=False)
     assert r.errors["kb3"] < single.errors["kb3"]  # the second component adds information
     want = np.asarray(ff.stress(r.fabric, ff.HalfPlane(angle=0.2), X - 0.0, DEPTHS).xx) * r.values["force_scale[1]"]
-    np.testing.assert_allclose(r.predict(X, dataset=1), want, rtol=1e-10)
+    # sigma_xx vanishes under the load (x = 0): there the two routes' zeros differ by rounding (-0.0 against 1e-81)
+    np.testing.assert_allclose(r.predict(X, dataset=1), want, rtol=1e-10, atol=1e-14 * np.abs(want).max())
     path = tmp_path / "xx.csv"
     xx.to_csv(path)
     assert path.read_text().splitlines()[1] == "depth,x,sigma_xx,sigma_err"

@@ -66,18 +66,24 @@ def flat_data(seed=9):
     return ff.Profiles.from_arrays(d.depth[keep], d.x[keep], d.sigma_yy[keep], np.full(keep.sum(), 1e6), scene=d.scene)
 
 
+def mc_error(q):
+    """The Monte Carlo error of the mean of draws q (chains, draws), by q's own effective sample size (that of a
+    function of the parameters, kb1^2 say, can be half the parameters' least)."""
+    from fabricfit.inverse.convergence import ess
+
+    return np.std(q) / np.sqrt(float(ess(np.asarray(q)[None])[0]))
+
+
 def test_with_flat_data_the_draws_are_the_uniform_admissible_prior():
     """Uniform on {|kb1| < 1, (2 kb1^2 - 1)/4 <= kb3 <= 1/4}: E[kb1] = 0, E[kb1^2] = 1/5, E[kb3] = 1/20, and
     u = (kb3 - lo(kb1))/(1/4 - lo(kb1)) uniform (mean 1/2, variance 1/12). Without the log-Jacobian of the
     sampling coordinates these fail by far. With kb1 held at 0.6, kb3 is uniform on [-0.07, 1/4]."""
     post = ff.inverse.sample(flat_data(), nuisances=(), draws=2000, chains=2, warmup=500, seed=3)
-    kb1, kb3 = post.draws("kb1"), post.draws("kb3")
-    ess = min(post.summary[n]["ess_bulk"] for n in post.names)
-    se = 1 / np.sqrt(ess)
+    kb1, kb3 = (post.values[..., post.names.index(n)] for n in ("kb1", "kb3"))  # (chains, draws)
     u = (kb3 - (2 * kb1**2 - 1) / 4) / (0.25 - (2 * kb1**2 - 1) / 4)
-    assert abs(kb1.mean()) < 4 * 0.58 * se and abs(np.mean(kb1**2) - 0.2) < 4 * 0.18 * se
-    assert abs(kb3.mean() - 0.05) < 4 * 0.12 * se
-    assert abs(u.mean() - 0.5) < 4 * 0.29 * se and abs(u.var() - 1 / 12) < 0.01
+    assert abs(kb1.mean()) < 4 * mc_error(kb1) and abs(np.mean(kb1**2) - 0.2) < 4 * mc_error(kb1**2)
+    assert abs(kb3.mean() - 0.05) < 4 * mc_error(kb3)
+    assert abs(u.mean() - 0.5) < 4 * mc_error(u) and abs(u.var() - 1 / 12) < 0.01
     held = ff.inverse.sample(flat_data(), nuisances=(), fixed={"kb1": 0.6}, draws=2000, chains=2, warmup=500, seed=4)
     k = held.draws("kb3")
     assert held.names == ["kb3"] and k.min() >= -0.07 and k.max() <= 0.25
@@ -571,10 +577,11 @@ def test_with_flat_data_the_ridge_coordinates_give_the_uniform_admissible_prior(
     monkeypatch.setattr(sampling, "ridge_of", lambda *a: coordinates.Ridge(jnp.asarray(lam), jnp.asarray(flip)))
     post = ff.inverse.sample(flat_data(), "orthotropic", nuisances=(), draws=1500, chains=2, warmup=400, seed=7)
     assert post.settings["coordinates"] == "ridge" and post.settings["ridge"]["lam"] == lam
-    kb1, kb3, r = (post.draws(n) for n in ("kb1", "kb3", "r"))
+    kb1, kb3, r = (post.values[..., post.names.index(n)] for n in ("kb1", "kb3", "r"))  # (chains, draws)
     se = 1 / np.sqrt(min(post.summary[n]["ess_bulk"] for n in post.names))
     u = (kb3 - (2 * kb1**2 - 1) / 4) / (0.25 - (2 * kb1**2 - 1) / 4)
-    assert abs(r.mean() - 0.5) < 4 * 0.29 * se and abs(r.var() - 1 / 12) < 0.012
-    assert abs(u.mean() - 0.5) < 4 * 0.29 * se and abs(u.var() - 1 / 12) < 0.012
-    assert abs(np.corrcoef(u, r)[0, 1]) < 4 * se
-    assert abs(np.mean(kb1**2) - 0.2) < 4 * 0.18 * se
+
+    assert abs(r.mean() - 0.5) < 4 * mc_error(r) and abs(r.var() - 1 / 12) < 0.012
+    assert abs(u.mean() - 0.5) < 4 * mc_error(u) and abs(u.var() - 1 / 12) < 0.012
+    assert abs(np.corrcoef(u.ravel(), r.ravel())[0, 1]) < 4 * se
+    assert abs(np.mean(kb1**2) - 0.2) < 4 * mc_error(kb1**2)
