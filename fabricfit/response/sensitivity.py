@@ -44,17 +44,26 @@ def sensitivity(fabric: Fabric, scene, x, depth, *, rtol: float = 1e-8) -> dict:
     stress(fabric, scene, x, depth, **opts)  # eager validation, one-line errors
 
     grid = points_of(np.repeat(depth, x.size), np.tile(x, depth.size))  # depth-major: reshapes to (depth, x)
-
-    def syy(a, leaves, x0):
-        moved, at = dataclasses.replace(scene, **leaves).offset(grid, x0)
-        return stress_points(Fabric.from_array(a), moved, at, resolution=r).yy.reshape(depth.size, x.size)
-
     # the scene's numeric leaves its dictionary names (its base is an index: not differentiable; a surface at 0 is
     # opt-in, as in a sidecar)
     named = scene.to_dict()
     leaves = {n: jnp.asarray(getattr(scene, n), dtype=float) for n in scene.leaves if named.get(n) is not None}
-    ja, js, jo = jax.jacfwd(syy, argnums=(0, 1, 2))(fabric.to_array(), leaves, jnp.asarray(0.0))
-    out = {n: ja[..., i] for i, n in enumerate(FIELDS)}
-    out.update(js)
-    out["offset"] = jo
+    ja, js, jo = _maps(fabric.to_array(), scene, leaves, jnp.asarray(0.0), grid, r)
+    shape = (depth.size, x.size)
+    out = {n: ja[:, i].reshape(shape) for i, n in enumerate(FIELDS)}
+    out.update({n: v.reshape(shape) for n, v in js.items()})
+    out["offset"] = jo.reshape(shape)
     return out
+
+
+@jax.jit
+def _maps(a, scene, leaves, x0, grid, resolution):
+    """The forward-mode Jacobians of sigma_yy at the points in the moments, the named leaves and the offset: one
+    program per scene kind, resolution and number of points (eager, the same Jacobian compiled one small program
+    per operation: 9 s on a half-plane, 25 s on a layer, against 2.5 and 17 s)."""
+
+    def syy(a, leaves, x0):
+        moved, at = dataclasses.replace(scene, **leaves).offset(grid, x0)
+        return stress_points(Fabric.from_array(a), moved, at, resolution=resolution).yy
+
+    return jax.jacfwd(syy, argnums=(0, 1, 2))(a, leaves, x0)

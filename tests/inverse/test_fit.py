@@ -199,6 +199,20 @@ def test_questions_that_are_traced_values_compile_nothing(caplog):
     assert b.consistency["consistent"] and abs(d.values["kb1"] - 0.1) < 1e-7
 
 
+def test_another_fabric_or_angle_s_sensitivity_compiles_nothing():
+    """The maps are one program per scene kind, resolution and number of points (fabricfit.response.sensitivity):
+    after one, another fabric and another force angle on the same grid compile nothing, and the maps move."""
+    from _util import Compiles
+
+    x, d = np.linspace(-2, 2, 9), np.array([0.5, 1.0])
+    first = ff.sensitivity(TRUTH, ff.HalfPlane(angle=0.1), x, d)
+    other = ff.Fabric.with_ratio(0.4, kb1=-0.1, kb3=0.05)
+    with Compiles() as log:
+        again = ff.sensitivity(other, ff.HalfPlane(angle=0.3), x, d)
+    assert log.names == [], log.names
+    assert again.keys() == first.keys() and not np.allclose(again["kb1"], first["kb1"])
+
+
 def test_sensitivity_maps_match_finite_differences():
     x, d = np.linspace(-2, 2, 9), np.array([0.5, 1.0])
     scene = ff.HalfPlane(angle=0.1)
