@@ -291,10 +291,9 @@ def follow_valley(model, evaluate, noise2, ridge, w):
     inside = level <= lowest + VALLEY_OFF  # NaN: outside
     gap = np.where(inside[None, :], np.abs(x[:, None] - x[None, :]), np.inf)
     valley = valley[np.argmin(gap, axis=1)]  # each node's nearest node in the valley (itself when inside)
-    bend = np.linalg.solve(np.asarray(chebyshev(x, VALLEY_NODES)), valley * free)
+    bend = np.linalg.solve(chebyshev(x, VALLEY_NODES), valley * free)
     bent = dataclasses.replace(ridge, bend=jnp.asarray(bend))
-    t_w = 1.0 / (1.0 + np.exp(-w[ir]))
-    u = w - np.asarray(chebyshev(2.0 * t_w - 1.0, VALLEY_NODES)) @ bend  # w - c(t): the shear's inverse at w
+    u = w - np.asarray(bent.shift(w[ir]))  # the shear's inverse at w
     u[ir] = np.clip(u[ir], -RIDGE_START, RIDGE_START)
     return bent, u
 

@@ -124,11 +124,10 @@ def slotted(table, own) -> list[np.ndarray] | None:
     """Per place i of a design, the table (G, k, k) with each depth's own nuisance moved from slot own[0] to own[i]:
     ``own`` lists, per place, the parameter index of that place's own nuisance (the baselines; empty: none, and
     every place sees the table as it is). A design's information is F0 + sum_i slotted(table)[i][idx_i]."""
-    n = len(own) if own else 0
-    if not n:
+    if not own:
         return None
     out = []
-    for i in range(n):
+    for i in range(len(own)):
         perm = np.arange(table.shape[-1])
         perm[own[0]], perm[own[i]] = own[i], own[0]
         out.append(table[:, perm][:, :, perm])
@@ -152,8 +151,8 @@ def exchange(table, grid, n, spacing, sel, F0, starts, own=()) -> tuple[np.ndarr
     def moves(idx, j):  # the criterion of every grid depth in place j, the others kept
         if ordered:
             others = idx[:j] + idx[j + 1 :]
-            return np.array([log_det_numpy(information_of(table, sorted(others + [c]), F0, own), sel)
-                             for c in range(table.shape[0])])  # fmt: skip
+            designs = [sorted(others + [c]) for c in range(table.shape[0])]  # the tables slotted once, above
+            return np.array([log_det_numpy(F0 + sum(tables[i][c] for i, c in enumerate(d)), sel) for d in designs])
         rest = F0 + sum(tables[i][c] for i, c in enumerate(idx) if i != j)
         return log_det_numpy(rest + tables[j], sel)
 

@@ -244,7 +244,7 @@ def design(
             f"parameters must be distinct names among {', '.join(names)}, got {', '.join(parameters) or 'none'}"
         )
     sel = tuple(names.index(p) for p in parameters)
-    own = [names.index(f"baseline[{j}]") for j in range(n)] if "baseline[0]" in names else []  # per-depth nuisances
+    own = [i for _, i in sorted((e.depth, i) for i, e in enumerate(probe.layout.entries) if e.kind == "baseline")]
     F0 = given_information(given, probe, len(names))
     p0 = jnp.asarray([values[k] for k in probe.free] + list(np.asarray(probe.neutral_vector())[len(probe.free) :]))
     noise_j, F0_j, rng = jnp.asarray(noise, dtype=float), jnp.asarray(F0), np.random.default_rng(seed)
@@ -260,8 +260,8 @@ def design(
                                        own=tuple(own)))  # fmt: skip
         u0 = []
         for r, (g, naive), tab in zip(group, tables, T):
-            got = exchange(tab, g, n, min_spacing, sel, F0, exchange_starts(g, naive, min_spacing, starts, rng), own)
-            idx = got[0]
+            first = exchange_starts(g, naive, min_spacing, starts, rng)
+            idx, _ = exchange(tab, g, n, min_spacing, sel, F0, first, own)
             r.update(naive=g[naive], F_naive=information_of(tab, naive, F0, own), exchanged=g[idx],
                      F_exchanged=information_of(tab, idx, F0, own))  # fmt: skip
             u0.append(coordinates_of(g[idx], r["lo"], r["hi"], min_spacing))
